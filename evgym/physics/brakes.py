@@ -35,7 +35,7 @@ class RegenParams:
 def regen_factor(p: RegenParams, v_mps) -> np.ndarray:
     """Speed-dependent share of braking power that may be regenerated (0..1)."""
     v = np.asarray(v_mps, dtype=float)
-    span = max(p.full_speed_mps - p.cutoff_speed_mps, 1e-9)
+    span = np.maximum(p.full_speed_mps - p.cutoff_speed_mps, 1e-9)
     return np.clip((v - p.cutoff_speed_mps) / span, 0.0, 1.0)
 
 

@@ -157,12 +157,13 @@ def coolant_step(p: CoolantParams, state: CoolantState, fuel_power_w, ambient_c,
     hold = q - k * (t_cap - amb)  # net heat at the set point; > 0: thermostat holds
     crosses = t_free > t_cap
     # time to reach the set point: T_eq + (T0 - T_eq) e^{-k t / c} = T_cap
-    if k > 0.0:
-        t_eq = amb + q / k
-        ratio = np.where(crosses, (t_eq - t0) / np.maximum(t_eq - t_cap, 1e-12), 1.0)
-        t_star = c / k * np.log(np.maximum(ratio, 1.0))
-    else:
-        t_star = np.where(crosses, c * (t_cap - t0) / np.maximum(q, 1e-12), dt_s)
+    # (k may be an array when a batch carries several coolant parameter sets)
+    k_arr = np.asarray(k, dtype=float)
+    k_safe = np.maximum(k_arr, 1e-12)
+    t_eq = amb + q / k_safe
+    ratio = np.where(crosses, (t_eq - t0) / np.maximum(t_eq - t_cap, 1e-12), 1.0)
+    t_star = np.where(k_arr > 0.0, c / k_safe * np.log(np.maximum(ratio, 1.0)),
+                      np.where(crosses, c * (t_cap - t0) / np.maximum(q, 1e-12), dt_s))
     t_star = np.clip(t_star, 0.0, dt_s)
     temp = np.where(crosses, t_cap, t_free)
     heat_in_j = q * dt_s
@@ -339,6 +340,17 @@ class FuelPenaltyParams:
         doc="relative increase per relative increase of start speed (Fig. 4.16 "
             "trend: higher start speed, more fuel); ASSUMPTION")
 
+    # Magnitude scales of each penalty (1 = as parametrised above, 0 = none); the
+    # discrepancy workflow fits them when a model lacks a penalty.
+    catalyst_heating_scale: float = param(1.0, unit="-", lo=0.0, hi=10.0,
+                                          doc="multiplies the catalyst-heating penalty")
+    cold_start_scale: float = param(1.0, unit="-", lo=0.0, hi=10.0,
+                                    doc="multiplies the cold-start penalty")
+    cranking_scale: float = param(1.0, unit="-", lo=0.0, hi=10.0,
+                                  doc="multiplies the cranking fuel")
+    transient_scale: float = param(1.0, unit="-", lo=0.0, hi=10.0,
+                                   doc="multiplies the transient penalty")
+
     def __post_init__(self):
         if self.cold_start_ref_temp_c >= self.cold_start_threshold_c:
             raise ValueError("cold_start_ref_temp_c must be below cold_start_threshold_c")
@@ -414,8 +426,10 @@ def fuel_penalties(p: FuelPenaltyParams, engine: EngineParams, base_fuel_gps, on
         trans = np.where(on & ~started, tr, 0.0) + zero
     else:
         trans = zero.copy()
-    return FuelPenalties(catalyst_heating_gps=cat_gps, cold_start_gps=cold_gps,
-                         cranking_g=crank, transient_g=trans)
+    return FuelPenalties(catalyst_heating_gps=cat_gps * p.catalyst_heating_scale,
+                         cold_start_gps=cold_gps * p.cold_start_scale,
+                         cranking_g=crank * p.cranking_scale,
+                         transient_g=trans * p.transient_scale)
 
 
 __all__ = [

@@ -41,6 +41,9 @@ class GearboxParams:
     extra_mass_kg: float = param(0.0, unit="kg", lo=0.0, hi=500.0,
                                  doc="mass added to the vehicle by this gearbox")
     wheel_radius_m: float = param(unit="m", lo=0.1, hi=1.0, doc="dynamic rolling radius")
+    extra_loss_fraction: float = param(
+        0.0, unit="-", lo=0.0, hi=0.3,
+        doc="every gear's efficiency is multiplied by (1 - this); 0 unless fitted")
 
     def __post_init__(self):
         if len(self.ratios) != len(self.efficiencies) or not self.ratios:
@@ -56,7 +59,8 @@ def gear_ratio(p: GearboxParams, gear) -> np.ndarray:
 
 
 def gear_efficiency(p: GearboxParams, gear) -> np.ndarray:
-    return np.asarray(p.efficiencies, dtype=float)[np.asarray(gear, dtype=int)]
+    eta = np.asarray(p.efficiencies, dtype=float)[np.asarray(gear, dtype=int)]
+    return eta * (1.0 - np.asarray(p.extra_loss_fraction, dtype=float))
 
 
 def machine_speed_radps(p: GearboxParams, v_mps, gear) -> np.ndarray:

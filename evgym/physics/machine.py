@@ -62,6 +62,9 @@ class MachineParams:
                                              doc="d-axis current at infinite speed")
     rotor_inertia_kgm2: float = param(0.05, unit="kg*m^2", lo=0.0, hi=10.0,
                                       doc="rotor moment of inertia")
+    loss_scale: float = param(1.0, unit="-", lo=0.0, hi=10.0,
+                              doc="multiplies every loss term (1 = the loss model as given; "
+                                  "fitted by the discrepancy workflow)")
 
     @property
     def torque_constant_nm_per_a(self) -> float:
@@ -100,7 +103,7 @@ def machine_loss_w(p: MachineParams, speed_radps: np.ndarray, torque_nm: np.ndar
     windage = p.windage_w_per_radps3 * w**3
     spinning = (w > 1e-6) | (np.abs(t) > 1e-9)
     const = np.where(spinning, p.constant_loss_w, 0.0)
-    return copper + iron + windage + const
+    return (copper + iron + windage + const) * p.loss_scale
 
 
 def machine_electrical_power_w(p: MachineParams, speed_radps, torque_nm):

@@ -2,9 +2,12 @@
 
 Force at the wheels, per step, for a trace that moves from v0 to v1 in dt:
 
-    F_road    = A + B v + C(T) v^2                         (SAE J1263 coast-down fit)
-    C(T)      = C_ref (T_ref + 273.15) / (T + 273.15)      (air density of dry air,
+    F_road    = A(T) + B v + C(T) (v + w)|v + w|           (SAE J1263 coast-down fit)
+    C(T)      = C_ref [(T_ref + 273.15) / (T + 273.15)]^k  (air density of dry air, k = 1,
                                                            bolt_bev_model_validated eq. 16-18)
+    A(T)      = A [1 + k_rr (T_rr - T)]                    (k_rr = 0 unless fitted)
+
+w is a constant head wind (0 unless fitted); the aero force is zero at standstill.
     F_grade   = m g sin(atan(grade))
     F_inertia = m_eq a,  m_eq = m (1 + rotating_mass_fraction)
 
@@ -44,6 +47,22 @@ class RoadLoadParams:
     rotating_mass_fraction: float = param(0.03, unit="-", lo=0.0, hi=0.5,
                                           doc="equivalent mass of rotating parts / mass")
     air_density_correction: bool = param(True, doc="scale C with dry-air density vs T")
+    # The terms below are neutral by default; the discrepancy workflow's effect library
+    # (evgym.discrepancy.effects) fits them to measured logs and writes them here.
+    air_density_exponent: float = param(
+        1.0, unit="-", lo=0.0, hi=3.0,
+        doc="C scales with (density ratio)^exponent when air_density_correction is on; "
+            "1 is dry-air physics, 0 switches the temperature dependence off")
+    rolling_temp_coeff_per_c: float = param(
+        0.0, unit="1/K", lo=-0.05, hi=0.05,
+        doc="relative rise of A per K below rolling_ref_temp_c (colder tyres, lower "
+            "inflation pressure); 0 = A independent of temperature")
+    rolling_ref_temp_c: float = param(20.0, unit="degC", lo=-50.0, hi=60.0,
+                                      doc="ambient temperature at which A was measured")
+    headwind_mps: float = param(0.0, unit="m/s", lo=-30.0, hi=30.0,
+                                doc="constant head wind (tail wind negative)")
+    grade_offset: float = param(0.0, unit="-", lo=-0.3, hi=0.3,
+                                doc="grade (rise/run) added to the trace's grade")
 
     @property
     def equivalent_mass_kg(self) -> float:
@@ -55,9 +74,8 @@ def c_coefficient(params: RoadLoadParams, ambient_c: np.ndarray) -> np.ndarray:
     ambient_c = np.asarray(ambient_c, dtype=float)
     if not params.air_density_correction:
         return np.broadcast_to(np.asarray(params.c_n_per_mps2, dtype=float), ambient_c.shape)
-    return params.c_n_per_mps2 * (params.c_ref_temp_c + KELVIN_OFFSET) / (
-        ambient_c + KELVIN_OFFSET
-    )
+    ratio = (params.c_ref_temp_c + KELVIN_OFFSET) / (ambient_c + KELVIN_OFFSET)
+    return params.c_n_per_mps2 * ratio ** params.air_density_exponent
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -93,9 +111,12 @@ def road_forces(
     # A is mostly tyre rolling resistance, proportional to the normal load: it scales
     # with added mass; B (bearings, gears, speed-dependent tyre loss) does not
     a_n = params.a_n * mass / params.mass_kg
+    amb = np.asarray(ambient_c, dtype=float)
+    a_n = a_n * (1.0 + params.rolling_temp_coeff_per_c * (params.rolling_ref_temp_c - amb))
     rolling = np.where(moving, a_n + params.b_n_per_mps * v, 0.0)
-    aero = c_coefficient(params, ambient_c) * v * v
-    theta = np.arctan(np.asarray(grade, dtype=float))
+    v_air = v + params.headwind_mps  # air speed over the body
+    aero = np.where(moving, c_coefficient(params, amb) * v_air * np.abs(v_air), 0.0)
+    theta = np.arctan(np.asarray(grade, dtype=float) + params.grade_offset)
     grade_n = np.where(moving, mass * GRAVITY_MPS2 * np.sin(theta), 0.0)
     inertia = mass * (1.0 + params.rotating_mass_fraction) * np.asarray(accel_mps2, dtype=float)
     return RoadForces(rolling_n=rolling, aero_n=aero, grade_n=grade_n, inertia_n=inertia)

@@ -756,7 +756,7 @@ def build_parser() -> argparse.ArgumentParser:
 # Commands that live in their own modules (evgym/commands/NAME.py): each exposes
 # add_parser(subparsers) and run(args) -> int. Imported when the parser is built,
 # so `import evgym.cli` stays light.
-PLUGIN_COMMANDS = ("evaluate", "train", "platoon")
+PLUGIN_COMMANDS = ("evaluate", "train", "platoon", "effects", "synth-logs", "diagnose")
 
 
 def _add_plugin_commands(sub) -> None:
@@ -764,9 +764,10 @@ def _add_plugin_commands(sub) -> None:
 
     for name in PLUGIN_COMMANDS:
         try:
-            module = importlib.import_module(f"evgym.commands.{name}")
+            module_name = f"evgym.commands.{name.replace('-', '_')}"
+            module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
-            if exc.name != f"evgym.commands.{name}" and exc.name != "evgym.commands":
+            if exc.name != module_name and exc.name != "evgym.commands":
                 raise
             continue
         p = module.add_parser(sub)

@@ -26,8 +26,9 @@ JSON keys: ``cycle``, ``agents``, ``drafting``, ``vehicles`` (per follower:
 from __future__ import annotations
 
 import json
-import math
 import sys
+
+from evgym.commands import json_safe
 
 DEFAULT_VEHICLES = "volt,bolt2,bolt"
 
@@ -83,7 +84,7 @@ def run(args) -> int:
     if args.plot:
         _plot(trace, report, env, args.plot)
     if args.json:
-        print(json.dumps(_finite(report)))
+        print(json.dumps(json_safe(report)))
         return 0
     _print_report(report)
     if args.plot:
@@ -91,15 +92,6 @@ def run(args) -> int:
     return 0
 
 
-def _finite(x):
-    """JSON-safe copy: non-finite floats become None."""
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite(v) for v in x]
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    return x
 
 
 def _print_report(r: dict) -> None:

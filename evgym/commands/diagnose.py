@@ -1,0 +1,111 @@
+"""``evgym diagnose``: name the effect the model is missing, fit it, check it.
+
+Usage::
+
+    evgym diagnose --vehicle bolt --logs logs/ --out diag/ [--json]
+    evgym diagnose --vehicle bolt --without hvac_load --logs logs/ --out diag/
+
+PATHS (``--logs``, repeatable or comma separated) are log files or folders of
+logs. Writes ``OUT/report.md`` with its PNGs and ``OUT/vehicle_fitted.yaml``
+(the model with the fitted effects: ``evgym simulate --config
+OUT/vehicle_fitted.yaml``). JSON keys: ``gap_before`` and ``gap_after``
+(held-out RMS of the per-log relative cumulative energy error, fractions),
+``gap_reduction``, ``effects`` (ranked: ``name``, ``score`` (dBIC), ``params``,
+``std``, ``explained``, ``ambiguous_with``), ``selected``, ``logs`` (per log
+errors before/after), ``threshold``, ``holdout``, ``report``, ``config``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from evgym.commands import json_safe
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("diagnose",
+                              help="find the missing effect behind model/log differences")
+    p.add_argument("--vehicle", default=None, metavar="NAME", help="bundled vehicle model")
+    p.add_argument("--config", default=None, metavar="YAML", help="vehicle YAML instead")
+    p.add_argument("--logs", action="append", required=True, metavar="PATHS",
+                   help="log files or folders (repeatable or comma separated)")
+    p.add_argument("--out", required=True, metavar="DIR", help="folder for report and config")
+    p.add_argument("--without", default=None, metavar="LIST",
+                   help="diagnose the vehicle with these effects switched off (comma list), "
+                        "e.g. to see whether the logs bring them back")
+    p.add_argument("--effects", default=None, metavar="LIST",
+                   help="candidate effects, comma list (default: all that apply)")
+    p.add_argument("--threshold", type=float, default=10.0,
+                   help="dBIC an effect must exceed to be named (default 10)")
+    p.add_argument("--max-effects", type=int, default=3, help="at most this many (default 3)")
+    p.add_argument("--holdout", default="every-third", metavar="every-third|none|NAMES",
+                   help="which logs measure the gap (default every-third)")
+    p.add_argument("--controls", choices=("auto", "log", "model"), default="auto",
+                   help="replay the logged mode/engine/gear commands (auto: when logged)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress messages")
+    p.set_defaults(func=run)
+    return p
+
+
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    import yaml
+
+    from evgym.commands.synth_logs import vehicle_mapping
+    from evgym.discrepancy.diagnose import diagnose
+    from evgym.discrepancy.logs import load_logs
+    from evgym.discrepancy.report import write_report
+
+    mapping, name = vehicle_mapping(args.vehicle, args.config)
+    if args.without:
+        from evgym.discrepancy.effects import remove_effects
+        from evgym.vehicles.loader import vehicle_from_mapping
+
+        removed = [s.strip() for s in args.without.split(",") if s.strip()]
+        mapping = remove_effects(mapping, vehicle_from_mapping(mapping), removed)
+        name = f"{name} without {', '.join(removed)}"
+    paths = [s.strip() for item in args.logs for s in item.split(",") if s.strip()]
+    logs = load_logs(paths)
+    effects = None
+    if args.effects:
+        effects = [s.strip() for s in args.effects.split(",") if s.strip()]
+
+    def progress(msg):
+        if not args.quiet:
+            print(f"evgym diagnose: {msg}", file=sys.stderr, flush=True)
+
+    diag = diagnose(mapping, logs, effects=effects, threshold=args.threshold,
+                    max_effects=args.max_effects, holdout=args.holdout,
+                    controls=args.controls, progress=progress)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = out / "vehicle_fitted.yaml"
+    fitted = dict(diag.mapping_after)
+    fitted["description"] = (f"{fitted.get('description', '')} -- evgym diagnose fitted: "
+                             + (", ".join(f"{e.name} {e.params}" for e in diag.selected)
+                                or "nothing")).strip(" -")
+    config.write_text("# written by evgym diagnose from the logs in "
+                      f"{', '.join(paths)}\n" + yaml.safe_dump(fitted, sort_keys=False))
+    report = write_report(diag, out, title=f"Discrepancy diagnosis: {name}")
+    result = diag.to_dict()
+    result.update(report=str(report), config=str(config))
+    if args.json:
+        print(json.dumps(json_safe(result)))
+        return 0
+    print(f"vehicle {name}: {len(logs)} logs, held-out gap "
+          f"{100 * diag.gap_before:.2f} % -> {100 * diag.gap_after:.2f} %")
+    if diag.selected:
+        for e in diag.selected:
+            vals = ", ".join(f"{k}={v:.4g}" for k, v in e.params.items())
+            print(f"  named {e.name} ({vals}; dBIC {e.score:.1f})"
+                  + (f", ambiguous with {', '.join(e.ambiguous_with)}"
+                     if e.ambiguous_with else ""))
+    else:
+        print("  nothing named: no effect explains the residual beyond noise")
+    print(f"report: {report}\nfitted model: {config}")
+    return 0

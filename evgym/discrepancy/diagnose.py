@@ -1,0 +1,627 @@
+"""Diagnosis: which named effect explains where the model and the logs disagree.
+
+For each log the model is replayed on the log's own speed, grade, ambient and
+(where logged) controls. Residuals (measured - model) of the logged signals are
+normalised by each signal's noise level. For every candidate effect of the
+library, the sensitivity of those signals to the effect's parameters comes
+from one batched replay (batch = the nominal model plus one perturbation per
+parameter); a bounded linear least-squares fit of the parameters follows, then
+a few Gauss-Newton refinements with fresh sensitivities for the best
+candidates.
+
+Score: the drop of the Bayesian information criterion (Schwarz 1978),
+
+    dBIC = sum_s n_eff,s ln(SSE_0,s / SSE_1,s) - k ln(sum_s n_eff,s)
+
+summed over signals s, with SSE the sum of squared residuals before and after
+the fit, k the number of fitted parameters and n_eff,s the effective number of
+independent samples, n (1 - rho) / (1 + rho) for residuals with lag-1
+autocorrelation rho (an AR(1) variance-inflation correction: slowly wandering
+residuals carry less evidence than white ones). An effect is named when dBIC
+exceeds ``threshold`` (default 10, "very strong" on the Kass & Raftery 1995
+scale); pure noise then names nothing. Effects are added greedily (forward
+selection), each new one fitted jointly with those already chosen, until no
+candidate passes. A runner-up within ``ambiguity`` of the winner's score is
+reported as an ambiguous alternative.
+
+Logs are split into fitting and held-out sets; the gap before and after is the
+RMS over held-out logs of the relative cumulative error (bev_calibration_from_can
+eq. 17) of the energy signal: battery terminal energy for a BEV, fuel for the
+Volt.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from evgym.discrepancy.effects import (
+    apply_effects,
+    get_effect,
+    stack_params,
+    vehicle_kind,
+)
+from evgym.discrepancy.replay import ReplayInputs, inputs_from_log, run_logs
+from evgym.discrepancy.schema import COLUMNS
+
+__all__ = ["Diagnosis", "FittedEffect", "PreparedLog", "diagnose", "prepare_logs",
+           "energy_errors", "DIAGNOSIS_SIGNALS"]
+
+# Signals compared, by vehicle kind (those a log lacks are skipped).
+DIAGNOSIS_SIGNALS = {
+    "bev": ("batt_current_a", "batt_voltage_v", "soc", "hvac_w"),
+    "volt": ("batt_current_a", "batt_voltage_v", "soc", "hvac_w", "fuel_rate_gps",
+             "coolant_c", "catalyst_c"),
+}
+# the gap's energy: battery terminal energy for a BEV; fuel + battery for the Volt
+ENERGY_SIGNAL = {"bev": "energy", "volt": "energy"}
+
+
+@dataclass
+class PreparedLog:
+    name: str
+    source: str
+    inputs: ReplayInputs
+    measured: dict[str, np.ndarray]  # per step, canonical names
+    regimes: dict[str, np.ndarray]  # per step: speed, accel, ambient, time since start...
+    held_out: bool = False
+
+    @property
+    def n_steps(self) -> int:
+        return self.inputs.n_steps
+
+
+@dataclass
+class FittedEffect:
+    name: str
+    params: dict[str, float]
+    std: dict[str, float]
+    score: float  # dBIC
+    explained: float  # fraction of the normalised SSE it removes
+    ambiguous_with: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "score": self.score, "params": self.params,
+                "std": self.std, "explained": self.explained,
+                "ambiguous_with": list(self.ambiguous_with)}
+
+
+@dataclass
+class Diagnosis:
+    vehicle: str
+    kind: str
+    selected: list[FittedEffect]
+    ranking: list[FittedEffect]  # first round: every candidate, best first
+    gap_before: float
+    gap_after: float
+    per_log: list[dict]  # name, held_out, energy error before/after, rms per signal
+    signals: tuple[str, ...]
+    threshold: float
+    mapping_after: dict  # the vehicle mapping with the selected effects written
+    residuals_before: dict[str, dict[str, np.ndarray]]  # log -> signal -> residual
+    residuals_after: dict[str, dict[str, np.ndarray]]
+    regimes: dict[str, dict[str, np.ndarray]]
+    holdout: str
+    # held-out RMS residual per signal (SI), before / after: the gap for effects that
+    # leave the energy unchanged (battery resistance and capacity change voltage, SOC)
+    energy_gaps: dict[str, tuple[float, float]] = field(default_factory=dict)  # key: before, after
+    signal_gap_before: dict[str, float] = field(default_factory=dict)
+    signal_gap_after: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def selected_names(self) -> list[str]:
+        return [e.name for e in self.selected]
+
+    def to_dict(self) -> dict:
+        return {
+            "vehicle": self.vehicle,
+            "energy_signal": ENERGY_SIGNAL[self.kind],
+            "gap_before": self.gap_before,
+            "gap_after": self.gap_after,
+            "gap_reduction": (1.0 - self.gap_after / self.gap_before
+                              if self.gap_before > 0 else 0.0),
+            "selected": self.selected_names,
+            "effects": [e.to_dict() for e in self.selected]
+            + [e.to_dict() for e in self.ranking if e.name not in self.selected_names],
+            "ranking": [e.to_dict() for e in self.ranking],
+            "energy_gaps": {k: {"before": b, "after": a} for k, (b, a) in self.energy_gaps.items()},
+            "signal_gap_before": self.signal_gap_before,
+            "signal_gap_after": self.signal_gap_after,
+            "threshold": self.threshold,
+            "holdout": self.holdout,
+            "signals": list(self.signals),
+            "logs": self.per_log,
+        }
+
+
+# ------------------------------------------------------------------ preparation
+
+
+def prepare_logs(logs, vehicle, *, dt_s: float = 1.0, controls: str = "auto",
+                 holdout: str = "every-third") -> list[PreparedLog]:
+    """Grid each log, build its replay inputs, mark the held-out ones.
+
+    holdout: ``"every-third"`` (logs sorted by mean ambient temperature and name,
+    every third one held out, so the held-out set spans the temperatures),
+    ``"none"`` (gap measured on the fitting logs) or a comma list of log names.
+    """
+    out = []
+    for log in logs:
+        g = log.on_grid(dt_s)
+        inp = inputs_from_log(g, vehicle, controls=controls)
+        v = np.asarray(g.speed_mps)
+        t = np.asarray(g.time_s)
+        regimes = {"speed_mps": 0.5 * (v[1:] + v[:-1]), "accel_mps2": np.diff(v) / g.dt_s,
+                   "ambient_c": np.asarray(g.ambient_c),
+                   "time_since_start_s": t[1:] - t[0]}
+        if "eng_speed_radps" in g.signals:
+            regimes["engine_on"] = (np.asarray(g.signals["eng_speed_radps"]) > 10.0) * 1.0
+        measured = {k: np.asarray(val, dtype=float) for k, val in g.signals.items()}
+        out.append(PreparedLog(g.name, g.source, inp, measured, regimes))
+    names = [p.name for p in out]
+    if len(set(names)) != len(names):
+        dup = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"logs must have distinct names; repeated: {', '.join(dup)}")
+    if holdout == "every-third":
+        if len(out) >= 3:
+            order = sorted(range(len(out)), key=lambda i: (float(np.mean(
+                out[i].inputs.ambient_c)), out[i].name))
+            for j, i in enumerate(order):
+                out[i].held_out = j % 3 == 1
+    elif holdout != "none":
+        wanted = {s.strip() for s in holdout.split(",") if s.strip()}
+        missing = wanted - set(names)
+        if missing:
+            raise ValueError(f"holdout names unknown logs: {', '.join(sorted(missing))}")
+        for p in out:
+            p.held_out = p.name in wanted
+        if all(p.held_out for p in out):
+            raise ValueError("holdout leaves no log to fit on")
+    return out
+
+
+# ------------------------------------------------------------------ statistics
+
+
+def _rho(r: np.ndarray) -> float:
+    r = r - r.mean()
+    den = float(np.dot(r, r))
+    if len(r) < 3 or den <= 0.0:
+        return 0.0
+    return float(np.clip(np.dot(r[1:], r[:-1]) / den, 0.0, 0.99))
+
+
+def _noise_sigma(name: str, residuals: list[np.ndarray]) -> float:
+    """Noise level of a signal: robust spread of the residual's first differences
+    (a slowly varying model error barely moves them), floored at the sensor's
+    quantisation level resolution / sqrt(12)."""
+    d = np.concatenate([np.diff(r) for r in residuals if len(r) > 1])
+    mad = float(np.median(np.abs(d - np.median(d)))) * 1.4826 / math.sqrt(2.0) if len(d) else 0
+    res = COLUMNS[name].resolution or 0.0
+    floor = max(res / math.sqrt(12.0), 1e-9)
+    return max(mad, floor)
+
+
+def energy_errors(kind: str, measured: Mapping[str, np.ndarray],
+                  model: Mapping[str, np.ndarray], dt_s: float,
+                  lhv_j_per_kg: float | None = None) -> dict[str, float]:
+    """Relative cumulative errors (sim - meas) / meas (bev_calibration_from_can eq. 17).
+
+    Keys: ``battery energy`` (terminal, discharge positive), ``fuel`` (mass) and,
+    with a fuel heating value, ``energy``: fuel energy + battery energy, all the
+    energy that went into the drive (the Volt's gap: with the logged engine
+    commands replayed, an electrical load shows in the battery, not in the fuel).
+    """
+    def rel(sim, meas):
+        return (sim - meas) / abs(meas) if meas else float("nan")
+
+    out = {}
+    e_meas = e_sim = None
+    if "batt_current_a" in measured and "batt_voltage_v" in measured:
+        e_meas = float(np.sum(measured["batt_current_a"] * measured["batt_voltage_v"]) * dt_s)
+        e_sim = float(np.sum(model["batt_current_a"] * model["batt_voltage_v"]) * dt_s)
+        out["battery energy"] = rel(e_sim, e_meas)
+    if "fuel_rate_gps" in measured:
+        f_meas = float(np.sum(measured["fuel_rate_gps"]) * dt_s)
+        f_sim = float(np.sum(model["fuel_rate_gps"]) * dt_s)
+        out["fuel"] = rel(f_sim, f_meas) if f_meas > 0 else float("nan")
+        if lhv_j_per_kg is not None and e_meas is not None:
+            q = 1e-3 * lhv_j_per_kg
+            out["energy"] = rel(f_sim * q + e_sim, f_meas * q + e_meas)
+    if kind == "bev" and "battery energy" in out:
+        out["energy"] = out["battery energy"]
+    return out
+
+
+# ------------------------------------------------------------------ the fit
+
+
+class _Problem:
+    """Residuals and batched sensitivities over the fitting logs."""
+
+    def __init__(self, mapping, base_vehicle, logs: list[PreparedLog], signals, sigma,
+                 progress: Callable[[str], None] | None, block: int = 1):
+        self.block = int(block)
+        self.mapping = mapping
+        self.base = base_vehicle
+        self.logs = logs
+        self.signals = signals
+        self.sigma = sigma
+        self.progress = progress
+        self.n_runs = 0
+
+    def vehicles(self, values_list: Sequence[Mapping[str, Mapping[str, float]]]):
+        from evgym.vehicles.loader import vehicle_from_mapping
+
+        return [vehicle_from_mapping(apply_effects(self.mapping, self.base, vals),
+                                     "<diagnosis>") for vals in values_list]
+
+    def simulate(self, values_list) -> list[dict[str, np.ndarray]]:
+        """Per log: signal -> (B, N) for each parameter set in ``values_list``."""
+        vehicles = self.vehicles(values_list)
+        stacked = stack_params(vehicles)
+        self.n_runs += 1
+        out, _ = run_logs(stacked, [log.inputs for log in self.logs], len(vehicles),
+                          record=self.signals)
+        return out
+
+    def z(self, sims, member: int) -> dict[str, list[np.ndarray]]:
+        """Normalised block-mean residuals of one batch member, per signal, per log."""
+        out = {s: [] for s in self.signals}
+        for log, sig in zip(self.logs, sims, strict=True):
+            for s in self.signals:
+                if s in log.measured:
+                    r = (log.measured[s] - sig[s][member]) / self.sigma[s]
+                    out[s].append(_block_means(r, self.block))
+        return out
+
+
+def _block_means(r: np.ndarray, block: int) -> np.ndarray:
+    """Means over consecutive blocks of ``block`` steps (the last may be shorter)."""
+    if block <= 1:
+        return r
+    n = len(r)
+    full = n // block * block
+    out = r[:full].reshape(-1, block).mean(axis=1)
+    return np.concatenate([out, [r[full:].mean()]]) if full < n else out
+
+
+def _sse(z: Mapping[str, list[np.ndarray]]) -> dict[str, float]:
+    return {s: float(sum(np.dot(r, r) for r in rs)) for s, rs in z.items() if rs}
+
+
+def _n_eff(z: Mapping[str, list[np.ndarray]]) -> dict[str, float]:
+    out = {}
+    for s, rs in z.items():
+        if rs:
+            out[s] = sum(len(r) * (1 - _rho(r)) / (1 + _rho(r)) for r in rs)
+    return out
+
+
+def _dbic(z0, z1, k: int) -> tuple[float, float]:
+    s0, s1, ne = _sse(z0), _sse(z1), _n_eff(z1)
+    gain = 0.0
+    for s in s0:
+        if s0[s] > 0 and s1.get(s, 0) > 0:
+            gain += ne[s] * math.log(s0[s] / s1[s])
+    n_total = max(sum(ne.values()), 2.0)
+    explained = 1.0 - sum(s1.values()) / max(sum(s0.values()), 1e-300)
+    return gain - k * math.log(n_total), explained
+
+
+def _flat(z: Mapping[str, list[np.ndarray]]) -> np.ndarray:
+    return np.concatenate([r for rs in z.values() for r in rs]) if z else np.zeros(0)
+
+
+def _unflat(vec: np.ndarray, like: Mapping[str, list[np.ndarray]]):
+    """Inverse of _flat: split a flat vector into the structure of ``like``."""
+    out, i = {}, 0
+    for s, rs in like.items():
+        out[s] = []
+        for r in rs:
+            out[s].append(vec[i:i + len(r)])
+            i += len(r)
+    return out
+
+
+def _param_list(names: Sequence[str]) -> list[tuple[str, object]]:
+    return [(n, p) for n in names for p in get_effect(n).params]
+
+
+def _values_dict(plist, theta) -> dict[str, dict[str, float]]:
+    out: dict[str, dict[str, float]] = {}
+    for (n, p), v in zip(plist, theta, strict=True):
+        out.setdefault(n, {})[p.name] = float(v)
+    return out
+
+
+def _fd_plan(plist, theta):
+    """Finite-difference steps, pointing inward at a bound."""
+    steps = []
+    for (_, p), v in zip(plist, theta, strict=True):
+        h = p.fd_step
+        steps.append(-h if v + h > p.hi else h)
+    return np.asarray(steps)
+
+
+def _jacobians(problem: _Problem, jobs):
+    """For each job (plist, theta, fixed values): its normalised residual at theta and
+    the Jacobian d model / d theta (normalised), all jobs in one batched replay."""
+    sets, layout = [], []
+    for plist, theta, fixed in jobs:
+        steps = _fd_plan(plist, theta)
+        layout.append((len(sets), steps))
+        sets.append({**fixed, **_values_dict(plist, theta)})
+        for j in range(len(plist)):
+            th = np.array(theta, dtype=float)
+            th[j] += steps[j]
+            sets.append({**fixed, **_values_dict(plist, th)})
+    sims = problem.simulate(sets)
+    out = []
+    for (first, steps), (plist, _, _) in zip(layout, jobs, strict=True):
+        z0 = problem.z(sims, first)
+        f0 = _flat(z0)
+        # z = (meas - model) / sigma, so d model / d theta = -(zj - z0) / h
+        cols = [-(_flat(problem.z(sims, first + 1 + j)) - f0) / steps[j]
+                for j in range(len(plist))]
+        out.append((z0, np.stack(cols, axis=1) if cols else np.zeros((len(f0), 0))))
+    return out
+
+
+def _jacobian(problem: _Problem, plist, theta, base_values):
+    """Normalised residual of theta and its Jacobian (one job of :func:`_jacobians`)."""
+    return _jacobians(problem, [(plist, theta, base_values)])[0]
+
+
+def _bounded_step(J, r, theta, plist):
+    from scipy.optimize import lsq_linear
+
+    lo = np.array([p.lo for _, p in plist]) - theta
+    hi = np.array([p.hi for _, p in plist]) - theta
+    scale = np.linalg.norm(J, axis=0)
+    ok = scale > 1e-12 * max(float(np.max(scale, initial=0.0)), 1e-300)
+    delta = np.zeros(len(theta))
+    if not np.any(ok):
+        return delta, ok
+    Js = J[:, ok] / scale[ok]
+    res = lsq_linear(Js, r, bounds=(lo[ok] * scale[ok], hi[ok] * scale[ok]))
+    delta[ok] = res.x / scale[ok]
+    return delta, ok
+
+
+def _fit_many(problem: _Problem, jobs, iterations: int):
+    """Bounded Gauss-Newton for several independent fits at once.
+
+    jobs: list of (names, start values); every fit's Jacobians come from the same
+    batched replays (the replay's cost is per step, nearly independent of the
+    batch size). Returns per job (theta, plist, z at theta, std).
+    """
+    state = []
+    for names, start in jobs:
+        plist = _param_list(names)
+        theta = np.array([start[n][p.name] for n, p in plist], dtype=float)
+        state.append({"plist": plist, "theta": theta, "z1": None, "J": None,
+                      "lo": np.array([p.lo for _, p in plist]),
+                      "hi": np.array([p.hi for _, p in plist]),
+                      "tol": 1e-3 * np.array([p.fd_step for _, p in plist])})
+    for _ in range(iterations):
+        active = [st for st in state if st["z1"] is None]
+        if not active:
+            break
+        results = _jacobians(problem, [(st["plist"], st["theta"], {}) for st in active])
+        for st, (z_at, J_at) in zip(active, results, strict=True):
+            delta, _ = _bounded_step(J_at, _flat(z_at), st["theta"], st["plist"])
+            st["J"] = J_at
+            if np.all(np.abs(delta) < st["tol"]):  # converged: the residual at theta is final
+                st["z1"] = z_at
+            else:
+                st["theta"] = np.clip(st["theta"] + delta, st["lo"], st["hi"])
+    left = [st for st in state if st["z1"] is None]
+    if left:
+        sims = problem.simulate([_values_dict(st["plist"], st["theta"]) for st in left])
+        for i, st in enumerate(left):
+            st["z1"] = problem.z(sims, i)
+    out = []
+    for st in state:
+        theta, z1, J = st["theta"], st["z1"], st["J"]
+        # parameter uncertainty from the last linearisation, residual variance per
+        # effective sample (AR(1) inflation)
+        std = np.full(len(theta), float("nan"))
+        if J is not None and J.size:
+            r1 = _flat(z1)
+            n = len(r1)
+            ne = sum(_n_eff(z1).values())
+            s2 = float(np.dot(r1, r1)) / max(n - len(theta), 1) * n / max(ne, 1.0)
+            try:
+                cov = np.linalg.pinv(J.T @ J) * s2
+                std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+            except np.linalg.LinAlgError:
+                pass
+        out.append((theta, st["plist"], z1, std))
+    return out
+
+
+def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
+             threshold: float = 10.0, ambiguity: float = 0.1, max_effects: int = 3,
+             candidates: int = 5, iterations: int = 3, dt_s: float = 1.0,
+             controls: str = "auto", holdout: str = "every-third", block_s: float = 10.0,
+             progress: Callable[[str], None] | None = None) -> Diagnosis:
+    """Name, fit and check the effects that explain the logs (module doc).
+
+    mapping: the model's vehicle mapping (YAML content, ``extends`` resolved);
+    logs: :class:`~evgym.discrepancy.logs.MeasuredLog` objects; effects: the
+    candidate names (default: every registered effect that applies).
+    """
+    from evgym.discrepancy.effects import effect_names
+    from evgym.vehicles.loader import vehicle_from_mapping
+
+    say = progress or (lambda msg: None)
+    base = vehicle_from_mapping(mapping, "<model>")
+    kind = vehicle_kind(base)
+    names = list(effects) if effects is not None else effect_names(base)
+    for n in names:
+        eff = get_effect(n)
+        if not eff.applies_to(base):
+            raise ValueError(f"effect '{n}' does not apply to a {kind} vehicle")
+    logs = list(logs)
+    if not logs:
+        raise ValueError("diagnose needs at least one log")
+    prepared = prepare_logs(logs, base, dt_s=dt_s, controls=controls, holdout=holdout)
+    fit_logs = [p for p in prepared if not p.held_out] or prepared
+    test_logs = [p for p in prepared if p.held_out] or prepared
+    signals = tuple(s for s in DIAGNOSIS_SIGNALS[kind]
+                    if any(s in p.measured for p in fit_logs))
+    if not signals:
+        raise ValueError("the logs have none of the signals the diagnosis compares: "
+                         f"{', '.join(DIAGNOSIS_SIGNALS[kind])}")
+
+    # nominal residuals and noise levels
+    say(f"replaying {len(prepared)} logs with the nominal model")
+    nominal = _Problem(mapping, base, prepared, signals, {s: 1.0 for s in signals}, progress)
+    sims0 = nominal.simulate([{}])
+    raw0 = nominal.z(sims0, 0)
+    fit_idx = [i for i, p in enumerate(prepared) if not p.held_out] or list(
+        range(len(prepared)))
+    sigma = {}
+    for s in signals:
+        rs = [r for i, r in enumerate(_per_log(raw0, prepared, s)) if i in fit_idx and
+              r is not None]
+        sigma[s] = _noise_sigma(s, rs) if rs else 1.0
+    block = max(int(round(block_s / dt_s)), 1)
+    problem = _Problem(mapping, base, fit_logs, signals, sigma, progress, block=block)
+
+    current = {n: get_effect(n).current(base) for n in names}
+    selected: list[str] = []
+    fitted_values: dict[str, dict[str, float]] = {}
+    results: list[FittedEffect] = []
+    ranking: list[FittedEffect] = []
+    z_now = problem.z(problem.simulate([{}]), 0)
+    for round_no in range(max_effects):
+        remaining = [n for n in names if n not in selected]
+        if not remaining:
+            break
+        say(f"round {round_no + 1}: sensitivities of {len(remaining)} effects")
+        plist = _param_list(remaining)
+        theta0 = np.array([current[n][p.name] for n, p in plist], dtype=float)
+        z_at, J = _jacobian(problem, plist, theta0, fitted_values)
+        r = _flat(z_at)
+        linear = []
+        col = 0
+        for n in remaining:
+            k = len(get_effect(n).params)
+            Jn = J[:, col:col + k]
+            sub = plist[col:col + k]
+            delta, _ = _bounded_step(Jn, r, theta0[col:col + k], sub)
+            col += k
+            pred = r - Jn @ delta
+            gain = float(np.dot(r, r) - np.dot(pred, pred))
+            linear.append((gain, n, _dbic(z_at, _unflat(pred, z_at), k)[0]))
+        linear.sort(key=lambda x: x[0], reverse=True)
+        say("  linearised: " + ", ".join(f"{n} {lin:.0f}" for _, n, lin in linear[:5]))
+        # refine the best few; after the first round only those whose linearised
+        # score is positive (screening: later rounds mostly confirm that nothing is left)
+        shortlist = [n for g, n, lin in linear[:candidates]
+                     if g > 0 and (round_no == 0 or lin > 0)]
+        scored = []
+        if shortlist:
+            say(f"  fitting {', '.join(shortlist)}")
+        jobs = [(selected + [n], {**fitted_values, n: current[n]}) for n in shortlist]
+        for n, (theta, pl, z1, std) in zip(shortlist, _fit_many(problem, jobs, iterations),
+                                           strict=True):
+            score, explained = _dbic(z_now, z1, len(get_effect(n).params))
+            scored.append((score, n, _values_dict(pl, theta), _values_dict(pl, std),
+                           explained, z1))
+        scored.sort(key=lambda t: t[0], reverse=True)
+        round_rank = [FittedEffect(n, vals[n], sd[n], sc, ex)
+                      for sc, n, vals, sd, ex, _ in scored]
+        # the rest of the candidates: linear score only (not refined)
+        for _, n, _ in [x for x in linear if x[1] not in shortlist]:
+            round_rank.append(FittedEffect(n, dict(current[n]), {}, float("-inf"), 0.0))
+        if round_no == 0:
+            ranking = round_rank
+        if not scored or scored[0][0] <= threshold:
+            break
+        best_score, best, vals, sd, explained, z1 = scored[0]
+        amb = [n for sc, n, *_ in scored[1:]
+               if sc > threshold and sc >= best_score - ambiguity * abs(best_score)]
+        say(f"  named {best} (dBIC {best_score:.1f})")
+        selected.append(best)
+        fitted_values = {m: vals[m] for m in selected}
+        for fe in results:  # joint refit moved the earlier ones
+            fe.params = vals[fe.name]
+            fe.std = sd[fe.name]
+        results.append(FittedEffect(best, vals[best], sd[best], best_score, explained, amb))
+        z_now = z1
+
+    from evgym.vehicles.loader import vehicle_from_mapping as build
+
+    mapping_after = apply_effects(mapping, base, fitted_values) if fitted_values else dict(
+        mapping)
+    after = build(mapping_after, "<fitted>")
+    # before / after on every log (one batch of two)
+    say("replaying every log with the fitted model")
+    per_log, res_before, res_after, regimes = [], {}, {}, {}
+    both = stack_params([base, after])
+    test_names = {p.name for p in test_logs}
+    sims, _ = run_logs(both, [p.inputs for p in prepared], 2, record=signals)
+    for p, sig in zip(prepared, sims, strict=True):
+        m0 = {s: sig[s][0] for s in signals}
+        m1 = {s: sig[s][1] for s in signals}
+        lhv = base.engine.fuel_lhv_j_per_kg if kind == "volt" else None
+        e0 = energy_errors(kind, p.measured, m0, p.inputs.dt_s, lhv)
+        e1 = energy_errors(kind, p.measured, m1, p.inputs.dt_s, lhv)
+        res_before[p.name] = {s: p.measured[s] - m0[s] for s in signals if s in p.measured}
+        res_after[p.name] = {s: p.measured[s] - m1[s] for s in signals if s in p.measured}
+        regimes[p.name] = p.regimes
+        per_log.append({
+            "name": p.name, "source": p.source, "held_out": p.name in test_names,
+            "ambient_c": float(np.mean(p.inputs.ambient_c)),
+            "energy_error_before": e0, "energy_error_after": e1,
+            "rms_before": {s: float(np.sqrt(np.mean(v ** 2))) for s, v in
+                           res_before[p.name].items()},
+            "rms_after": {s: float(np.sqrt(np.mean(v ** 2))) for s, v in
+                          res_after[p.name].items()},
+        })
+    key = ENERGY_SIGNAL[kind]
+
+    def gap(which):
+        vals = [d[which][key] for d in per_log if d["held_out"] or not any(
+            x["held_out"] for x in per_log)]
+        vals = [v for v in vals if np.isfinite(v)]
+        return float(np.sqrt(np.mean(np.square(vals)))) if vals else float("nan")
+
+    def signal_gap(which):
+        out = {}
+        for s in signals:
+            vals = [d[which][s] for d in per_log if s in d[which] and (
+                d["held_out"] or not any(x["held_out"] for x in per_log))]
+            if vals:
+                out[s] = float(np.sqrt(np.mean(np.square(vals))))
+        return out
+
+    def named_gap(which, key):
+        vals = [d[which].get(key, float("nan")) for d in per_log if d["held_out"] or not any(
+            x["held_out"] for x in per_log)]
+        vals = [v for v in vals if np.isfinite(v)]
+        return float(np.sqrt(np.mean(np.square(vals)))) if vals else float("nan")
+
+    keys = ("energy", "battery energy", "fuel") if kind == "volt" else ("energy",
+                                                                       "battery energy")
+    return Diagnosis(
+        energy_gaps={k: (named_gap("energy_error_before", k), named_gap("energy_error_after", k))
+                     for k in keys},
+        signal_gap_before=signal_gap("rms_before"), signal_gap_after=signal_gap("rms_after"),
+        vehicle=base.name, kind=kind, selected=results, ranking=ranking,
+        gap_before=gap("energy_error_before"), gap_after=gap("energy_error_after"),
+        per_log=per_log, signals=signals, threshold=threshold, mapping_after=mapping_after,
+        residuals_before=res_before, residuals_after=res_after, regimes=regimes,
+        holdout="held-out logs" if any(p.held_out for p in prepared) else "none (fit logs)")
+
+
+def _per_log(z, prepared, s):
+    """Residual list of signal s aligned with ``prepared`` (None where missing)."""
+    it = iter(z[s])
+    return [next(it) if s in p.measured else None for p in prepared]

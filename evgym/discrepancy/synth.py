@@ -1,0 +1,217 @@
+"""Synthetic measured logs: the model with hidden effects, seen through sensors.
+
+``synth_logs`` drives a vehicle, with some effects of the library written into
+its parameters ("hidden"), over each (cycle, ambient temperature) combination,
+lets its own controller decide (the Volt's rule-based supervisor, the
+two-speed Bolt's best-gear rule) and samples the result as a CAN logger would
+(:mod:`evgym.discrepancy.sensors`: rates, quantisation, noise, slow HVAC
+updates, per-signal logging delays, a log clock that does not start at 0).
+
+The delays are written into each log's metadata (``offsets_s``), as a logger
+configuration would state them, and the loader takes them out. What was hidden
+is written to ``truth.json`` beside the logs, never into the logs, so a
+diagnosis cannot read it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from evgym.discrepancy.effects import apply_effects, get_effect, vehicle_kind
+from evgym.discrepancy.replay import ReplayInputs, run_model
+from evgym.discrepancy.sensors import DEFAULT_KINDS, DEFAULT_SENSORS, apply_overrides, measure
+
+__all__ = ["cycle_from_spec", "parse_effect_spec", "synth_logs", "LOGGED"]
+
+# Signals a logger records, by vehicle kind.
+LOGGED = {
+    "bev": ("batt_current_a", "batt_voltage_v", "soc", "hvac_w"),
+    "volt": ("batt_current_a", "batt_voltage_v", "soc", "hvac_w", "fuel_rate_gps",
+             "coolant_c", "catalyst_c", "eng_speed_radps", "eng_torque_nm", "mode"),
+}
+# ASSUMPTION: CAN logging delays up to 0.15 s (a few 50 ms message periods)
+MAX_DELAY_S = 0.15
+
+
+def parse_effect_spec(text: str) -> tuple[str, dict[str, float]]:
+    """``NAME`` or ``NAME:param=value,param=value`` -> (name, values).
+
+    A name without values takes the effect's typical magnitudes.
+    """
+    name, _, rest = text.partition(":")
+    eff = get_effect(name.strip())
+    values = eff.typical()
+    if rest.strip():
+        for item in rest.split(","):
+            key, eq, val = item.partition("=")
+            if not eq:
+                raise ValueError(f"--effect {text!r}: expected param=value, got {item!r}")
+            try:
+                values[key.strip()] = float(val)
+            except ValueError:
+                raise ValueError(f"--effect {text!r}: {key.strip()} = {val!r} is not a "
+                                 "number") from None
+        eff.check_values(values, where=f"--effect {text!r}: ")
+    return eff.name, values
+
+
+def cycle_from_spec(spec: str):
+    """A bundled cycle or CSV path; ``NAME[a:b]`` its part from a to b seconds (e.g.
+    ``udds[0:505]``, the FTP-75 cold-start phase); ``NAME*K`` K back-to-back
+    repetitions.
+
+    Repetition makes the long logs a capacity check needs (an EPA multi-cycle
+    range test repeats UDDS and HWFET the same way).
+    """
+    from evgym.cycles import DriveCycle, load_cycle
+
+    name, star, times = spec.partition("*")
+    name = name.strip()
+    window = None
+    if name.endswith("]") and "[" in name:  # NAME[a:b]: the part from a to b seconds
+        name, _, rng = name[:-1].partition("[")
+        a, colon, b = rng.partition(":")
+        try:
+            window = (float(a), float(b))
+        except ValueError:
+            raise ValueError(f"cycle {spec!r}: expected NAME[start_s:end_s]") from None
+        if not colon:
+            raise ValueError(f"cycle {spec!r}: expected NAME[start_s:end_s]")
+    cyc = load_cycle(name)
+    if window is not None:
+        cyc = cyc.segment(*window)
+        cyc = type(cyc)(name=f"{name}_{window[0]:g}-{window[1]:g}s", time_s=cyc.time_s,
+                        speed_mps=cyc.speed_mps, grade=cyc.grade, ambient_c=cyc.ambient_c,
+                        source=cyc.source)
+    if not star:
+        return cyc
+    try:
+        k = int(times)
+    except ValueError:
+        raise ValueError(f"cycle {spec!r}: repetitions after '*' must be an integer") from None
+    if k < 1:
+        raise ValueError(f"cycle {spec!r}: repetitions must be >= 1")
+    t, v = cyc.time_s - cyc.time_s[0], cyc.speed_mps
+    span = t[-1] + (t[1] - t[0])
+    times_s = np.concatenate([t + i * span for i in range(k)])
+    grade = None if cyc.grade is None else np.tile(cyc.grade, k)
+    return DriveCycle(name=f"{cyc.name}x{k}", time_s=times_s, speed_mps=np.tile(v, k),
+                      grade=grade, source=f"{cyc.source} repeated {k} times")
+
+
+def _hidden_vehicle(mapping: Mapping, hidden: Mapping[str, Mapping[str, float]]):
+    from evgym.vehicles.loader import vehicle_from_mapping
+
+    base = vehicle_from_mapping(mapping, "<base>")
+    truth = apply_effects(mapping, base, hidden)
+    return base, vehicle_from_mapping(truth, "<hidden effects>")
+
+
+def initial_soc(vehicle) -> float:
+    """BEV logs start at 90 %; Volt logs in charge sustaining, at its target."""
+    if vehicle_kind(vehicle) == "volt":
+        return float(vehicle.charge_sustaining.target_soc)
+    return 0.9
+
+
+def synth_logs(mapping: Mapping, *, hidden: Mapping[str, Mapping[str, float]] | None = None,
+               cycles: Sequence[str] = ("udds",), ambients_c: Sequence[float] = (20.0,),
+               seed: int = 0, out: str | Path | None = None, exact: bool = False,
+               sensors=None, fmt: str = "csv", vehicle_name: str = "") -> list:
+    """Make one log per (cycle, ambient) pair; write them to ``out`` if given.
+
+    mapping: the vehicle's YAML content (``read_vehicle_mapping``); hidden:
+    effect name -> parameter values written into the truth model; exact: no
+    sensor noise, quantisation or delays (for tests of the pipeline).
+    Returns the list of :class:`~evgym.discrepancy.logs.MeasuredLog` (read back
+    from disk when ``out`` is given, so what is returned is what a user loads).
+    """
+    from evgym.discrepancy.logs import load_log, log_from_arrays, write_log
+
+    hidden = dict(hidden or {})
+    _, truth = _hidden_vehicle(mapping, hidden)
+    kind = vehicle_kind(truth)
+    logged = list(LOGGED[kind])
+    if kind == "bev" and truth.n_gears > 1:
+        logged.append("gear")
+    rng = np.random.default_rng(seed)
+    sens = dict(DEFAULT_SENSORS if sensors is None else sensors)
+    if fmt not in ("csv", "parquet"):
+        raise ValueError(f"fmt must be 'csv' or 'parquet', got {fmt!r}")
+    out_dir = None if out is None else Path(out)
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    logs, index = [], []
+    for cname in cycles:
+        cyc = cycle_from_spec(cname) if isinstance(cname, str) else cname
+        if abs(cyc.dt_s - 1.0) > 1e-9:
+            cyc = cyc.resample(1.0)
+        steps = cyc.step_arrays()
+        v = np.concatenate([steps["v0_mps"][:1], steps["v1_mps"]])
+        for amb in ambients_c:
+            amb = float(amb)
+            n = len(steps["v0_mps"])
+            soc0 = initial_soc(truth)
+            inputs = ReplayInputs(speed_mps=v, grade=np.asarray(steps["grade"], dtype=float),
+                                  ambient_c=np.full(n, amb), dt_s=1.0,
+                                  initial={"soc": soc0}, name=f"{cyc.name}")
+            sig, ctrl = run_model(truth, inputs, batch=1)
+            step = {name: sig[name][0] for name in logged if name in sig}
+            if "mode" in step:
+                step["mode"] = ctrl["mode"]
+            if "gear" in step:
+                step["gear"] = ctrl["gear"]
+            init_state = {"soc": soc0, "coolant_c": amb, "catalyst_c": amb}
+            for st in ("soc", "coolant_c", "catalyst_c"):
+                if st in step:
+                    step[st] = np.concatenate([[init_state[st]], step[st]])
+            step["speed_mps"] = v
+            if kind == "volt":  # ABS wheel speed, for the speed it gives (replay.py)
+                step["wheel_speed_radps"] = v / truth.drive_unit.wheel_radius_m
+            if kind == "bev":  # the motor speed, for the speed it gives (replay.py)
+                g_knot = np.concatenate([ctrl["gear"], ctrl["gear"][-1:]])
+                ratio = np.asarray(truth.gearbox.ratios, dtype=float)[g_knot]
+                step["mot_speed_radps"] = v / truth.gearbox.wheel_radius_m * ratio
+            step["ambient_c"] = np.full(n, amb)
+            if np.any(inputs.grade != 0.0):
+                step["grade"] = inputs.grade
+            delays = {} if exact else {
+                s: round(float(rng.uniform(0.0, MAX_DELAY_S)), 3)
+                for s in ("batt_current_a", "batt_voltage_v") if s in sens}
+            use = apply_overrides(sens, **{s: {"offset_s": d} for s, d in delays.items()})
+            t0 = 0.0 if exact else float(rng.integers(0, 100000)) / 10.0
+            samples = measure(step, {k: DEFAULT_KINDS[k] for k in step}, t0=t0, dt_s=1.0,
+                              sensors=use, rng=rng, exact=exact)
+            col = use["speed_mps"].column  # a speed sensor reports a magnitude
+            samples[col] = (samples[col][0], np.maximum(samples[col][1], 0.0))
+            name = f"{cyc.name}_{amb:+.0f}C".replace("+", "p").replace("-", "m")
+            meta = {"name": name, "vehicle": vehicle_name or truth.name, "cycle": cyc.name,
+                    "synthetic": True, "seed": int(seed),
+                    "offsets_s": {use[s].column: d for s, d in delays.items()}}
+            if out_dir is not None:
+                path = write_log(out_dir / f"{name}.{fmt}", samples, meta)
+                logs.append(load_log(path))
+                index.append(path.name)
+            else:
+                logs.append(_in_memory(log_from_arrays, name, samples, meta))
+    if out_dir is not None:
+        (out_dir / "truth.json").write_text(json.dumps(
+            {"vehicle": vehicle_name or truth.name, "hidden": hidden, "seed": int(seed),
+             "cycles": list(cycles), "ambients_c": [float(a) for a in ambients_c],
+             "logs": index}, indent=2) + "\n")
+    return logs
+
+
+def _in_memory(log_from_arrays, name, samples, meta):
+    """Merge per-signal samples on one time axis (NaN where not sampled)."""
+    times = np.unique(np.concatenate([t for t, _ in samples.values()]))
+    cols = {}
+    for col, (t, vals) in samples.items():
+        arr = np.full(times.shape, np.nan)
+        arr[np.searchsorted(times, t)] = vals
+        cols[col] = arr
+    return log_from_arrays(name, cols, times, meta)

@@ -48,7 +48,7 @@ from evgym.discrepancy.replay import ReplayInputs, inputs_from_log, run_logs
 from evgym.discrepancy.schema import COLUMNS
 
 __all__ = ["Diagnosis", "FittedEffect", "PreparedLog", "diagnose", "prepare_logs",
-           "energy_errors", "DIAGNOSIS_SIGNALS"]
+           "binned_residuals", "energy_errors", "DIAGNOSIS_SIGNALS", "REGIME_BINS"]
 
 # Signals compared, by vehicle kind (those a log lacks are skipped).
 DIAGNOSIS_SIGNALS = {
@@ -619,6 +619,50 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
         per_log=per_log, signals=signals, threshold=threshold, mapping_after=mapping_after,
         residuals_before=res_before, residuals_after=res_after, regimes=regimes,
         holdout="held-out logs" if any(p.held_out for p in prepared) else "none (fit logs)")
+
+
+# regime -> (label, lower, upper) bins, in the regime's SI unit (speed m/s, accel m/s^2)
+REGIME_BINS = {
+    "speed_mps": [("standstill", -1.0, 0.05), ("0-18 km/h", 0.05, 5.0),
+                  ("18-36 km/h", 5.0, 10.0), ("36-72 km/h", 10.0, 20.0),
+                  ("72-108 km/h", 20.0, 30.0), (">108 km/h", 30.0, np.inf)],
+    "accel_mps2": [("braking (< -0.1 m/s2)", -np.inf, -0.1), ("steady", -0.1, 0.1),
+                   ("accelerating (> 0.1 m/s2)", 0.1, np.inf)],
+    "ambient_c": [("< 0 C", -np.inf, 0.0), ("0-10 C", 0.0, 10.0), ("10-20 C", 10.0, 20.0),
+                  ("20-30 C", 20.0, 30.0), (">= 30 C", 30.0, np.inf)],
+    "engine_on": [("engine off", -0.5, 0.5), ("engine on", 0.5, 1.5)],
+    "time_since_start_s": [("0-60 s", -np.inf, 60.0), ("60-300 s", 60.0, 300.0),
+                           ("300-600 s", 300.0, 600.0), (">= 600 s", 600.0, np.inf)],
+}
+
+
+def binned_residuals(diag: Diagnosis, signal: str) -> dict[str, list[dict]]:
+    """Mean residual of ``signal`` per regime bin over all logs, before and after.
+
+    Regimes: speed, acceleration sign, ambient temperature, engine state (Volt)
+    and time since the log's start; bins with no step are left out.
+    """
+    out: dict[str, list[dict]] = {}
+    for regime, bins in REGIME_BINS.items():
+        x, rb, ra = [], [], []
+        for name, reg in diag.regimes.items():
+            if regime not in reg or signal not in diag.residuals_before.get(name, {}):
+                continue
+            x.append(np.asarray(reg[regime], dtype=float))
+            rb.append(diag.residuals_before[name][signal])
+            ra.append(diag.residuals_after[name][signal])
+        if not x:
+            continue
+        x, rb, ra = np.concatenate(x), np.concatenate(rb), np.concatenate(ra)
+        rows = []
+        for label, lo, hi in bins:
+            m = (x >= lo) & (x < hi)
+            if np.any(m):
+                rows.append({"bin": label, "steps": int(m.sum()),
+                             "mean_before": float(rb[m].mean()),
+                             "mean_after": float(ra[m].mean())})
+        out[regime] = rows
+    return out
 
 
 def _per_log(z, prepared, s):

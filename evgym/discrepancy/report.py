@@ -488,6 +488,25 @@ def _per_log_section(diag) -> list[str]:
     return lines
 
 
+def _regime_section(diag) -> list[str]:
+    """Mean residual by regime (speed, acceleration sign, ambient, engine, time)."""
+    from evgym.discrepancy.diagnose import binned_residuals
+
+    lines = ["## Residuals by regime", "",
+             "Mean residual (measured - model) over all logs' steps in each bin.", ""]
+    for signal in main_signals(diag):
+        unit = _unit(signal)
+        lines += [f"**{signal}** [{unit}]", "",
+                  "| regime | bin | steps | mean before | mean after |",
+                  "|---|---|---:|---:|---:|"]
+        for regime, rows in binned_residuals(diag, signal).items():
+            for r in rows:
+                lines.append(f"| {regime} | {r['bin']} | {r['steps']} | "
+                             f"{r['mean_before']:.4g} | {r['mean_after']:.4g} |")
+        lines.append("")
+    return lines
+
+
 def write_report(diag, out_dir: str | os.PathLike, *, title: str | None = None) -> Path:
     """Write ``report.md`` and its PNGs into ``out_dir`` (created if needed).
 
@@ -518,6 +537,7 @@ def write_report(diag, out_dir: str | os.PathLike, *, title: str | None = None) 
              f"(threshold dBIC > {diag.threshold:g})", ""]
     lines += _effects_section(diag)
     lines += _per_log_section(diag)
+    lines += _regime_section(diag)
 
     lines += ["## Figures", "",
               "Residual (measured - model) of "

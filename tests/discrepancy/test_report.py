@@ -171,3 +171,18 @@ def test_logged_signal_driver_falls_back_to_time(tmp_path):
     text = write_report(diag, tmp_path).read_text()
     assert "time since start is shown instead" in text
     _assert_png(tmp_path / "residual_driver.png")
+
+
+def test_binned_residuals_by_regime(bev_report):
+    from evgym.discrepancy.diagnose import binned_residuals
+
+    diag = _fake_diagnosis()
+    bins = binned_residuals(diag, "batt_current_a")
+    assert {"speed_mps", "accel_mps2", "ambient_c", "time_since_start_s"} <= set(bins)
+    amb = {r["bin"]: r for r in bins["ambient_c"]}
+    # the fake residual before is 0.4 A per K below 20 C (plus noise), flat after
+    cold = amb["< 0 C"]
+    assert cold["mean_before"] == pytest.approx(0.4 * 28.0, abs=0.5)
+    assert abs(cold["mean_after"]) < 0.5
+    assert sum(r["steps"] for r in bins["speed_mps"]) == len(AMBIENTS) * N
+    assert "## Residuals by regime" in bev_report[2].read_text()

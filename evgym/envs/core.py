@@ -188,7 +188,11 @@ def check_action(space: spaces.Space, action) -> np.ndarray:
 
 
 def check_batch_actions(space: spaces.Space, actions, num_envs: int | None) -> np.ndarray:
-    """Validate a batch of actions (leading axis ``num_envs``; None = one action)."""
+    """Validate a batch of actions (leading axis ``num_envs``; None = one action).
+
+    Discrete, MultiDiscrete (integers within ``start..start+nvec-1`` in every entry)
+    and Box spaces; raises ValueError naming the action and the space, never clips.
+    """
     where = "" if num_envs is None else " batch"
     lead = () if num_envs is None else (num_envs,)
     try:
@@ -214,6 +218,23 @@ def check_batch_actions(space: spaces.Space, actions, num_envs: int | None) -> n
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             fail(f"{vals[i]} is outside {space.start}..{space.start + space.n - 1}", i)
+        return arr.astype(np.int64)
+    if isinstance(space, spaces.MultiDiscrete):
+        shape = lead + space.shape
+        if arr.shape != shape:
+            fail(f"expected shape {shape}, got {arr.shape}")
+        if arr.dtype.kind not in "iu":
+            if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+                fail("NaN or inf is not an action")
+            fail(f"a MultiDiscrete action must be integers, got dtype {arr.dtype}")
+        vals = arr.astype(np.int64).reshape(num_envs if lead else 1, -1)
+        start = np.asarray(space.start, dtype=np.int64).reshape(1, -1)
+        nvec = np.asarray(space.nvec, dtype=np.int64).reshape(1, -1)
+        bad = ((vals < start) | (vals >= start + nvec)).any(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            fail(f"{vals[i].tolist()} is outside {start[0].tolist()}.."
+                 f"{(start + nvec - 1)[0].tolist()}", i)
         return arr.astype(np.int64)
     if isinstance(space, spaces.Box):
         shape = lead + space.shape

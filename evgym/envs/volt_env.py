@@ -94,44 +94,8 @@ def _flag(value, name: str) -> bool:
     return bool(value)
 
 
-def check_volt_actions(space: spaces.Space, actions, num_envs: int | None) -> np.ndarray:
-    """Validate one action (``num_envs=None``) or a batch; MultiDiscrete included.
-
-    Discrete and Box spaces are checked by :func:`evgym.envs.core.check_batch_actions`;
-    MultiDiscrete actions must be integers within ``0..nvec-1`` in every entry.
-    Raises ValueError naming the action and the space; never clips.
-    """
-    if not isinstance(space, spaces.MultiDiscrete):
-        return check_batch_actions(space, actions, num_envs)
-    where = "" if num_envs is None else " batch"
-    lead = () if num_envs is None else (num_envs,)
-    try:
-        arr = np.asarray(actions)
-    except Exception:  # ragged lists and the like
-        raise ValueError(f"action{where} {actions!r} is not in the action space {space}: "
-                         "cannot convert it to an array") from None
-
-    def fail(reason: str, env: int | None = None):
-        who = f" (env {env})" if env is not None and num_envs is not None else ""
-        raise ValueError(f"action{where} {actions!r}{who} is not in the action space "
-                         f"{space}: {reason}")
-
-    shape = lead + space.shape
-    if arr.shape != shape:
-        fail(f"expected shape {shape}, got {arr.shape}")
-    if arr.dtype.kind not in "iu":
-        if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
-            fail("NaN or inf is not an action")
-        fail(f"a MultiDiscrete action must be integers, got dtype {arr.dtype}")
-    vals = arr.astype(np.int64).reshape(num_envs if lead else 1, -1)
-    start = np.asarray(space.start, dtype=np.int64).reshape(1, -1)
-    nvec = np.asarray(space.nvec, dtype=np.int64).reshape(1, -1)
-    bad = ((vals < start) | (vals >= start + nvec)).any(axis=1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        fail(f"{vals[i].tolist()} is outside {start[0].tolist()}..{(start + nvec - 1)[0].tolist()}",
-             i)
-    return arr.astype(np.int64)
+# the Volt's MultiDiscrete action spaces are checked by the shared validator
+check_volt_actions = check_batch_actions
 
 
 class VoltCore(EpisodeCore):

@@ -11,11 +11,11 @@ Reward unit: 1 reward unit = 10 kJ (2.78 Wh) of battery terminal energy
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, check_action
+from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore
+from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import (
     BEVControls,
@@ -243,16 +243,9 @@ def build_bev_core(env_cls, num_envs: int, *, vehicle=None, action_mode=None, cy
     )
 
 
-def _item(value, i: int = 0):
-    """Element ``i`` of an info array as a plain Python value."""
-    x = np.asarray(value)[i]
-    return x.item() if isinstance(x, np.generic) else x
-
-
-class _BEVEnv(gym.Env):
+class _BEVEnv(CoreEnv):
     """Shared single-env shell; subclasses set the vehicle and action modes."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # 10x real time at 1 Hz
     DEFAULT_VEHICLE = "bolt"
     ACTION_MODES: tuple[str, ...] = ("regen",)
     DEFAULT_ACTION_MODE = "regen"
@@ -268,46 +261,7 @@ class _BEVEnv(gym.Env):
             random_segment=random_segment, min_segment_s=min_segment_s,
             max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
             shift_penalty=shift_penalty, unmet_penalty=unmet_penalty, render_mode=render_mode)
-        self.render_mode = render_mode
-        self.action_mode = self.core.action_mode
-        self.observation_space = self.core.single_observation_space
-        self.action_space = self.core.single_action_space
-        self.observation_names = list(self.core.observation_names)
-        self._done = True
-        self._started = False
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self.core.rngs[0] = self.np_random  # the env's generator drives the episode draws
-        self.core.reset_envs([0], options)
-        self._done = False
-        self._started = True
-        info = {k: _item(v) for k, v in self.core.info_now().items()}
-        return self.core.observe()[0], info
-
-    def step(self, action):
-        a = check_action(self.action_space, action)
-        if not self._started:
-            raise RuntimeError("call reset() before step()")
-        if self._done:
-            raise RuntimeError("the episode has ended (terminated or truncated); "
-                               "call reset() before step()")
-        reward, terminated, truncated, terms, step_info = self.core.step(a[None])
-        info = {k: _item(v) for k, v in step_info.items()}
-        info.update({k: _item(v) for k, v in self.core.info_now().items()})
-        info["rewards"] = {k: float(v[0]) for k, v in terms.items()}
-        term, trunc = bool(terminated[0]), bool(truncated[0])
-        self._done = term or trunc
-        return self.core.observe()[0], float(reward[0]), term, trunc, info
-
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called with render_mode=None; pass "
-                            "render_mode='rgb_array' to the constructor to get frames")
-            return None
-        if not self._started:
-            raise RuntimeError("call reset() before render()")
-        return self.core.render_frame(0)
+        self._adopt_core(render_mode)
 
 
 class BoltBEVEnv(_BEVEnv):

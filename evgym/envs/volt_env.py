@@ -12,7 +12,6 @@ unit of the BEV envs).
 
 from __future__ import annotations
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -25,9 +24,9 @@ from evgym.envs.bev_env import (
     POWER_SCALE_W,
     RENDER_MODES,
     _check_choice,
-    _item,
 )
 from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, check_batch_actions
+from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import StepDemand
 from evgym.vehicles.loader import load_vehicle
@@ -359,7 +358,7 @@ def build_volt_core(num_envs: int, *, vehicle="volt", action_mode="mode",
     )
 
 
-class VoltPHEVEnv(gym.Env):
+class VoltPHEVEnv(CoreEnv):
     """Energy management of the Chevrolet Volt Gen II style multi-mode plug-in hybrid.
 
     Id ``evgym/VoltPHEV-v0``; vehicle ``"volt"`` (``configs/vehicles/volt_gen2.yaml``).
@@ -481,7 +480,6 @@ class VoltPHEVEnv(gym.Env):
         one episode. Episodes start in EV1 with the engine off.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}  # 10x real time at 1 Hz
     ACTION_MODES = tuple(ACTION_MODE_DOCS)
     DEFAULT_ACTION_MODE = "mode"
 
@@ -500,43 +498,4 @@ class VoltPHEVEnv(gym.Env):
             switch_penalty=switch_penalty, unmet_penalty=unmet_penalty,
             soc_correction=soc_correction, cs_efficiency=cs_efficiency,
             render_mode=render_mode)
-        self.render_mode = render_mode
-        self.action_mode = self.core.action_mode
-        self.observation_space = self.core.single_observation_space
-        self.action_space = self.core.single_action_space
-        self.observation_names = list(self.core.observation_names)
-        self._done = True
-        self._started = False
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self.core.rngs[0] = self.np_random  # the env's generator drives the episode draws
-        self.core.reset_envs([0], options)
-        self._done = False
-        self._started = True
-        info = {k: _item(v) for k, v in self.core.info_now().items()}
-        return self.core.observe()[0], info
-
-    def step(self, action):
-        a = check_volt_actions(self.action_space, action, None)
-        if not self._started:
-            raise RuntimeError("call reset() before step()")
-        if self._done:
-            raise RuntimeError("the episode has ended (terminated or truncated); "
-                               "call reset() before step()")
-        reward, terminated, truncated, terms, step_info = self.core.step(a[None])
-        info = {k: _item(v) for k, v in step_info.items()}
-        info.update({k: _item(v) for k, v in self.core.info_now().items()})
-        info["rewards"] = {k: float(v[0]) for k, v in terms.items()}
-        term, trunc = bool(terminated[0]), bool(truncated[0])
-        self._done = term or trunc
-        return self.core.observe()[0], float(reward[0]), term, trunc, info
-
-    def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() called with render_mode=None; pass "
-                            "render_mode='rgb_array' to the constructor to get frames")
-            return None
-        if not self._started:
-            raise RuntimeError("call reset() before render()")
-        return self.core.render_frame(0)
+        self._adopt_core(render_mode)

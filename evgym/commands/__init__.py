@@ -12,3 +12,41 @@ def json_safe(x):
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x
+
+
+def int_arg(minimum: int, what: str | None = None):
+    """argparse ``type=``: an integer >= ``minimum``, with a clear message otherwise."""
+    import argparse
+
+    desc = what or ("a positive integer" if minimum == 1 else f"an integer >= {minimum}")
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {desc}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be {desc}, got {text!r}")
+        return value
+
+    return parse
+
+
+def float_arg(lo: float | None, hi: float | None, what: str, *, open_lo: bool = False):
+    """argparse ``type=``: a finite number in [lo, hi] (``open_lo``: > lo)."""
+    import argparse
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+        ok = math.isfinite(value) and (lo is None or (value > lo if open_lo else value >= lo))
+        ok = ok and (hi is None or value <= hi)
+        if not ok:
+            span = (f"in [{lo:g}, {hi:g}]" if lo is not None and hi is not None
+                    else f"{'>' if open_lo else '>='} {lo:g}")
+            raise argparse.ArgumentTypeError(f"must be {what} {span}, got {text!r}")
+        return value
+
+    return parse

@@ -21,8 +21,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
+
+from evgym.commands import float_arg, int_arg
 
 VEHICLES = ("volt", "bolt", "bolt2")
 DEFAULT_CYCLES = "udds,hwfet,us06"
@@ -37,25 +38,8 @@ def _split(text: str) -> list[str]:
     return [part.strip() for part in text.split(",") if part.strip()]
 
 
-def _seeds_arg(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
 
 
-def _ambient_arg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number in degC, got {text!r}") from None
-    if not (math.isfinite(value) and -40.0 <= value <= 55.0):
-        raise argparse.ArgumentTypeError(
-            f"ambient temperature is in degC and must lie in [-40, 55], got {text!r}")
-    return value
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -76,11 +60,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=("cs", "cd"), default="cs",
                    help="charge sustaining from the target SOC (default) or charge "
                         "depleting from SOC 0.9 (volt; BEVs start at 0.9 either way)")
-    p.add_argument("--seeds", type=_seeds_arg, default=1, metavar="N",
+    p.add_argument("--seeds", type=int_arg(1), default=1, metavar="N",
                    help="episodes per agent and cycle, seeds 0..N-1 (mean and std)")
     p.add_argument("--cold-start", action="store_true",
                    help="volt: coolant and catalyst at ambient (default: warm engine)")
-    p.add_argument("--ambient-c", type=_ambient_arg, default=None, metavar="T",
+    p.add_argument("--ambient-c", type=float_arg(-40.0, 55.0, "an ambient temperature in degC"),
+                   default=None, metavar="T",
                    help="ambient temperature in degC (default: the env's, volt 22)")
     p.add_argument("--json", action="store_true",
                    help='print {"results": [...]} as one JSON object')

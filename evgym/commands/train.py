@@ -28,40 +28,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
+
+from evgym.commands import float_arg, int_arg
 
 ALGOS = ("ppo", "sac", "dqn")
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}")
-    return value
 
 
-def _minutes(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number of minutes, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number of minutes, got {text!r}")
-    return value
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
@@ -78,12 +55,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "bolt2-ppo; see --list-presets")
     p.add_argument("--config", metavar="YAML",
                    help="hyperparameter file (default: the bundled configs/agents/sb3.yaml)")
-    p.add_argument("--steps", type=_positive_int, metavar="N",
+    p.add_argument("--steps", type=int_arg(1), metavar="N",
                    help="total env steps (overrides n_timesteps)")
-    p.add_argument("--seed", type=_seed, metavar="S", help="random seed (default: preset's, 0)")
-    p.add_argument("--num-envs", type=_positive_int, metavar="N",
+    p.add_argument("--seed", type=int_arg(0), metavar="S",
+                   help="random seed (default: preset's, 0)")
+    p.add_argument("--num-envs", type=int_arg(1), metavar="N",
                    help="envs in the native vector env (overrides n_envs)")
-    p.add_argument("--max-minutes", type=_minutes, metavar="M",
+    p.add_argument("--max-minutes", metavar="M",
+                   type=float_arg(0.0, None, "a number of minutes", open_lo=True),
                    help="stop after M minutes of training, then save and report")
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default runs/<preset or env-algo>-s<seed>)")

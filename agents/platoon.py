@@ -38,13 +38,14 @@ class IDMParams:
     """IDM parameters. ASSUMPTIONS (ours): Treiber's textbook city/highway values
     (a = 1-2 m/s^2, b = 1.5-2 m/s^2, T = 1-1.5 s, s0 = 2 m, delta = 4), with a and b
     at the top of that range so that the followers keep up with US06's 3.8 m/s^2
-    launches, and T, s0 a little above the env's safe-gap rule (2 m + 1 s x v) so
-    that braking transients stay above it."""
+    launches, and T, s0 above the env's safe-gap rule (2 m + 1 s x v) so that
+    braking transients stay above it: T = 1.5 s, the top of the range (with 1.3 s
+    a follower spent 1 s below the safe gap in US06's hardest braking)."""
 
     desired_speed_mps: float = 40.0  # v0: above every bundled cycle's top speed
     accel_mps2: float = 2.0  # a
     comfort_decel_mps2: float = 2.5  # b
-    time_headway_s: float = 1.3  # T
+    time_headway_s: float = 1.5  # T
     standstill_gap_m: float = 2.5  # s0
     delta: float = 4.0
 

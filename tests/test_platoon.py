@@ -200,7 +200,7 @@ def test_idm_baseline_completes_cycles_safely(idm_reports, cycle):
     assert r["max_gap_m"] < env.max_gap_m
     for v in r["vehicles"].values():
         assert not v["collided"]
-        assert v["time_below_safe_gap_s"] <= 0.01 * n_steps
+        assert v["time_below_safe_gap_s"] == 0.0  # never inside the safe gap (2 m + 1 s x v)
         assert v["time_above_max_gap_s"] == 0.0
         assert v["unmet_kwh"] < 1e-3
         assert v["final_gap_m"] < 10.0  # caught up with the leader at the end

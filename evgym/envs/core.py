@@ -181,8 +181,8 @@ def check_action(space: spaces.Space, action) -> np.ndarray:
     """Validate one action against ``space``; raise ValueError naming both.
 
     Box actions may have any real dtype (checked in float64 against the bounds,
-    never clipped); Discrete actions must be integers. Returns the action as an
-    array (float64 for Box, int64 for Discrete).
+    never clipped); Discrete and MultiDiscrete actions must be integers. Returns
+    the action as an array (float64 for Box, int64 otherwise).
     """
     return check_batch_actions(space, action, None)
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from evgym.envs.core import check_batch_actions
+from evgym.envs.core import check_action
 
 
 def _item(value, i: int = 0):
@@ -44,7 +44,7 @@ class CoreEnv(gym.Env):
         return self.core.observe()[0], info
 
     def step(self, action):
-        a = check_batch_actions(self.action_space, action, None)
+        a = check_action(self.action_space, action)
         if not self._started:
             raise RuntimeError("call reset() before step()")
         if self._done:

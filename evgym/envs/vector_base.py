@@ -33,9 +33,6 @@ def _masked(values: dict, mask: np.ndarray) -> dict:
 class CoreVectorEnv(VectorEnv):
     """VectorEnv whose every step is one batched :class:`EpisodeCore` step."""
 
-    # validates a batch of actions: (space, actions, num_envs) -> array
-    check_actions = staticmethod(check_batch_actions)
-
     def _setup_from_core(self, render_mode) -> None:
         self.num_envs = self.core.num_envs
         self.render_mode = render_mode
@@ -84,7 +81,7 @@ class CoreVectorEnv(VectorEnv):
         return self.core.observe(), _masked(self.core.info_now(), mask)
 
     def step(self, actions):
-        a = self.check_actions(self.single_action_space, actions, self.num_envs)
+        a = check_batch_actions(self.single_action_space, actions, self.num_envs)
         if not self._started:
             raise RuntimeError("call reset() before step()")
         reward, terminated, truncated, terms, step_info = self.core.step(a)

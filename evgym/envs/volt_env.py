@@ -25,7 +25,7 @@ from evgym.envs.bev_env import (
     RENDER_MODES,
     _check_choice,
 )
-from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, check_batch_actions
+from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import StepDemand
@@ -91,10 +91,6 @@ def _flag(value, name: str) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be True or False, got {value!r}")
     return bool(value)
-
-
-# the Volt's MultiDiscrete action spaces are checked by the shared validator
-check_volt_actions = check_batch_actions
 
 
 class VoltCore(EpisodeCore):

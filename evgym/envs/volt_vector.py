@@ -39,14 +39,11 @@ from evgym.envs.volt_env import (
     DEFAULT_N_POWER_LEVELS,
     DEFAULT_SWITCH_PENALTY,
     build_volt_core,
-    check_volt_actions,
 )
 
 
 class VoltPHEVVectorEnv(CoreVectorEnv):
     """N :class:`~evgym.envs.volt_env.VoltPHEVEnv` episodes in one batched step."""
-
-    check_actions = staticmethod(check_volt_actions)
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}

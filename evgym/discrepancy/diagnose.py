@@ -470,7 +470,9 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
     if not logs:
         raise ValueError("diagnose needs at least one log")
     prepared = prepare_logs(logs, base, dt_s=dt_s, controls=controls, holdout=holdout)
-    fit_logs = [p for p in prepared if not p.held_out] or prepared
+    fit_idx = [i for i, p in enumerate(prepared) if not p.held_out] or list(
+        range(len(prepared)))
+    fit_logs = [prepared[i] for i in fit_idx]
     test_logs = [p for p in prepared if p.held_out] or prepared
     signals = tuple(s for s in DIAGNOSIS_SIGNALS[kind]
                     if any(s in p.measured for p in fit_logs))
@@ -483,8 +485,6 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
     nominal = _Problem(mapping, base, prepared, signals, {s: 1.0 for s in signals}, progress)
     sims0 = nominal.simulate([{}])
     raw0 = nominal.z(sims0, 0)
-    fit_idx = [i for i, p in enumerate(prepared) if not p.held_out] or list(
-        range(len(prepared)))
     sigma = {}
     for s in signals:
         rs = [r for i, r in enumerate(_per_log(raw0, prepared, s)) if i in fit_idx and
@@ -498,7 +498,7 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
     fitted_values: dict[str, dict[str, float]] = {}
     results: list[FittedEffect] = []
     ranking: list[FittedEffect] = []
-    z_now = problem.z(problem.simulate([{}]), 0)
+    z_now = problem.z([sims0[i] for i in fit_idx], 0)  # the nominal replay, fit logs
     for round_no in range(max_effects):
         remaining = [n for n in names if n not in selected]
         if not remaining:

@@ -42,7 +42,8 @@ from typing import Any, ClassVar
 
 __all__ = [
     "EFFECTS", "Effect", "EffectParam", "apply_effects", "effect_names", "get_effect",
-    "register_effect", "remove_effects", "set_key", "vehicle_kind",
+    "map_batch_leaves", "register_effect", "remove_effects", "set_key", "stack_params",
+    "vehicle_kind",
 ]
 
 
@@ -129,7 +130,7 @@ class Effect:
         if unknown:
             raise ValueError(f"{where}effect '{self.name}' has no parameter "
                              f"{', '.join(map(repr, unknown))} (parameters: {', '.join(names)})")
-        out = self.current_defaults()
+        out = self.typical()
         for p in self.params:
             if p.name in values:
                 v = float(values[p.name])
@@ -138,9 +139,6 @@ class Effect:
                                      f"is outside its bounds [{p.lo}, {p.hi}]")
                 out[p.name] = v
         return out
-
-    def current_defaults(self) -> dict[str, float]:
-        return {p.name: p.typical for p in self.params}
 
     def typical(self) -> dict[str, float]:
         return {p.name: p.typical for p in self.params}
@@ -535,11 +533,6 @@ class CoolantHeatLoss(Effect):
                 vehicle.coolant.convection_w_per_m2k * (1.0 + values["extra_fraction"]))
 
 
-def effect_table() -> list[dict]:
-    """All effects as plain dicts (what ``evgym effects --json`` prints)."""
-    return [e.to_dict() for e in EFFECTS.values()]
-
-
 # ------------------------------------------------------------ batched parameters
 
 
@@ -564,6 +557,23 @@ def stack_params(objs: list) -> Any:
     out = copy.copy(first)
     for f in dataclasses.fields(first):
         object.__setattr__(out, f.name, stack_params([getattr(o, f.name) for o in objs]))
+    return out
+
+
+def map_batch_leaves(params, fn) -> Any:
+    """A copy of a (stacked) parameter object with ``fn`` applied to every leaf that
+    is a 1-D array over the batch; other leaves are shared, validation is not re-run
+    (as in :func:`stack_params`)."""
+    import numpy as np
+
+    out = copy.copy(params)
+    for f in dataclasses.fields(params):
+        v = getattr(params, f.name)
+        if dataclasses.is_dataclass(v):
+            v = map_batch_leaves(v, fn)
+        elif isinstance(v, np.ndarray) and v.ndim == 1:
+            v = fn(v)
+        object.__setattr__(out, f.name, v)
     return out
 
 

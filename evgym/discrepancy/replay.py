@@ -20,10 +20,11 @@ difference never masquerades as physics:
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
+from evgym.discrepancy.effects import map_batch_leaves, vehicle_kind
+from evgym.discrepancy.schema import COLUMNS
 from evgym.vehicles.bev import BEVControls, BEVParams, StepDemand, bev_step
 from evgym.vehicles.bev import initial_state as bev_initial_state
 
@@ -65,8 +66,6 @@ def inputs_from_log(glog, vehicle, controls: str = "auto") -> ReplayInputs:
         raise ValueError(f"controls must be 'auto', 'log' or 'model', got {controls!r}")
     sig = glog.signals
     ctrl: dict[str, np.ndarray] = {}
-    from evgym.discrepancy.effects import vehicle_kind
-
     kind = vehicle_kind(vehicle)
     if kind == "volt":
         have = all(k in sig for k in ("mode", "eng_speed_radps", "eng_torque_nm"))
@@ -96,13 +95,9 @@ def inputs_from_log(glog, vehicle, controls: str = "auto") -> ReplayInputs:
             vehicle.gearbox.wheel_radius_m / ratio)
         # below one count of the motor-speed sensor the car stands still: sensor noise
         # around 0 rpm must not read as creeping (it would book drive losses at rest)
-        from evgym.discrepancy.schema import COLUMNS
-
         one_count = COLUMNS["mot_speed_radps"].resolution * vehicle.gearbox.wheel_radius_m / ratio
         speed = np.where(speed < one_count, 0.0, speed)
     elif "wheel_speed_radps" in glog.points:
-        from evgym.discrepancy.schema import COLUMNS
-
         radius = (vehicle.gearbox.wheel_radius_m if kind == "bev"
                   else vehicle.drive_unit.wheel_radius_m)
         w = np.asarray(glog.points["wheel_speed_radps"])
@@ -119,27 +114,19 @@ def inputs_from_log(glog, vehicle, controls: str = "auto") -> ReplayInputs:
 
 def _batch_of(params) -> int:
     """Batch size implied by array-valued leaves of a stacked parameter object."""
-    import dataclasses
-
     sizes = set()
 
-    def walk(obj):
-        for f in dataclasses.fields(obj):
-            v = getattr(obj, f.name)
-            if dataclasses.is_dataclass(v):
-                walk(v)
-            elif isinstance(v, np.ndarray) and v.ndim == 1:
-                sizes.add(v.shape[0])
+    def size(v):
+        sizes.add(v.shape[0])
+        return v
 
-    walk(params)
+    map_batch_leaves(params, size)
     if len(sizes) > 1:
         raise ValueError(f"stacked parameters disagree on the batch size: {sorted(sizes)}")
     return sizes.pop() if sizes else 1
 
 
 def _needed_controls(params) -> tuple[str, ...]:
-    from evgym.discrepancy.effects import vehicle_kind
-
     if vehicle_kind(params) == "volt":
         return ("mode", "eng_power_w")
     return ("gear",) if params.n_gears > 1 else ()
@@ -168,8 +155,6 @@ def run_logs(params, inputs: list[ReplayInputs], members: int,
     Logs of different length are padded with standstill and cut again.
     Returns (per log: signal -> (members, N_l); controls: name -> (L, N_max)).
     """
-    from evgym.discrepancy.effects import vehicle_kind
-
     kind = vehicle_kind(params)
     names = MODEL_SIGNALS[kind] if record is None else record
     L, P = len(inputs), int(members)
@@ -223,36 +208,14 @@ def _initial(inputs: list[ReplayInputs], reps: int) -> dict[str, np.ndarray]:
 
 def _tile(params, L: int, P: int):
     """Stacked parameters over P members -> over L * P rows (log-major)."""
-    import copy
-    import dataclasses
-
     if L == 1:
         return params
-    out = copy.copy(params)
-    for f in dataclasses.fields(params):
-        v = getattr(params, f.name)
-        if dataclasses.is_dataclass(v):
-            v = _tile(v, L, P)
-        elif isinstance(v, np.ndarray) and v.ndim == 1 and v.shape[0] == P:
-            v = np.tile(v, L)
-        object.__setattr__(out, f.name, v)
-    return out
+    return map_batch_leaves(params, lambda v: np.tile(v, L) if v.shape[0] == P else v)
 
 
 def _member(params, i: int):
     """Member ``i`` of a stacked parameter object (scalars everywhere)."""
-    import copy
-    import dataclasses
-
-    out = copy.copy(params)
-    for f in dataclasses.fields(params):
-        v = getattr(params, f.name)
-        if dataclasses.is_dataclass(v):
-            v = _member(v, i)
-        elif isinstance(v, np.ndarray) and v.ndim == 1:
-            v = float(v[i])
-        object.__setattr__(out, f.name, v)
-    return out
+    return map_batch_leaves(params, lambda v: float(v[i]))
 
 
 def _pick(init, key, default):
@@ -323,16 +286,3 @@ def _volt_run(p, speed, grade, amb, dt, init, ctrl, names):
     out = {k: np.stack(v, axis=1).astype(float) for k, v in rows.items()}
     return out, {"mode": np.stack(modes, axis=1).astype(np.int64),
                  "eng_power_w": np.stack(powers, axis=1)}
-
-
-def replay_batch(vehicles: list, inputs: ReplayInputs) -> dict[str, np.ndarray]:
-    """Signals (B, N) for a list of B vehicles differing only in numeric parameters."""
-    from evgym.discrepancy.effects import stack_params
-
-    signals, _ = run_model(stack_params(vehicles), inputs, batch=len(vehicles))
-    return signals
-
-
-def describe(inputs: ReplayInputs) -> dict[str, Any]:
-    return {"name": inputs.name, "steps": inputs.n_steps, "dt_s": inputs.dt_s,
-            "controls": sorted(inputs.controls)}

@@ -104,11 +104,11 @@ def cycle_from_spec(spec: str):
 
 
 def _hidden_vehicle(mapping: Mapping, hidden: Mapping[str, Mapping[str, float]]):
+    """The truth model: ``mapping`` with the hidden effects written in."""
     from evgym.vehicles.loader import vehicle_from_mapping
 
     base = vehicle_from_mapping(mapping, "<base>")
-    truth = apply_effects(mapping, base, hidden)
-    return base, vehicle_from_mapping(truth, "<hidden effects>")
+    return vehicle_from_mapping(apply_effects(mapping, base, hidden), "<hidden effects>")
 
 
 def initial_soc(vehicle) -> float:
@@ -133,7 +133,7 @@ def synth_logs(mapping: Mapping, *, hidden: Mapping[str, Mapping[str, float]] | 
     from evgym.discrepancy.logs import load_log, log_from_arrays, write_log
 
     hidden = dict(hidden or {})
-    _, truth = _hidden_vehicle(mapping, hidden)
+    truth = _hidden_vehicle(mapping, hidden)
     kind = vehicle_kind(truth)
     logged = list(LOGGED[kind])
     if kind == "bev" and truth.n_gears > 1:

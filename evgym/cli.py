@@ -417,18 +417,7 @@ def cmd_simulate(args) -> int:
     init_soc = 0.9 if args.init_soc is None else args.init_soc
     sim = simulate_bev(params, cycle, controller, init_soc=init_soc,
                        ambient_c=args.ambient_c)
-    sim.meta["agent"] = agent
-    summary = sim.summary()
-    if args.plot:
-        from evgym import report
-
-        path = report.plot_bev_run(sim, args.plot, params=params)
-        _progress(f"{PROG}: wrote {path}")
-    if args.json:
-        _print_json(summary)
-    else:
-        print(format_summary(summary))
-    return 0
+    return _emit_run(args, sim, agent, params, "plot_bev_run", format_summary)
 
 
 def _simulate_volt(args, params) -> int:
@@ -443,17 +432,22 @@ def _simulate_volt(args, params) -> int:
                         init_soc=args.init_soc,
                         ambient_c=(VOLT_DEFAULT_AMBIENT_C if args.ambient_c is None
                                    else args.ambient_c))
+    return _emit_run(args, sim, agent, params, "plot_volt_run", format_volt_summary)
+
+
+def _emit_run(args, sim, agent: str, params, plot: str, fmt) -> int:
+    """Plot (``--plot``, with ``evgym.report.<plot>``) and print one simulated run."""
     sim.meta["agent"] = agent
     summary = sim.summary()
     if args.plot:
         from evgym import report
 
-        path = report.plot_volt_run(sim, args.plot, params=params)
+        path = getattr(report, plot)(sim, args.plot, params=params)
         _progress(f"{PROG}: wrote {path}")
     if args.json:
         _print_json(summary)
     else:
-        print(format_volt_summary(summary))
+        print(fmt(summary))
     return 0
 
 

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -99,7 +100,7 @@ def set_key(mapping: dict, dotted: str, value: Any) -> None:
         value, bool) else value
 
 
-class Effect:
+class Effect(ABC):
     """A named physical term; subclass, set the class attributes, implement write()."""
 
     name: ClassVar[str]
@@ -121,8 +122,9 @@ class Effect:
         """Values of the parameters in ``vehicle`` (offsets: 0)."""
         return {p.name: 0.0 for p in self.params}
 
+    @abstractmethod
     def write(self, mapping: dict, vehicle, values: Mapping[str, float]) -> None:
-        raise NotImplementedError  # each effect says which keys carry it
+        """Write ``values`` into the vehicle ``mapping`` (each effect names its keys)."""
 
     def check_values(self, values: Mapping[str, float], where: str = "") -> dict[str, float]:
         names = [p.name for p in self.params]

@@ -8,7 +8,7 @@ Usage::
                    [--cold-start|--warm-start] [--ambient-c 22] [--init-soc X] [--json]
     evgym range --vehicle bolt2 [--json]
     evgym cycles [--json]
-    evgym benchmark [--out evgym-report] [--json]
+    evgym benchmark [--out evgym-report] [--json] [--vehicle V] [--cycle C] [--skip-agents]
 
 Conventions:
 
@@ -48,6 +48,16 @@ VOLT_CD_CYCLES = ("udds",)
 # Volt defaults of ``evgym simulate`` (DESIGN: the thesis's 22 degC test condition).
 VOLT_DEFAULT_AMBIENT_C = 22.0
 VOLT_AGENTS = ("rule-based",)
+# Agents section of ``evgym benchmark``: every agent against the DP optimum on the
+# cycles no bundled policy was trained on (they train on WLTC 3b segments),
+# charge sustaining with a warm engine for the Volt, from SOC 0.9 for the BEVs.
+# The bundled pretrained policies (``agents/pretrained``) join where they exist.
+BENCHMARK_AGENT_CYCLES = ("udds", "hwfet", "us06")
+BENCHMARK_AGENTS = {
+    "bolt": ("max-regen", "dp"),
+    "bolt2": ("best-gear", "max-regen", "dp"),
+    "volt": ("rule-based", "power-follower", "ecms", "dp"),
+}
 
 # (label, breakdown key) of the energy-breakdown rows, in report order. The
 # sinks add up to the net battery terminal energy over a cycle that ends at the
@@ -598,12 +608,67 @@ def table_cells(rows: Sequence[dict], columns) -> tuple[list[str], list[list[str
     return headers, cells
 
 
+def pretrained_agents(vehicle: str) -> tuple[list[str], list[str]]:
+    """(specs, notes): the bundled SB3 policies that can drive ``vehicle`` ("ppo",
+    "sac"), and a note for each one that is defined but cannot run here."""
+    from agents.harness import VEHICLE_ENVS
+    from agents.train import presets
+
+    env_id = VEHICLE_ENVS.get(vehicle)
+    specs, notes = [], []
+    for name, preset in presets().items():
+        if preset["env"] != env_id:
+            continue
+        algo = preset["algo"]
+        try:
+            from agents.sb3_agents import resolve_model_path
+
+            resolve_model_path(algo, None, env_id)
+        except ValueError:
+            notes.append(f"preset {name}: no bundled model (train it with "
+                         f"`evgym train --preset {name}`)")
+            continue
+        try:
+            import stable_baselines3  # noqa: F401
+        except ImportError:
+            notes.append(f"preset {name}: stable-baselines3 is not installed "
+                         "(pip install -e \".[rl]\")")
+            continue
+        if algo not in specs:
+            specs.append(algo)
+    return specs, notes
+
+
+def benchmark_agents(vehicles: Sequence[str], cycles: Sequence[str]) -> tuple[list, list]:
+    """(results, notes): the evaluation harness for every benchmark agent of each
+    vehicle (``BENCHMARK_AGENTS`` plus the bundled policies) on ``cycles``."""
+    from agents import harness
+
+    results, notes = [], []
+    for vehicle in vehicles:
+        if vehicle not in BENCHMARK_AGENTS:
+            notes.append(f"{vehicle}: no agent list (agents run for "
+                         f"{', '.join(BENCHMARK_AGENTS)})")
+            continue
+        extra, why = pretrained_agents(vehicle)
+        notes += [f"{vehicle}: {w}" for w in why]
+        results += harness.evaluate(vehicle, [*BENCHMARK_AGENTS[vehicle], *extra], cycles,
+                                    mode="cs", warm=True,
+                                    progress=lambda m: _progress(f"{PROG}: {m}"))
+    return results, notes
+
+
 def cmd_benchmark(args) -> int:
     from evgym import report
     from evgym.cycles import bundled_cycle_names
 
     vehicles = args.vehicle or list(BENCHMARK_VEHICLES)
     cycles = args.cycle or bundled_cycle_names()
+    for name in cycles:
+        if name not in bundled_cycle_names():
+            raise UserError(f"--cycle {name!r}: benchmark runs bundled cycles only "
+                            f"({', '.join(bundled_cycle_names())}); use `evgym evaluate "
+                            "--cycles PATH` for your own trace")
     runs = benchmark_runs(vehicles, cycles)
     ranges = []
     volt_keys = set()
@@ -655,16 +720,38 @@ def cmd_benchmark(args) -> int:
             "modelled, 383 km EPA label for the single-speed Bolt)."))
     captions = {True: "fuel, SOC-corrected fuel and penalties",
                 False: "consumption and energy breakdown"}
-    md_path = report.write_benchmark_report(
-        out_dir / "report.md", sections=sections,
-        images=[(f"{v}: {captions[v in volt_keys]}", p) for v, p in plots.items()],
-    )
+    images = [(f"{v}: {captions[v in volt_keys]}", p) for v, p in plots.items()]
+    agent_results, agent_notes = [], []
+    agent_cycles = [c for c in cycles if c in BENCHMARK_AGENT_CYCLES]
+    if not args.skip_agents and agent_cycles:
+        from agents import harness
+
+        agent_results, agent_notes = benchmark_agents(vehicles, agent_cycles)
+        for vehicle in dict.fromkeys(r["vehicle"] for r in agent_results):
+            head, cells = harness.table_rows(
+                [r for r in agent_results if r["vehicle"] == vehicle])
+            sections.append((
+                f"Agents against the DP optimum: {vehicle}",
+                report.markdown_table(head, cells, left=3),
+                "Every agent on the same env instances (`evgym evaluate`, whole cycle, "
+                "charge sustaining from SOC 0.17 with a warm engine for the Volt, from "
+                "SOC 0.9 for the BEVs); the cycles are held out from the bundled "
+                "policies' training (WLTC 3b segments). Gap to DP: cost above the "
+                "dynamic-programming optimum of the same cycle (Volt: SOC-corrected "
+                "fuel; BEV: battery kWh)."
+                + (" " + "; ".join(agent_notes) + "." if agent_notes else "")))
+        images += harness.plots(agent_results, out_dir / "agents")
+    md_path = report.write_benchmark_report(out_dir / "report.md", sections=sections,
+                                            images=images)
     _progress(f"{PROG}: wrote {md_path}")
     if args.json:
+        from agents.harness import json_rows
+
         _print_json({"runs": [{k: v for k, v in r.items() if k != "vehicle_key"}
                               for r in runs],
                      "range": ranges, "report": str(md_path),
-                     "plots": {v: str(p) for v, p in plots.items()}})
+                     "plots": {v: str(p) for v, p in plots.items()},
+                     "agents": json_rows(agent_results), "agent_notes": agent_notes})
     else:
         print("Energy per cycle")
         print(text_table(e_head, e_cells, left=4))
@@ -676,6 +763,14 @@ def cmd_benchmark(args) -> int:
             print()
             print("EPA two-cycle range")
             print(text_table(r_head, r_cells, left=2))
+        if agent_results:
+            from agents import harness
+
+            print()
+            print("Agents against the DP optimum (gap to DP: cost above DP's)")
+            print(harness.format_table(agent_results))
+            for note in agent_notes:
+                print(f"  note: {note}")
         print()
         print(f"report: {md_path}")
     return 0
@@ -733,7 +828,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_cycles)
 
     p = sub.add_parser("benchmark",
-                       help="every bundled vehicle on every bundled cycle + report")
+                       help="every bundled vehicle on every bundled cycle, every agent "
+                            "against the DP optimum, + report")
     p.add_argument("--out", default=DEFAULT_REPORT_DIR, metavar="DIR",
                    help=f"report folder (default {DEFAULT_REPORT_DIR})")
     p.add_argument("--vehicle", action="append", metavar="NAME",
@@ -741,6 +837,9 @@ def build_parser() -> argparse.ArgumentParser:
                         f"{', '.join(BENCHMARK_VEHICLES)})")
     p.add_argument("--cycle", action="append", metavar="NAME",
                    help="limit to this cycle (repeatable; default: every bundled cycle)")
+    p.add_argument("--skip-agents", action="store_true",
+                   help="physics rows only: skip the agents (rule-based, ECMS, DP, bundled "
+                        "policies) on " + ", ".join(BENCHMARK_AGENT_CYCLES))
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     p.set_defaults(func=cmd_benchmark)
     _add_plugin_commands(sub)

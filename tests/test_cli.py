@@ -322,8 +322,9 @@ def test_cycles(capsys):
 
 def test_benchmark_full_json(capsys, tmp_path):
     out_dir = tmp_path / "report"
-    data, err = run_json(capsys, "benchmark", "--out", str(out_dir))
+    data, err = run_json(capsys, "benchmark", "--out", str(out_dir), "--skip-agents")
     assert "simulating" in err  # progress on stderr only
+    assert data["agents"] == []  # --skip-agents: physics rows only
     runs = data["runs"]
     bev = [r for r in runs if r["vehicle"] != "volt_gen2"]
     volt = [r for r in runs if r["vehicle"] == "volt_gen2"]
@@ -350,17 +351,52 @@ def test_benchmark_full_json(capsys, tmp_path):
         assert (out_dir / name).read_bytes().startswith(PNG_MAGIC)
 
 
+def test_benchmark_agents_against_dp(capsys, tmp_path):
+    """The agents section: every benchmark agent (and the bundled policies) of each
+    vehicle on the held-out cycles, gap to the DP optimum of the same cycle."""
+    from evgym.cli import BENCHMARK_AGENTS, pretrained_agents
+
+    out_dir = tmp_path / "agents"
+    data, err = run_json(capsys, "benchmark", "--out", str(out_dir), "--vehicle", "bolt2",
+                         "--vehicle", "volt", "--cycle", "hwfet", "--cycle", "wltc3b")
+    assert "dp on hwfet" in err
+    rows = data["agents"]
+    for vehicle in ("bolt2", "volt"):
+        expected = [*BENCHMARK_AGENTS[vehicle], *pretrained_agents(vehicle)[0]]
+        got = [r for r in rows if r["vehicle"] == vehicle]
+        # agents run on the held-out cycles only: wltc3b trains the bundled policies
+        assert [(r["agent"], r["cycle"]) for r in got] == [(a, "hwfet") for a in expected]
+        dp = next(r for r in got if r["agent"] == "dp")
+        assert dp["gap_to_dp"] == 0.0
+        for r in got:
+            assert r["completed"] and r["gap_to_dp"] >= 0.0, r["agent"]  # DP is lowest
+            assert r["cost"] == pytest.approx(dp["cost"] * (1.0 + r["gap_to_dp"]))
+    assert "ppo" in pretrained_agents("bolt2")[0]  # the bundled two-speed policy runs
+    md = (out_dir / "report.md").read_text()
+    assert "## Agents against the DP optimum: volt" in md
+    assert "| dp | hwfet | cs |" in md and "gap to DP %" in md
+    assert "agents/soc_volt_cs.png" in md
+    assert (out_dir / "agents" / "soc_volt_cs.png").read_bytes().startswith(PNG_MAGIC)
+
+
+def test_benchmark_rejects_own_trace(capsys, tmp_path):
+    rc, _, err = run(capsys, "benchmark", "--out", str(tmp_path / "r"), "--cycle",
+                     str(tmp_path / "mine.csv"))
+    assert rc == 2 and "bundled cycles only" in err and "evgym evaluate" in err
+
+
 def test_benchmark_table_subset(capsys, tmp_path):
     rc, out, _ = run(capsys, "benchmark", "--out", str(tmp_path / "r"),
                      "--vehicle", "bolt", "--cycle", "udds")
     assert rc == 0
     assert "Wh/km" in out and "audit error" in out and "range km" in out
+    assert "Agents against the DP optimum" in out and "max-regen" in out
     assert (tmp_path / "r" / "report.md").is_file()
 
 
 def test_benchmark_volt_subset(capsys, tmp_path):
     data, _ = run_json(capsys, "benchmark", "--out", str(tmp_path / "v"),
-                       "--vehicle", "volt", "--cycle", "hwfet")
+                       "--vehicle", "volt", "--cycle", "hwfet", "--skip-agents")
     assert [(r["cycle"], r["run"]) for r in data["runs"]] == [("hwfet", "CS warm"),
                                                               ("hwfet", "CS cold")]
     assert data["range"] == []  # no EPA BEV range for the PHEV

@@ -1,0 +1,63 @@
+"""How close to the DP optimum can a Volt policy get that picks the mode only?
+
+    python benchmarks/volt_mode_ceiling.py [--cycles udds,hwfet,us06]
+
+The ``"mode"`` action of ``evgym/VoltPHEV-v0`` (the bundled ``volt-ppo-mode``
+policy's) picks the drive-unit mode; the engine power comes from the env's
+built-in charge-sustaining request (wheel demand plus accessories plus an SOC
+gain). ``mode-ecms`` below is the A-ECMS of ``agents.ecms`` restricted to that
+action: each step it tries the five modes at the built-in engine power, in one
+batched physics call, and keeps the least equivalent-fuel one. Beside it run
+the full A-ECMS (mode x 11 engine power levels), the rule-based supervisor and
+the DP optimum, all through the evaluation harness on the same warm
+charge-sustaining runs. A greedy controller is not the optimum of its action
+set, so the table bounds nothing; it shows how much of the gap to DP the
+engine-power choice carries.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from agents import harness
+from agents.ecms import ECMSAgent, ecms_costs
+from agents.protocol import register_agent
+
+
+class ModeOnlyECMS(ECMSAgent):
+    """A-ECMS over the five modes at the env's built-in engine power request."""
+
+    name = "mode-ecms"
+    action_mode = "mode"
+
+    def act(self, obs, info):
+        core = self.core
+        p, state, demand = core.params, core.state, core.demand_at()
+        s = self.last_s = self.equivalence_factor(float(state.battery.soc[0]), demand.dt_s)
+        request = float(core.rule_engine_power_w(state, demand)[0])
+        modes = np.arange(5, dtype=np.int64)
+        power = np.where(modes >= 2, request, 0.0)  # LER, FER, HER run the engine
+        lit = float(state.catalyst_c[0]) >= p.penalties.catalyst_light_off_c
+        cost, _ = ecms_costs(p, state, demand, modes, power, s, self.ecms,
+                             engine_may_stop=lit or not bool(state.engine_on[0]))
+        return int(np.argmin(cost))
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cycles", default="udds,hwfet,us06")
+    args = ap.parse_args()
+    register_agent("mode-ecms", ModeOnlyECMS, action_mode="mode", vehicles=("volt",))
+    t0 = time.perf_counter()
+    rows = harness.evaluate("volt", ["rule-based", "mode-ecms", "ecms", "dp"],
+                            [c for c in args.cycles.split(",") if c])
+    print(harness.format_table(rows))
+    print(f"\n{time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

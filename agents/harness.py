@@ -57,6 +57,15 @@ cycle's end), ``distance_km, duration_s``,
   ``soc_corrected_fuel_g``; BEV: ``battery_kwh``); ``gap_to_dp``: ``(cost -
   cost_dp) / cost_dp`` against the "dp" row of the same cycle (or ``dp_costs[cycle]``
   when given), None when there is neither;
+- ``dp_costate_g_per_soc`` (Volt "dp" rows): the DP's marginal value of SOC at the
+  start (g of fuel per unit SOC, from its value function), and on every Volt row
+  of a cycle with a DP row ``gap_to_dp_at_costate``: the gap with both runs'
+  SOC change priced at that marginal value instead of the J1711 rate,
+  ``fuel + costate (SOC_0 - SOC_end)``. The J1711 rate assumes 0.30 J into the
+  battery per J of fuel; the DP's costate is the model's own marginal (0.74-0.82
+  of the J1711 rate on UDDS/HWFET/US06: charging by load-point shifting is
+  cheaper than the average), so a run that ends far from its start SOC ranks
+  differently under the two (read both; the J1711 flag above says when);
 - ``mode_switches`` (Volt mode changes; BEV gear shifts), ``engine_starts``,
   ``engine_on_s``, ``penalties_g`` (dict: catalyst, cold_start, cranking,
   transient, grams included in ``fuel_g``), ``penalty_g`` (their sum),
@@ -268,6 +277,9 @@ def run_episode(vehicle: str, agent: str, cycle, *, mode: str = "cs", seed: int 
     out.update(agent=agent, vehicle=name, cycle=core.cycle_names[0], mode=mode,
                warm=bool(warm), ambient_c=amb0, action_mode=core.action_mode,
                completed=completed, wall_s=wall)
+    if kind == "volt" and _is_dp(agent):
+        out["dp_costate_g_per_soc"] = getattr(getattr(ag, "plan", None),
+                                              "costate_g_per_soc", None)
     t_steps = sim.step_time_s
     tr = {"time_s": np.concatenate([[0.0], t_steps + core.dt_s]),
           "speed_mps": cyc.speed_mps.copy(), "dt_s": core.dt_s}
@@ -435,6 +447,20 @@ def add_gap_to_dp(results: list[dict], dp_costs: dict | None = None) -> None:
         cost = r.get("cost")
         r["gap_to_dp"] = (None if c is None or cost is None or abs(c) < 1e-12
                           else float((cost - c) / abs(c)))
+    # Volt: the gap with the SOC change priced at the DP's own marginal value of SOC
+    dp_rows = {(r["vehicle"], r["cycle"], r["mode"]): r for r in results
+               if _is_dp(r["agent"]) and r.get("dp_costate_g_per_soc") is not None}
+    for r in results:
+        if r.get("cost_metric") != "soc_corrected_fuel_g":
+            continue
+        dp = dp_rows.get((r["vehicle"], r["cycle"], r["mode"]))
+        r["gap_to_dp_at_costate"] = None
+        if dp is not None:
+            lam = float(dp["dp_costate_g_per_soc"])
+            ref_c = dp["fuel_g"] + lam * (dp["initial_soc"] - dp["final_soc"])
+            own = r["fuel_g"] + lam * (r["initial_soc"] - r["final_soc"])
+            if abs(ref_c) > 1e-12:
+                r["gap_to_dp_at_costate"] = float((own - ref_c) / abs(ref_c))
 
 
 def json_rows(results: Sequence[dict]) -> list[dict]:
@@ -465,6 +491,7 @@ TABLE_COLUMNS = (
     ("fuel g", "fuel_g", ".1f"),
     ("SOC-corr. fuel g", "soc_corrected_fuel_g", ".1f"),
     ("gap to DP %", "gap_to_dp", "pct"),
+    ("gap @ DP costate %", "gap_to_dp_at_costate", "pct"),
     ("battery kWh", "battery_kwh", ".3f"),
     ("Wh/km", "wh_per_km", ".1f"),
     ("MPGe", "mpge", ".1f"),
@@ -496,7 +523,7 @@ def table_rows(results: Sequence[dict], bev: bool | None = None):
     if bev is None:
         bev = all(r.get("cost_metric") == "battery_kwh" for r in results)
     volt_only = {"fuel_g", "soc_corrected_fuel_g", "engine_starts", "penalty_g",
-                 "catalyst_lightoff_s"}
+                 "catalyst_lightoff_s", "gap_to_dp_at_costate"}
     cols = [c for c in TABLE_COLUMNS if not (bev and c[1] in volt_only)]
     headers = [c[0] for c in cols]
     if bev:
@@ -686,6 +713,9 @@ NOTES = (
     f"- **MPGe**: {MPGE_METHOD}; battery energy at the terminals, not from the wall.",
     "- **gap to DP**: (cost - DP cost) / DP cost on the same cycle; cost = SOC-corrected "
     "fuel (Volt) or net battery energy (BEV).",
+    "- **gap @ DP costate** (Volt): the same gap with each run's SOC change priced at the "
+    "DP's marginal value of SOC on that cycle (from its value function) instead of the "
+    "J1711 rate; the two differ for runs that end away from their start SOC.",
     "- Whole cycles, fresh env per run; CS starts the Volt at its 0.17 target SOC, CD at "
     "0.9; BEVs start at 0.9. Penalty grams (catalyst, cold start, cranking, transient) "
     "are included in the fuel.",

@@ -249,6 +249,30 @@ def test_harness_gap_to_dp_row(short_cycle):
     assert by["max-regen"]["gap_to_dp"] >= -1e-3
 
 
+def test_gap_at_dp_costate_against_hand_calculation():
+    """Both runs' SOC change priced at the DP row's costate (g per unit SOC)."""
+    def row(agent, fuel, soc_end, **extra):
+        return {"agent": agent, "vehicle": "volt", "cycle": "c", "mode": "cs",
+                "fuel_g": fuel, "initial_soc": 0.17, "final_soc": soc_end,
+                "cost": fuel + 5000.0 * (0.17 - soc_end),
+                "cost_metric": "soc_corrected_fuel_g", **extra}
+
+    rows = [row("dp", 300.0, 0.169, dp_costate_g_per_soc=4000.0),
+            row("charger", 330.0, 0.19), row("drainer", 250.0, 0.16)]
+    harness.add_gap_to_dp(rows)
+    dp_c = 300.0 + 4000.0 * 0.001  # 304 g
+    assert rows[0]["gap_to_dp_at_costate"] == pytest.approx(0.0)
+    assert rows[1]["gap_to_dp_at_costate"] == pytest.approx((330.0 - 80.0) / dp_c - 1.0)
+    assert rows[2]["gap_to_dp_at_costate"] == pytest.approx((250.0 + 40.0) / dp_c - 1.0)
+    # J1711 (5000 g per unit SOC here) credits the charger more than the DP's marginal
+    assert rows[1]["gap_to_dp"] == pytest.approx((330.0 - 100.0) / 305.0 - 1.0)
+    assert rows[1]["gap_to_dp"] < rows[1]["gap_to_dp_at_costate"]
+    # no DP costate on the cycle: None, and BEV rows get no such field
+    lone = [row("charger", 330.0, 0.19)]
+    harness.add_gap_to_dp(lone)
+    assert lone[0]["gap_to_dp_at_costate"] is None
+
+
 def test_harness_errors():
     with pytest.raises(ValueError, match="unknown agent 'nosuch'.*known: .*ecms"):
         harness.evaluate("volt", ["nosuch"], ["udds"])

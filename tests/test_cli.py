@@ -371,6 +371,10 @@ def test_benchmark_agents_against_dp(capsys, tmp_path):
         for r in got:
             assert r["completed"] and r["gap_to_dp"] >= 0.0, r["agent"]  # DP is lowest
             assert r["cost"] == pytest.approx(dp["cost"] * (1.0 + r["gap_to_dp"]))
+        if vehicle == "volt":  # the DP's marginal value of SOC prices the SOC change too
+            assert 1000.0 < dp["dp_costate_g_per_soc"] < 10000.0
+            assert dp["gap_to_dp_at_costate"] == 0.0
+            assert all(r["gap_to_dp_at_costate"] is not None for r in got)
     assert "ppo" in pretrained_agents("bolt2")[0]  # the bundled two-speed policy runs
     md = (out_dir / "report.md").read_text()
     assert "## Agents against the DP optimum: volt" in md

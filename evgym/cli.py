@@ -728,18 +728,25 @@ def cmd_benchmark(args) -> int:
 
         agent_results, agent_notes = benchmark_agents(vehicles, agent_cycles)
         for vehicle in dict.fromkeys(r["vehicle"] for r in agent_results):
-            head, cells = harness.table_rows(
-                [r for r in agent_results if r["vehicle"] == vehicle])
+            rows = [r for r in agent_results if r["vehicle"] == vehicle]
+            head, cells = harness.table_rows(rows)
+            volt = rows[0]["cost_metric"] == "soc_corrected_fuel_g"
+            notes = [n for n in agent_notes if n.startswith(f"{vehicle}: ")]
             sections.append((
                 f"Agents against the DP optimum: {vehicle}",
                 report.markdown_table(head, cells, left=3),
                 "Every agent on the same env instances (`evgym evaluate`, whole cycle, "
-                "charge sustaining from SOC 0.17 with a warm engine for the Volt, from "
-                "SOC 0.9 for the BEVs); the cycles are held out from the bundled "
-                "policies' training (WLTC 3b segments). Gap to DP: cost above the "
-                "dynamic-programming optimum of the same cycle (Volt: SOC-corrected "
-                "fuel; BEV: battery kWh)."
-                + (" " + "; ".join(agent_notes) + "." if agent_notes else "")))
+                + ("charge sustaining from SOC 0.17 with a warm engine" if volt else
+                   "from SOC 0.9")
+                + "); the cycles are held out from the bundled policies' training "
+                "(WLTC 3b segments). Gap to DP: cost above the dynamic-programming "
+                "optimum of the same cycle ("
+                + ("SOC-corrected fuel, J1711 style; the costate gap prices the SOC "
+                   "change at the DP's own marginal value of SOC instead)" if volt else
+                   "battery kWh). `best-gear` here is the agents' shift map with "
+                   "hysteresis; the energy table's `best-gear` takes the more efficient "
+                   "gear every step")
+                + "." + (" " + "; ".join(notes) + "." if notes else "")))
         images += harness.plots(agent_results, out_dir / "agents")
     md_path = report.write_benchmark_report(out_dir / "report.md", sections=sections,
                                             images=images)

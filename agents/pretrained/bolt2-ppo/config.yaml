@@ -1,8 +1,8 @@
 evgym/Bolt2Speed-v0:
   ppo:
     policy: MlpPolicy
-    n_timesteps: 4000000
-    n_envs: 16
+    n_timesteps: 6000000
+    n_envs: 64
     normalize:
       norm_obs: false
       norm_reward: true
@@ -19,7 +19,7 @@ evgym/Bolt2Speed-v0:
       init_soc: 0.9
     eval_freq: 250000
     checkpoint_freq: 1000000
-    max_minutes: 13.0
+    max_minutes: 27
     policy_kwargs:
       net_arch:
       - 64
@@ -29,9 +29,9 @@ evgym/Bolt2Speed-v0:
     bootstrap_on_terminate: false
     terminal_penalty: 0.0
     learning_rate: 0.0003
-    n_steps: 256
-    batch_size: 512
+    n_steps: 128
+    batch_size: 2048
     n_epochs: 10
-    gamma: 0.99
-    gae_lambda: 0.95
+    gamma: 0.9
+    gae_lambda: 0.8
     ent_coef: 0.0

@@ -43,6 +43,8 @@ evgym/VoltPHEV-v0:
     # preset: gamma 0.99 (1.8M steps): 363.1 / 520.9 / 577.8 g SOC-corrected on
     # UDDS / HWFET / US06, worse than the rule-based supervisor on UDDS and US06;
     # gamma 0.95 (3.6M steps): 358.1 / 515.5 / 567.9 g, better on all three.
+    # 64 envs x 128-step rollouts (as the two-speed Bolt's) emptied the battery on
+    # UDDS at every evaluation up to 7M steps.
     gamma: 0.95
     gae_lambda: 0.95
     ent_coef: 0.01
@@ -128,7 +130,9 @@ evgym/Bolt2Speed-v0:
     # (gamma 0.99) adds from the unknown rest of the trace. Measured on the preset:
     # gamma 0.99 / lambda 0.95 / 16 envs: +2.9 / +3.6 / +1.8 % against DP on
     # UDDS / HWFET / US06; gamma 0.9 / 0.9 / 16 envs: +1.3 / +0.1 / +0.4 %;
-    # gamma 0.7 (too short to see a shift pay back): worse on UDDS and US06.
+    # gamma 0.7 (too short to see a shift pay back): worse on UDDS and US06;
+    # this section (0.9 / 0.8 / 64 envs, 6M steps): +0.92 / +0.13 / +0.92 %.
+    # These runs were scored on the evaluation cycles: the choice is not blind.
     gamma: 0.9
     gae_lambda: 0.8
     ent_coef: 0.0
@@ -200,8 +204,9 @@ presets:
   # Each preset finishes within 30 minutes on 2 CPU cores: n_timesteps is set from
   # the training throughput we measured (2 cores, another training on the second
   # one, nice 5, torch 1 thread, evaluations included): bolt2-ppo 18000 env steps/s
-  # with 64 envs (6M steps in 333 s), volt-ppo-mode 3056 with 16 (3.6M in 1178 s). max_minutes stops training (and still saves
-  # and reports) if a slower machine would run over.
+  # with 64 envs (6M steps in 333 s), volt-ppo-mode 3056 with 16 (3.6M in 1178 s).
+  # max_minutes stops training (and still saves and reports) if a slower machine
+  # would run over.
   volt-ppo-mode:
     env: evgym/VoltPHEV-v0
     algo: ppo

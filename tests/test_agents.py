@@ -267,10 +267,13 @@ def test_gap_at_dp_costate_against_hand_calculation():
     # J1711 (5000 g per unit SOC here) credits the charger more than the DP's marginal
     assert rows[1]["gap_to_dp"] == pytest.approx((330.0 - 100.0) / 305.0 - 1.0)
     assert rows[1]["gap_to_dp"] < rows[1]["gap_to_dp_at_costate"]
-    # no DP costate on the cycle: None, and BEV rows get no such field
-    lone = [row("charger", 330.0, 0.19)]
+    # no DP costate on the cycle: None; BEV rows get no such field
+    bev = {"agent": "max-regen", "vehicle": "bolt", "cycle": "c", "mode": "cs",
+           "cost": 1.2, "cost_metric": "battery_kwh"}
+    lone = [row("charger", 330.0, 0.19), bev]
     harness.add_gap_to_dp(lone)
     assert lone[0]["gap_to_dp_at_costate"] is None
+    assert "gap_to_dp_at_costate" not in bev
 
 
 def test_harness_errors():

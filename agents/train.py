@@ -1099,6 +1099,7 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
                      eval_cb.history if eval_cb is not None else [],
                      stopped_by_wall=bool(wall and wall.hit), interrupted=interrupted,
                      normalized=vecnorm is not None, feats=feats)
+    model.logger.close()  # progress.csv: closed here, not whenever the model is collected
     train_env.close()
     eval_env.close()
     return report

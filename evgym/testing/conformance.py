@@ -24,6 +24,7 @@ how to fix it (as PettingZoo's shipped API tests do):
 
 from __future__ import annotations
 
+import gc
 import pickle
 import warnings
 from collections.abc import Iterator
@@ -161,6 +162,7 @@ def check_gymnasium(env_id: str, **kwargs: Any) -> None:
 
     label = _label(env_id, kwargs)
     env = gymnasium.make(env_id, **kwargs)
+    gc.collect()  # garbage of earlier code warns now, not inside the capture below
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -182,6 +184,7 @@ def check_sb3(env_id: str, **kwargs: Any) -> None:
                           "(or pip install stable-baselines3)") from exc
     label = _label(env_id, kwargs)
     env = gymnasium.make(env_id, **kwargs)
+    gc.collect()  # garbage of earlier code warns now, not inside the capture below
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")

@@ -206,35 +206,26 @@ def check_batch_actions(space: spaces.Space, actions, num_envs: int | None) -> n
         raise ValueError(f"action{where} {actions!r}{who} is not in the action space "
                          f"{space}: {reason}")
 
-    if isinstance(space, spaces.Discrete):
-        if arr.shape != lead:
-            fail(f"expected shape {lead}, got {arr.shape}")
-        if arr.dtype.kind not in "iub":
-            if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
-                fail("NaN or inf is not an action")
-            fail(f"a Discrete action must be an integer, got dtype {arr.dtype}")
-        vals = arr.astype(np.int64).reshape(-1)
-        bad = (vals < space.start) | (vals >= space.start + space.n)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            fail(f"{vals[i]} is outside {space.start}..{space.start + space.n - 1}", i)
-        return arr.astype(np.int64)
-    if isinstance(space, spaces.MultiDiscrete):
-        shape = lead + space.shape
+    if isinstance(space, (spaces.Discrete, spaces.MultiDiscrete)):
+        multi = isinstance(space, spaces.MultiDiscrete)
+        shape = lead + space.shape  # Discrete: ()
         if arr.shape != shape:
             fail(f"expected shape {shape}, got {arr.shape}")
-        if arr.dtype.kind not in "iu":
+        if arr.dtype.kind not in ("iu" if multi else "iub"):
             if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
                 fail("NaN or inf is not an action")
-            fail(f"a MultiDiscrete action must be integers, got dtype {arr.dtype}")
+            fail(("a MultiDiscrete action must be integers" if multi else
+                  "a Discrete action must be an integer") + f", got dtype {arr.dtype}")
         vals = arr.astype(np.int64).reshape(num_envs if lead else 1, -1)
         start = np.asarray(space.start, dtype=np.int64).reshape(1, -1)
-        nvec = np.asarray(space.nvec, dtype=np.int64).reshape(1, -1)
-        bad = ((vals < start) | (vals >= start + nvec)).any(axis=1)
+        end = start + np.asarray(space.nvec if multi else space.n, dtype=np.int64).reshape(1, -1)
+        bad = ((vals < start) | (vals >= end)).any(axis=1)
         if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            fail(f"{vals[i].tolist()} is outside {start[0].tolist()}.."
-                 f"{(start + nvec - 1)[0].tolist()}", i)
+            k = int(np.flatnonzero(bad)[0])
+            if multi:
+                fail(f"{vals[k].tolist()} is outside {start[0].tolist()}.."
+                     f"{(end - 1)[0].tolist()}", k)
+            fail(f"{vals[k, 0]} is outside {start[0, 0]}..{end[0, 0] - 1}", k)
         return arr.astype(np.int64)
     if isinstance(space, spaces.Box):
         shape = lead + space.shape

@@ -28,6 +28,9 @@ Add your own effect by subclassing :class:`Effect` and decorating it with
         def write(self, mapping, vehicle, values):
             set_key(mapping, "road.a_n", vehicle.road.a_n + values["a_change_n"])
 
+An effect whose one parameter is one config key needs no methods: subclass
+:class:`KeyEffect` and set ``key`` (e.g. ``key = "road.headwind_mps"``).
+
 Typical magnitudes are what the synthetic-log generator hides by default
 (``evgym synth-logs --effect NAME``); each says where it comes from.
 """
@@ -43,7 +46,7 @@ from typing import Any, ClassVar
 
 __all__ = [
     "EFFECTS", "Effect", "EffectParam", "apply_effects", "effect_names", "get_effect",
-    "map_batch_leaves", "register_effect", "remove_effects", "set_key", "stack_params",
+    "KeyEffect", "map_batch_leaves", "register_effect", "remove_effects", "set_key", "stack_params",
     "vehicle_kind",
 ]
 
@@ -157,6 +160,23 @@ class Effect(ABC):
                 "params": [p.to_dict() for p in self.params]}
 
 
+class KeyEffect(Effect):
+    """An effect of one parameter that is one vehicle-config key: ``key`` (dotted,
+    e.g. ``"road.headwind_mps"``) is both where ``write`` puts the value and the
+    attribute path ``current`` reads it from on the loaded vehicle."""
+
+    key: ClassVar[str]
+
+    def current(self, vehicle):
+        value = vehicle
+        for part in self.key.split("."):
+            value = getattr(value, part)
+        return {self.params[0].name: float(value)}
+
+    def write(self, mapping, vehicle, values):
+        set_key(mapping, self.key, values[self.params[0].name])
+
+
 EFFECTS: dict[str, Effect] = {}
 
 
@@ -169,6 +189,9 @@ def register_effect(cls: type[Effect]) -> type[Effect]:
         raise ValueError(f"an effect named '{name}' is already registered")
     if not cls.params:
         raise ValueError(f"effect '{name}' declares no parameters")
+    if issubclass(cls, KeyEffect) and (len(cls.params) != 1
+                                       or not isinstance(getattr(cls, "key", None), str)):
+        raise ValueError(f"KeyEffect '{name}' needs one parameter and a dotted config `key`")
     EFFECTS[name] = cls()
     return cls
 
@@ -237,8 +260,9 @@ class AirDensityTemp(Effect):
 
 
 @register_effect
-class RollingResistanceTemp(Effect):
+class RollingResistanceTemp(KeyEffect):
     name = "rolling_resistance_temp"
+    key = "road.rolling_temp_coeff_per_c"
     summary = "rolling resistance (coast-down A) rises in the cold: tyre temperature and pressure"
     params = (EffectParam("coeff_per_c", "1/K", -0.02, 0.05, typical=0.008, step=0.0005,
                           doc="relative rise of A per K below the reference temperature"),)
@@ -246,43 +270,27 @@ class RollingResistanceTemp(Effect):
     source = ("ISO 28580 temperature correction of tyre rolling resistance, "
               "K_t = 0.008 1/K for passenger-car tyres")
 
-    def current(self, vehicle):
-        return {"coeff_per_c": float(vehicle.road.rolling_temp_coeff_per_c)}
-
-    def write(self, mapping, vehicle, values):
-        set_key(mapping, "road.rolling_temp_coeff_per_c", values["coeff_per_c"])
-
 
 @register_effect
-class Headwind(Effect):
+class Headwind(KeyEffect):
     name = "headwind"
+    key = "road.headwind_mps"
     summary = "constant head wind (tail wind negative) adds to the air speed"
     params = (EffectParam("wind_mps", "m/s", -15.0, 15.0, typical=3.0, step=0.2,
                           doc="wind against the direction of travel"),)
     driver = "speed_mps"
     source = "ASSUMPTION: a light breeze, Beaufort 2 (1.6-3.3 m/s)"
 
-    def current(self, vehicle):
-        return {"wind_mps": float(vehicle.road.headwind_mps)}
-
-    def write(self, mapping, vehicle, values):
-        set_key(mapping, "road.headwind_mps", values["wind_mps"])
-
 
 @register_effect
-class RoadGrade(Effect):
+class RoadGrade(KeyEffect):
     name = "road_grade"
+    key = "road.grade_offset"
     summary = "a grade the log does not report (constant over the log)"
     params = (EffectParam("grade_offset", "-", -0.1, 0.1, typical=0.01, step=0.001,
                           doc="rise/run added to the logged grade"),)
     driver = "speed_mps"
     source = "ASSUMPTION: 1 %, a gentle slope left out of a log without altitude"
-
-    def current(self, vehicle):
-        return {"grade_offset": float(vehicle.road.grade_offset)}
-
-    def write(self, mapping, vehicle, values):
-        set_key(mapping, "road.grade_offset", values["grade_offset"])
 
 
 @register_effect
@@ -386,8 +394,9 @@ class MachineLossScale(Effect):
 
 
 @register_effect
-class GearboxLoss(Effect):
+class GearboxLoss(KeyEffect):
     name = "gearbox_loss"
+    key = "gearbox.extra_loss_fraction"
     summary = "gear mesh and bearing losses above the model's gear efficiency"
     params = (EffectParam("extra_loss_fraction", "-", 0.0, 0.2, typical=0.015, step=0.001,
                           doc="each gear's efficiency x (1 - extra_loss_fraction)"),)
@@ -396,19 +405,14 @@ class GearboxLoss(Effect):
     source = ("ASSUMPTION: 1.5 points, the two-speed gearbox's +1 % of "
               "bolt_bev_model_validated plus oil churning in the cold")
 
-    def current(self, vehicle):
-        return {"extra_loss_fraction": float(vehicle.gearbox.extra_loss_fraction)}
-
-    def write(self, mapping, vehicle, values):
-        set_key(mapping, "gearbox.extra_loss_fraction", values["extra_loss_fraction"])
-
 
 # --------------------------------------------------------------------- battery
 
 
 @register_effect
-class BatteryResistanceGrowth(Effect):
+class BatteryResistanceGrowth(KeyEffect):
     name = "battery_resistance_growth"
+    key = "battery.resistance_growth"
     summary = "aged cells: every equivalent-circuit resistance grows"
     params = (EffectParam("growth", "-", -0.5, 3.0, typical=0.3, step=0.02,
                           doc="resistances x (1 + growth)"),)
@@ -417,28 +421,17 @@ class BatteryResistanceGrowth(Effect):
     # the bus draws the same power; only the voltage sag (and a little current) change
     gap_signal = "batt_voltage_v"
 
-    def current(self, vehicle):
-        return {"growth": float(vehicle.battery.resistance_growth)}
-
-    def write(self, mapping, vehicle, values):
-        set_key(mapping, "battery.resistance_growth", values["growth"])
-
 
 @register_effect
-class CapacityFade(Effect):
+class CapacityFade(KeyEffect):
     name = "capacity_fade"
+    key = "battery.capacity_fade"
     summary = "aged cells: less capacity, so SOC falls faster"
     params = (EffectParam("fade", "-", 0.0, 0.5, typical=0.1, step=0.005,
                           doc="capacity x (1 - fade)"),)
     driver = "soc"
     source = "ASSUMPTION: 10 %, a pack at about 70 % of its warranty life"
     gap_signal = "soc"  # the same charge moves the SOC further
-
-    def current(self, vehicle):
-        return {"fade": float(vehicle.battery.capacity_fade)}
-
-    def write(self, mapping, vehicle, values):
-        set_key(mapping, "battery.capacity_fade", values["fade"])
 
 
 # --------------------------------------------------------------------- Volt engine
@@ -500,8 +493,9 @@ class TransientFuelPenalty(_PenaltyScale):
 
 
 @register_effect
-class AuxPumpSwitchSpike(Effect):
+class AuxPumpSwitchSpike(KeyEffect):
     name = "aux_pump_switch_spike"
+    key = "aux_pump.switch_spike_w"
     summary = "auxiliary-pump power surge after each mode switch (clutch fill)"
     params = (EffectParam("spike_w", "W", 0.0, 3000.0, typical=350.0, step=20.0,
                           doc="shaft power at the start of the spike"),)
@@ -511,12 +505,6 @@ class AuxPumpSwitchSpike(Effect):
     # with the logged engine commands replayed, an electrical load is drawn from the
     # battery; the fuel, and its noise, do not move
     gap_signal = "battery energy"
-
-    def current(self, vehicle):
-        return {"spike_w": float(vehicle.aux_pump.switch_spike_w)}
-
-    def write(self, mapping, vehicle, values):
-        set_key(mapping, "aux_pump.switch_spike_w", values["spike_w"])
 
 
 @register_effect

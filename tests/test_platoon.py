@@ -296,6 +296,7 @@ def test_shared_policy_vecenv_resets_copy_on_collision():
 def tiny_model(tmp_path_factory):
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import configure
 
     from evgym.multiagent.sb3_vec import SharedPolicyVecEnv
 
@@ -303,8 +304,11 @@ def tiny_model(tmp_path_factory):
         vehicles=("bolt", "bolt2"), cycles=[short_cycle()]), n_envs=1)
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0,
                 device="cpu", policy_kwargs={"log_std_init": -2.0})
+    folder = tmp_path_factory.mktemp("platoon")
+    # a logger of our own: without one, learn() leaves an empty SB3-<date> folder in /tmp
+    model.set_logger(configure(str(folder / "logs"), []))
     model.learn(128)
-    path = tmp_path_factory.mktemp("platoon") / "tiny.zip"
+    path = folder / "tiny.zip"
     model.save(str(path))
     path.with_suffix(".json").write_text(json.dumps(
         {"env": {"vehicles": ["bolt", "bolt2"], "powertrain": "rule", "preview_s": 5.0},

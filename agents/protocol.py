@@ -64,8 +64,16 @@ _REGISTRY: dict[str, tuple[AgentFactory, str | None, tuple[str, ...]]] = {}
 
 def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None = None,
                    vehicles: tuple[str, ...] = ("bev", "volt")) -> None:
-    """Make ``make_agent(name, env)`` build ``factory(env, arg=..., **kwargs)``."""
-    _REGISTRY[name] = (factory, action_mode, vehicles)
+    """Make ``make_agent(name, env)`` build ``factory(env, arg=..., **kwargs)``.
+
+    Names are case-insensitive (stored lower-case, as specs are looked up); they may
+    not contain ``:`` (it starts a spec's argument) or ``,`` (it separates the specs
+    of a list on the command line).
+    """
+    key = str(name).strip().lower()
+    if not key or ":" in key or "," in key:
+        raise ValueError(f"agent name must be non-empty without ':' or ',', got {name!r}")
+    _REGISTRY[key] = (factory, action_mode, vehicles)
 
 
 def _split(spec: str) -> tuple[str, str | None]:

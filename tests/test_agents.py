@@ -287,6 +287,21 @@ def test_harness_errors():
         harness.evaluate("volt", ["ecms"], ["udds"], mode="xx")
 
 
+def test_register_agent_names_are_case_insensitive_and_checked():
+    from agents import protocol
+
+    protocol.register_agent("Rule-Copy[X=1]", protocol._REGISTRY["rule-based"][0],
+                            vehicles=("volt",))
+    try:
+        assert protocol.agent_info("rule-copy[x=1]")[0] == "rule-copy[x=1]"
+        assert protocol.agent_info("RULE-COPY[X=1]")[0] == "rule-copy[x=1]"
+    finally:
+        del protocol._REGISTRY["rule-copy[x=1]"]
+    for bad in ("", "  ", "ppo:mine", "a,b"):
+        with pytest.raises(ValueError, match="agent name must be non-empty"):
+            protocol.register_agent(bad, ECMSAgent)
+
+
 def test_report_writes_table_and_plots(short_cycle, tmp_path):
     rows = harness.evaluate("volt", ["rule-based", "ecms"], [short_cycle])
     rows += harness.evaluate("bolt2", ["best-gear"], [short_cycle])

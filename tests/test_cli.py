@@ -291,8 +291,9 @@ def test_range_bolt_json_schema(capsys):
 @pytest.mark.xfail(strict=True, reason=(
     "known miss, not a tolerance to widen: with the machine map at its published 97 % "
     "peak and the inverter at its published 98 % peak, the synthesized maps give "
-    "370.6 km (-2.5 % from the paper's 380 km). Counting the machine's no-load drag "
-    "as already inside the coast-down ABC gives 390.8 km instead; GM's measured "
+    "370.6 km (-2.5 % from the paper's 380 km). Counting the machine's no-load losses "
+    "as already inside the coast-down ABC gives 393.7 km instead, and the issue's regen "
+    "speed ramp costs 0.7 % (benchmarks/bolt_range_sensitivity.py); GM's measured "
     "part-load efficiency, which decides where in between the truth lies, is not "
     "published as data"))
 def test_range_bolt_matches_paper(capsys):

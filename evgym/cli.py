@@ -419,7 +419,8 @@ def cmd_simulate(args) -> int:
                                           ("--cold-start/--warm-start", args.cold_start))
                  if value is not None]
     if volt_only:
-        raise UserError(f"{', '.join(volt_only)} only apply to the volt (a plug-in hybrid); "
+        verb = "applies" if len(volt_only) == 1 else "apply"
+        raise UserError(f"{' and '.join(volt_only)} only {verb} to the volt (a plug-in hybrid); "
                         f"vehicle '{params.name}' is battery-electric")
     cycle = load_cycle(args.cycle)
     agent = args.agent or default_agent(params)

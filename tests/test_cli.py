@@ -410,3 +410,27 @@ def test_benchmark_volt_subset(capsys, tmp_path):
     assert warm["penalties_g"]["cold_start"] == 0.0 < cold["penalties_g"]["cold_start"]
     md = (tmp_path / "v" / "report.md").read_text()
     assert "Volt PHEV" in md and "EPA two-cycle range" not in md
+
+
+def test_range_sensitivity_script_matches_evgym_range(capsys):
+    """benchmarks/bolt_range_sensitivity.py's stock row is `evgym range`'s number."""
+    import importlib.util
+    from pathlib import Path
+
+    import numpy as np
+
+    from evgym.cycles import load_cycle
+    from evgym.vehicles.loader import load_vehicle
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bolt_range_sensitivity.py"
+    spec = importlib.util.spec_from_file_location("bolt_range_sensitivity", path)
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    stock = script.epa_range_km(load_vehicle("bolt"),
+                                {n: load_cycle(n) for n in script.WEIGHTS})
+    r, _ = run_json(capsys, "range", "--vehicle", "bolt")
+    assert stock["range_km"] == pytest.approx(r["range_km"], rel=1e-12)
+    smooth = script.smooth_cycle(load_cycle("udds"))
+    assert smooth.dt_s == pytest.approx(0.1)
+    assert smooth.distance_km == pytest.approx(load_cycle("udds").distance_km, rel=2e-3)
+    assert np.all(smooth.speed_mps >= 0.0)

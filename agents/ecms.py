@@ -54,7 +54,12 @@ per candidate, and takes the candidate of least equivalent power
   (graded, so that where every candidate ends below, the one that ends highest
   wins). All are ASSUMPTIONS (ours), chosen once on UDDS/HWFET/US06 CS warm
   (a sweep of s0 2.8-3.33, k_p 25-80 and the start/stop penalties moves the
-  SOC-corrected fuel by 1-6 %), not per cycle.
+  SOC-corrected fuel by 1-6 %), not per cycle. Those are the cycles the
+  benchmark scores; ``python benchmarks/ecms_sweep.py`` repeats the choice on
+  WLTC 3b, which it does not: of 18 settings (s0 2.7 / 3.0 / 3.3, k_p 30 / 60 /
+  120, start penalty 0 / 10 kJ) the defaults come third, +3.11 % from DP,
+  against +2.65 % for s0 3.3 / k_p 30, which ends at SOC 0.189 and gains from
+  the J1711 credit for the surplus.
 
 A running engine is not stopped before its catalyst has lit off (as the
 rule-based supervisor, for emissions), which matters for cold starts only.

@@ -124,8 +124,15 @@ def road_forces(
 
 def coast_down_decel_mps2(params: RoadLoadParams, v_mps: np.ndarray,
                           ambient_c: float | None = None) -> np.ndarray:
-    """Deceleration on a flat road with no drive torque: (A + B v + C v^2) / m_eq."""
+    """Deceleration with no drive torque, on the trace's flat road: F_resist / m_eq.
+
+    With the default parameters F_resist is the coast-down polynomial A + B v + C v^2
+    (C at ``ambient_c``, default the temperature C was measured at); the fitted terms
+    of :func:`road_forces` (rolling-resistance temperature coefficient, head wind,
+    grade offset) count as they do there, and the deceleration is zero at standstill.
+    """
     t = params.c_ref_temp_c if ambient_c is None else ambient_c
-    c = c_coefficient(params, np.asarray(t, dtype=float))
     v = np.asarray(v_mps, dtype=float)
-    return (params.a_n + params.b_n_per_mps * v + c * v * v) / params.equivalent_mass_kg
+    f = road_forces(params, v, np.zeros_like(v), np.zeros_like(v),
+                    np.broadcast_to(np.asarray(t, dtype=float), v.shape))
+    return (f.rolling_n + f.aero_n + f.grade_n) / params.equivalent_mass_kg

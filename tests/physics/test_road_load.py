@@ -61,6 +61,18 @@ def test_coast_down_decel_is_abc_polynomial_over_equivalent_mass(road, v):
     assert f.total_n[0] == pytest.approx(0.0, abs=1e-9)
 
 
+def test_coast_down_decel_counts_the_fitted_road_terms(road):
+    fitted = dataclasses.replace(road, headwind_mps=3.0, rolling_temp_coeff_per_c=0.008,
+                                 grade_offset=0.01)
+    v, temp_c = np.array([5.0, 25.0]), 0.0
+    f = road_forces(fitted, v, np.zeros(2), np.zeros(2), np.full(2, temp_c))
+    decel = coast_down_decel_mps2(fitted, v, ambient_c=temp_c)
+    np.testing.assert_allclose(decel * M_EQ_KG, f.rolling_n + f.aero_n + f.grade_n, rtol=1e-12)
+    # each term raises the deceleration above the stock polynomial's
+    assert np.all(decel > coast_down_decel_mps2(road, v, ambient_c=temp_c))
+    assert float(coast_down_decel_mps2(fitted, 0.0)) == 0.0  # at rest nothing decelerates
+
+
 def _analytic_speed(t, v0, a=A_N, b=B_NS_PER_M, c=C_NS2_PER_M2, m=M_EQ_KG):
     """Closed-form coast-down m dv/dt = -(A + B v + C v^2) for 4AC > B^2."""
     s = math.sqrt(4.0 * a * c - b * b)

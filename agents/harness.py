@@ -29,9 +29,9 @@ energy breakdown.
 
 Result fields (one dict per agent x cycle)
 ------------------------------------------
-``agent, vehicle, cycle, mode, warm, ambient_c, action_mode, seeds`` (number of
-seeds), ``seed_list``, ``completed`` (False if the battery emptied before the
-cycle's end), ``distance_km, duration_s``,
+``agent, vehicle, kind`` (``"volt"`` or ``"bev"``), ``cycle, mode, warm, ambient_c,
+action_mode, seeds`` (number of seeds), ``seed_list``, ``completed`` (False if the
+battery emptied before the cycle's end), ``distance_km, duration_s``,
 
 - ``fuel_g``: all fuel burnt, penalties included (BEV: 0);
 - ``soc_corrected_fuel_g`` (Volt; None for BEVs): SAE J1711 style,
@@ -171,15 +171,20 @@ def resolve_action_mode(spec: str, kind: str, env_id: str) -> str | None:
 
 
 def check_agents(agents: Sequence[str], kind: str, vehicle: str,
-                 env_id: str | None = None) -> None:
-    """Raise ValueError for unknown agents, agents that do not drive ``kind`` and,
-    with ``env_id``, agents whose env settings cannot be resolved (e.g. a policy
-    file that is missing)."""
+                 env_id: str | None = None, mode: str = "cs") -> None:
+    """Raise ValueError for unknown agents, agents that do not drive ``kind``, the
+    Volt's DP in charge-depleting mode and, with ``env_id``, agents whose env
+    settings cannot be resolved (e.g. a policy file that is missing)."""
     for spec in agents:
         name, _, vehicles = agent_info(spec)  # unknown -> ValueError naming the known
         if kind not in vehicles:
             raise ValueError(f"agent '{spec}' does not drive the {vehicle} "
                              f"(it supports: {', '.join(vehicles)})")
+        if kind == "volt" and mode == "cd" and _is_dp(spec):
+            raise ValueError(
+                f"agent '{spec}' is the Volt's charge-sustaining optimum (agents.dp."
+                "dp_volt_cs); from the charge-depleting start (SOC 0.9) its SOC grid is "
+                "too coarse to be an optimum; run it with mode 'cs'")
         if env_id is not None:
             agent_env_kwargs(spec, kind, env_id)
 
@@ -274,7 +279,7 @@ def run_episode(vehicle: str, agent: str, cycle, *, mode: str = "cs", seed: int 
                         initial_soc=np.array([soc0]))
     s = sim.summary(0)
     out = _row(s, kind, params)
-    out.update(agent=agent, vehicle=name, cycle=core.cycle_names[0], mode=mode,
+    out.update(agent=agent, vehicle=name, kind=kind, cycle=core.cycle_names[0], mode=mode,
                warm=bool(warm), ambient_c=amb0, action_mode=core.action_mode,
                completed=completed, wall_s=wall)
     if kind == "volt" and _is_dp(agent):
@@ -405,7 +410,7 @@ def evaluate(vehicle: str, agents: Sequence[str], cycles: Sequence, mode: str = 
     if not cycles:
         raise ValueError("cycles must name at least one cycle")
     name, _, env_id, kind = resolve_vehicle(vehicle)
-    check_agents(agents, kind, name, env_id)
+    check_agents(agents, kind, name, env_id, mode=mode)
     from evgym.cycles import load_cycle
 
     for c in cycles:
@@ -722,6 +727,21 @@ NOTES = (
 )
 
 
+def caveats(results: Sequence[dict]) -> list[str]:
+    """Warnings that the numbers of ``results`` need beside them (Markdown bullets)."""
+    notes = []
+    cold_dp = sorted({r["cycle"] for r in results
+                      if _is_dp(r["agent"]) and r.get("kind") == "volt"
+                      and not r.get("warm", True)})
+    if cold_dp:
+        notes.append(
+            "- **DP from a cold start** (" + ", ".join(cold_dp) + "): its backward pass "
+            "sees the engine's warm-up only through the first pass's forward trajectory "
+            "(`agents/dp.py`, fills), so it is the optimum of an approximation; an agent "
+            "close to it may come out below it.")
+    return notes
+
+
 def write_report(results: Sequence[dict], out_dir, title: str = "evgym evaluate") -> Path:
     """``out_dir/report.md``: the table per vehicle and run mode, notes, and the plots."""
     from evgym.report import markdown_table
@@ -738,7 +758,7 @@ def write_report(results: Sequence[dict], out_dir, title: str = "evgym evaluate"
         seeds = rows[0].get("seeds", 1)
         if seeds > 1:
             parts += [f"Means over {seeds} seeds; standard deviations in the JSON output.", ""]
-    parts += ["## Method", "", *NOTES, ""]
+    parts += ["## Method", "", *NOTES, *caveats(results), ""]
     if images:
         parts += ["## Plots", ""]
         for caption, img in images:

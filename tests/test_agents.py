@@ -344,6 +344,7 @@ def test_cli_evaluate_json(short_cycle, capsys):
     (["--vehicle", "volt", "--agents", "rule-based,nosuch"], "unknown agent 'nosuch'"),
     (["--vehicle", "bolt", "--agents", "ecms"], "does not drive the bolt"),
     (["--vehicle", "volt", "--agents", "ecms", "--cycles", "udds,nope"], "unknown cycle"),
+    (["--vehicle", "volt", "--agents", "dp", "--mode", "cd"], "charge-sustaining optimum"),
 ])
 def test_cli_evaluate_errors(argv, message, capsys):
     rc = evaluate_cmd.run(_parser().parse_args(["evaluate", *argv]))
@@ -393,3 +394,18 @@ def test_best_gear_saves_energy_over_max_regen_on_udds():
                                                     ["udds"])}
     assert rows["best-gear"]["battery_kwh"] < rows["max-regen"]["battery_kwh"]
     assert rows["best-gear"]["mode_switches"] <= 20  # hysteresis: no toggling
+
+
+def test_volt_dp_refused_in_charge_depleting_mode():
+    with pytest.raises(ValueError, match="charge-sustaining optimum.*mode 'cs'"):
+        harness.evaluate("volt", ["rule-based", "dp"], ["udds"], mode="cd")
+
+
+def test_cold_start_dp_rows_carry_a_caveat(short_cycle, tmp_path):
+    rows = harness.evaluate("volt", ["rule-based", "dp"], [short_cycle], warm=False)
+    assert {r["kind"] for r in rows} == {"volt"}
+    notes = harness.caveats(rows)
+    assert len(notes) == 1 and "DP from a cold start" in notes[0]
+    assert harness.caveats(harness.evaluate("volt", ["dp"], [short_cycle])) == []
+    md = harness.write_report(rows, tmp_path).read_text()
+    assert "DP from a cold start" in md

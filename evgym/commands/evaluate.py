@@ -97,7 +97,7 @@ def run(args) -> int:
         return _error("--cycles names no cycle")
     try:
         _, _, env_id, kind = harness.resolve_vehicle(args.vehicle)
-        harness.check_agents(agents, kind, args.vehicle, env_id)
+        harness.check_agents(agents, kind, args.vehicle, env_id, mode=args.mode)
         for c in cycles:
             load_cycle(c)
     except (ValueError, OSError) as exc:
@@ -119,6 +119,8 @@ def run(args) -> int:
         sys.stdout.write(json.dumps(obj, indent=2, allow_nan=False) + "\n")
     else:
         print(harness.format_table(results))
+        for note in harness.caveats(results):
+            print("\n" + note.replace("**", ""))
         if report is not None:
             print(f"\nreport: {report}")
     return 0

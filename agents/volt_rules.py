@@ -11,7 +11,8 @@ ch. 4.1, its ref. [17]):
   and SOC is back above target (start/stop hysteresis, with a minimum on time, and
   never before the catalyst has lit off);
   while it runs it sits on its optimal operating line at the power the vehicle
-  needs plus a charging term proportional to the SOC error;
+  needs (wheels, 12 V accessories and HVAC) plus a charging term proportional to
+  the SOC error;
 - extended-range mode by speed and load: LER (input split) at low to mid speed,
   FER (fixed ratio) at mid speed for moderate loads where its fixed engine speed is
   in range, HER (compound split) at high cruising speed; where that mode would
@@ -31,6 +32,7 @@ import numpy as np
 
 from evgym.physics import engine as eng
 from evgym.physics import machine
+from evgym.physics.auxiliaries import hvac_power_w
 from evgym.vehicles.bev import StepDemand
 from evgym.vehicles.volt import (
     EV1,
@@ -103,7 +105,9 @@ def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
         on_time >= s.min_on_time_s) & lit
     engine_on = in_cs & np.where(state.engine_on, ~may_stop, want_on)
 
-    loads = p.aux.accessory_w
+    # the bus loads the engine must also cover: 12 V accessories and the HVAC (the
+    # heater draws ~4 kW at -7 degC; zero between 18 and 22 degC)
+    loads = p.aux.accessory_w + hvac_power_w(p.aux, demand.ambient_c)
     p_e = (np.maximum(wheel, 0.0) / s.powertrain_efficiency + loads
            + s.soc_gain_w * (cs.target_soc - soc))
     p_e = np.clip(p_e, s.engine_min_power_w, p.drive_unit.engine_max_power_w)

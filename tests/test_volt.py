@@ -179,6 +179,22 @@ def test_cs_ends_near_target(name):
     assert s["fuel_g"] > 0.0 and s["engine_starts"] >= 1
 
 
+@pytest.mark.parametrize("ambient_c", [-7.0, 35.0])
+def test_cs_sustains_with_the_hvac_load(ambient_c):
+    """The supervisor's engine request covers the heater / AC load too. At -7 degC
+    the heater draws 4.25 kW; while the request counted only the 12 V accessories,
+    the rule-based agent in the env (engine power on the env's 7.5 kW levels)
+    emptied the battery within 300 s of a cold UDDS."""
+    from agents import harness
+
+    p = volt()
+    row = harness.evaluate("volt", ["rule-based"], [cycle("udds", 600.0)], warm=False,
+                           ambient_c=ambient_c)[0]
+    assert row["completed"]
+    assert abs(row["final_soc"] - p.charge_sustaining.target_soc) < 2 * CS_SOC_TOLERANCE
+    assert row["final_soc"] > p.battery.soc_min + 0.005
+
+
 @pytest.mark.parametrize("name", CYCLES)
 def test_cs_reports_soc_corrected_fuel(name):
     """On every cycle (US06 ends well above the target with this supervisor) the

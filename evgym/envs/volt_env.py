@@ -27,6 +27,7 @@ from evgym.envs.bev_env import (
 )
 from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore
 from evgym.envs.single_base import CoreEnv
+from evgym.physics.auxiliaries import hvac_power_w
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import StepDemand
 from evgym.vehicles.loader import load_vehicle
@@ -195,7 +196,7 @@ class VoltCore(EpisodeCore):
         p, s = self.params, self._sup_params
         rule = self._supervisor(p, state, demand, s).engine_power_w
         need = (np.maximum(self.wheel_demand_w(demand), 0.0) / s.powertrain_efficiency
-                + p.aux.accessory_w
+                + p.aux.accessory_w + hvac_power_w(p.aux, demand.ambient_c)
                 + s.soc_gain_w * np.maximum(self.target_soc - state.battery.soc, 0.0))
         need = np.clip(need, s.engine_min_power_w, self.engine_max_power_w)
         return np.where(rule > 0.0, rule, need)
@@ -374,12 +375,12 @@ class VoltPHEVEnv(CoreEnv):
           built-in supervisor's (``agents.volt_rules.volt_supervisor``,
           called once per step for the batch; its mode is not used) charge-
           sustaining request wherever the rule runs its engine: wheel power /
-          0.88 + accessories + 400 kW per unit of SOC below the 0.17 target,
+          0.88 + accessories + HVAC + 400 kW per unit of SOC below the 0.17 target,
           clipped to 4..75 kW, rate limited for a running engine (see that module
           for the current rule). Where the agent picks an ER mode but the rule has its
           engine off (rule power 0, e.g. charge depleting), the engine is asked for
           the power the demand needs: ``max(wheel power, 0) / 0.88 + accessories
-          + 400 kW x max(0.17 - SOC, 0)``, clipped to the rule's
+          + HVAC + 400 kW x max(0.17 - SOC, 0)``, clipped to the rule's
           ``engine_min_power_w`` (4 kW) .. engine max power (75 kW).
         - ``"mode+power"``: ``MultiDiscrete([5, n_power_levels])``: ``a[0]`` the
           mode, ``a[1] = j`` the engine power ``j / (n_power_levels - 1) x 75 kW``

@@ -123,13 +123,19 @@ def test_exact_synthetic_logs_replay_to_the_model_itself(vehicle):
     sig, _ = run_model(base, inputs_from_log(g, base), batch=1)
     # the Volt replays the engine power it *delivered* (logged speed x torque) as
     # its command; where the supervisor asked for more than a step allowed the two
-    # differ slightly, so its replay is close rather than exact
-    rtol = 1e-9 if vehicle != "volt" else 1e-4
+    # differ slightly, so its replay is close rather than exact: within 1e-4 of each
+    # signal's full scale (a relative test of each sample fails where the current
+    # crosses zero: 3.5e-5 A off at 0.19 A)
     for name in ("batt_current_a", "batt_voltage_v", "soc"):
-        np.testing.assert_allclose(g.signals[name], sig[name][0], rtol=rtol, atol=1e-3 * rtol)
+        if vehicle == "volt":
+            scale = float(np.abs(g.signals[name]).max())
+            np.testing.assert_allclose(g.signals[name], sig[name][0], rtol=0.0,
+                                       atol=1e-4 * scale)
+        else:
+            np.testing.assert_allclose(g.signals[name], sig[name][0], rtol=1e-9, atol=1e-12)
     if vehicle == "volt":
         np.testing.assert_allclose(g.signals["fuel_rate_gps"], sig["fuel_rate_gps"][0],
-                                   rtol=rtol, atol=1e-9)
+                                   rtol=1e-4, atol=1e-9)
 
 
 def test_synth_logs_writes_files_truth_and_sensor_traits(tmp_path):

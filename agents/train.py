@@ -761,19 +761,28 @@ def _normalize_kwargs(norm) -> dict | None:
     return kwargs
 
 
+# action modes that give each algorithm the space it needs, per env id
+DISCRETE_ACTION_MODES = {"evgym/VoltPHEV-v0": ("mode",), "evgym/Bolt2Speed-v0": ("gear",)}
+BOX_ACTION_MODES = {"evgym/VoltPHEV-v0": ("continuous",),
+                    "evgym/Bolt2Speed-v0": ("gear+regen", "regen"),
+                    "evgym/BoltBEV-v0": ("regen",)}
+
+
 def _check_action_space(algo: str, space, env_id: str, env_kwargs: Mapping) -> None:
     from gymnasium import spaces
 
-    mode = env_kwargs.get("action_mode", "default")
-    if algo == "sac" and not isinstance(space, spaces.Box):
-        raise ConfigError(f"SAC needs a continuous (Box) action space; {env_id} with "
-                          f"action_mode {mode!r} has {space}. Set env_kwargs.action_mode to "
-                          "a continuous mode (VoltPHEV-v0: continuous; Bolt2Speed-v0: "
-                          "gear+regen or regen)")
-    if algo == "dqn" and not isinstance(space, spaces.Discrete):
-        raise ConfigError(f"DQN needs a Discrete action space; {env_id} with action_mode "
-                          f"{mode!r} has {space}. Set env_kwargs.action_mode to a discrete "
-                          "mode (VoltPHEV-v0: mode; Bolt2Speed-v0: gear)")
+    mode = env_kwargs.get("action_mode")
+    shown = repr(mode) if mode is not None else "(the env's default)"
+    need = {"sac": (spaces.Box, "a continuous (Box)", BOX_ACTION_MODES, "ppo or dqn"),
+            "dqn": (spaces.Discrete, "a Discrete", DISCRETE_ACTION_MODES, "ppo or sac")}
+    if algo not in need or isinstance(space, need[algo][0]):
+        return
+    _, kind, table, others = need[algo]
+    modes = table.get(env_id, ())
+    fix = (f"set env_kwargs.action_mode to {' or '.join(repr(m) for m in modes)}" if modes
+           else f"{env_id} has no such action mode; use --algo {others}")
+    raise ConfigError(f"{algo.upper()} needs {kind} action space; {env_id} with action_mode "
+                      f"{shown} has {space}: {fix}")
 
 
 def build_envs(cfg: TrainConfig):

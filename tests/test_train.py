@@ -168,7 +168,12 @@ def test_bundled_config_and_presets():
 def test_algorithm_must_fit_the_action_space():
     cfg = tr.resolve_config(VOLT, "sac")
     cfg.section["env_kwargs"] = {"action_mode": "mode"}
-    with pytest.raises(ConfigError, match="SAC needs a continuous.*action_mode"):
+    with pytest.raises(ConfigError, match="SAC needs a continuous.*action_mode 'mode'.*"
+                       "set env_kwargs.action_mode to 'continuous'"):
+        tr.build_envs(cfg)
+    cfg = tr.resolve_config("evgym/BoltBEV-v0", "dqn")
+    with pytest.raises(ConfigError, match="DQN needs a Discrete.*the env's default.*"
+                       "BoltBEV-v0 has no such action mode; use --algo ppo or sac"):
         tr.build_envs(cfg)
 
 

@@ -15,7 +15,8 @@ step grid, which is what a simulation replays and is compared with.
 Formats
     CSV (``.csv`` or gzip-compressed ``.csv.gz``): leading ``# key: value``
     comment lines hold the metadata (YAML), then the header row, then one row
-    per time stamp; an empty cell means "not sampled". Parquet (``.parquet``,
+    per time stamp; an empty cell means "not sampled" (a cell that reads NaN or
+    inf is an error, not a gap). Parquet (``.parquet``,
     needs pyarrow): nulls (or NaN) mean "not sampled"; the metadata is a YAML
     string under the schema metadata key ``evgym``. :func:`write_log` writes
     both and round-trips through :func:`load_log`.
@@ -872,16 +873,33 @@ def _to_float(raw, column: str, where: _Where, strict: bool = True) -> np.ndarra
         try:
             _cell(c)
         except (TypeError, ValueError):
+            if isinstance(c, str) and _is_non_finite_text(c):
+                raise where.at(f"value {float(c)!r} is not finite (leave the cell empty where "
+                                "the signal was not sampled)", column, i) from None
             raise where.at(f"not a number: {c!r}", column, i) from None
     raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _is_non_finite_text(c: str) -> bool:
+    try:
+        return not math.isfinite(float(c))
+    except ValueError:
+        return False
 
 
 def _cell(c) -> float:
     if c is None:
         return math.nan
     if isinstance(c, str):
+        # text cells (CSV): empty means "not sampled"; a written NaN or inf is a bad
+        # value, not a missing one, so it is refused rather than read as a gap
         c = c.strip()
-        return float(c) if c else math.nan
+        if not c:
+            return math.nan
+        x = float(c)
+        if not math.isfinite(x):
+            raise ValueError(f"not finite: {c!r}")
+        return x
     if isinstance(c, (bool, np.bool_)):
         return float(c)
     if isinstance(c, (int, float, np.integer, np.floating)):

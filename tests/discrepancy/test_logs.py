@@ -380,6 +380,15 @@ def test_infinite_value(tmp_path):
     assert "row 3, column 'speed_kph': value inf is not finite" in message
 
 
+@pytest.mark.parametrize("cell", ["nan", "NaN", " -inf"])
+def test_written_nan_is_an_error_not_a_gap(tmp_path, cell):
+    """An empty cell means 'not sampled'; a logged NaN is a bad value and is refused,
+    even in a run far shorter than max_gap_s."""
+    message = _error(tmp_path, f"time_s,speed_kph\n0,0\n0.1,{cell}\n0.2,{cell}\n0.3,1\n")
+    assert "row 3, column 'speed_kph': value" in message and "is not finite" in message
+    assert "leave the cell empty" in message
+
+
 def test_row_with_wrong_number_of_cells(tmp_path):
     assert "row 3: row has 3 cells but the header has 2" in _error(
         tmp_path, "time_s,speed_kph\n0,0\n1,1,1\n")

@@ -162,7 +162,8 @@ class PolicyController(PlatoonController):
 
         path = Path(path)
         if not path.exists() and not Path(str(path) + ".zip").exists():
-            raise FileNotFoundError(f"{path}: no trained platoon model there (train one with "
+            raise FileNotFoundError(f"{path}: no such file; a platoon controller is 'idm' or "
+                                    "the path of a trained platoon model (train one with "
                                     "examples/train_platoon_ppo.py)")
         meta = load_sidecar(path)
         model = PPO.load(str(path), device="cpu")

@@ -364,6 +364,8 @@ def test_cli_text_and_errors(capsys, short_csv):
     _, err = capsys.readouterr()
     assert "unknown vehicle 'boltt'" in err
     assert main(["platoon", "--agents", "no/such/model.zip", "--cycle", str(short_csv)]) == 2
+    _, err = capsys.readouterr()
+    assert "no/such/model.zip: no such file" in err and "'idm' or the path" in err
 
 
 def test_cli_runs_a_trained_policy(capsys, short_csv, tiny_model):

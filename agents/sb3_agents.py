@@ -118,7 +118,12 @@ def policy_env_kwargs(spec: str, env_id: str) -> dict:
     """
     algo, _, arg = spec.partition(":")
     path = resolve_model_path(algo.strip().lower(), arg or None, env_id)
-    mode = _training_report(path).get("action_mode")
+    report = _training_report(path)
+    trained_env = report.get("env_id")
+    if trained_env and env_id and trained_env != env_id:
+        raise ValueError(f"{path} (spec '{spec}') was trained on {trained_env}; it cannot "
+                         f"drive {env_id}")
+    mode = report.get("action_mode")
     return {"action_mode": mode} if mode else {}
 
 

@@ -409,3 +409,19 @@ def test_cold_start_dp_rows_carry_a_caveat(short_cycle, tmp_path):
     assert harness.caveats(harness.evaluate("volt", ["dp"], [short_cycle])) == []
     md = harness.write_report(rows, tmp_path).read_text()
     assert "DP from a cold start" in md
+
+
+def test_policy_of_another_env_is_refused_before_any_run(capsys):
+    pytest.importorskip("stable_baselines3")
+    from pathlib import Path
+
+    import agents
+
+    volt_policy = Path(agents.__file__).parent / "pretrained" / "volt-ppo-mode"
+    rc = evaluate_cmd.run(_parser().parse_args(
+        ["evaluate", "--vehicle", "bolt2", "--agents", f"best-gear,ppo:{volt_policy}",
+         "--cycles", "udds"]))
+    _, err = capsys.readouterr()
+    assert rc == 2
+    assert "was trained on evgym/VoltPHEV-v0; it cannot drive evgym/Bolt2Speed-v0" in err
+    assert "best-gear on udds" not in err  # refused before the first run

@@ -1039,8 +1039,13 @@ def default_out_dir(cfg: TrainConfig) -> Path:
 
 
 def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = True,
-          verbose: int = 0, log: Callable[[str], None] = _stderr) -> dict:
-    """Train ``cfg`` into folder ``out``; returns the report (also written as JSON/MD)."""
+          verbose: int = 0, log: Callable[[str], None] = _stderr,
+          overwrite: bool = False) -> dict:
+    """Train ``cfg`` into folder ``out``; returns the report (also written as JSON/MD).
+
+    A folder that already holds a run (a model or a report) is refused unless
+    ``overwrite``: a second training would replace the first one's files.
+    """
     import torch
     from stable_baselines3.common.logger import configure
 
@@ -1049,6 +1054,10 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
     # ~7 ms with the default pool on 2 loaded cores).
     torch.set_num_threads(1)
     out = Path(out) if out is not None else default_out_dir(cfg)
+    held = [f for f in (MODEL_FILE, REPORT_FILE) if (out / f).exists()]
+    if held and not overwrite:
+        raise ConfigError(f"{out} already holds a training run ({', '.join(held)}); pass "
+                          "another output folder, or overwrite=True (--overwrite) to replace it")
     out.mkdir(parents=True, exist_ok=True)
     feats = optional_features()
     use_bar = progress and feats["progress_bar"]

@@ -218,6 +218,11 @@ def test_train_volt_ppo_save_load_act(tmp_path, short_cycle_csv, monkeypatch):
     assert "wltc3b" in (out / "report.md").read_text()
     # the resolved config is valid input again
     assert tr.load_config(out / "config.yaml")["sections"]
+    # a second run into the same folder would replace this one's files: refused
+    before = (out / "model.zip").read_bytes()
+    with pytest.raises(ConfigError, match="already holds a training run.*--overwrite"):
+        tr.train(cfg, out, progress=False, log=lambda m: None)
+    assert (out / "model.zip").read_bytes() == before
 
     env = gym.make(VOLT, action_mode="mode", cycles=[str(short_cycle_csv)])
     agent = make_agent(f"ppo:{out}", env)

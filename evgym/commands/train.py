@@ -3,7 +3,7 @@
 Usage::
 
     evgym train --preset volt-ppo-mode [--out DIR]
-    evgym train --preset bolt2-ppo --out agents/pretrained/bolt2-ppo
+    evgym train --preset bolt2-ppo --out agents/pretrained/bolt2-ppo --overwrite
     evgym train --env evgym/VoltPHEV-v0 --algo {ppo,sac,dqn} [--config configs/agents/X.yaml]
                 [--steps N] [--seed S] [--num-envs N] [--max-minutes M] [--out DIR] [--json]
     evgym train --list-presets
@@ -66,6 +66,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="stop after M minutes of training, then save and report")
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default runs/<preset or env-algo>-s<seed>)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="train into an --out folder that already holds a run, replacing it")
     p.add_argument("--verbose", action="store_true", help="print SB3's training tables")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--list-presets", action="store_true", help="list the presets and exit")
@@ -92,7 +94,8 @@ def run(args) -> int:
     cfg = tr.resolve_config(args.env, args.algo, preset=args.preset, config=args.config,
                             steps=args.steps, seed=args.seed, num_envs=args.num_envs,
                             max_minutes=args.max_minutes)
-    report = tr.train(cfg, args.out, progress=True, verbose=1 if args.verbose else 0)
+    report = tr.train(cfg, args.out, progress=True, verbose=1 if args.verbose else 0,
+                      overwrite=args.overwrite)
     if args.json:
         sys.stdout.write(json.dumps(report, indent=2) + "\n")
     else:

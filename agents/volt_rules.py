@@ -84,6 +84,12 @@ def _wheel_power_w(p: VoltParams, demand: StepDemand):
     return f.total_n * demand.v_mean_mps
 
 
+def bus_loads_w(p: VoltParams, ambient_c):
+    """Bus loads the engine must cover besides traction: the 12 V accessories and the
+    HVAC (the heater draws ~4 kW at -7 degC; zero between 18 and 22 degC)."""
+    return p.aux.accessory_w + hvac_power_w(p.aux, ambient_c)
+
+
 def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
                     sup: VoltSupervisorParams | None = None) -> VoltControls:
     """Mode and engine power for a batch (see the module doc)."""
@@ -105,9 +111,7 @@ def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
         on_time >= s.min_on_time_s) & lit
     engine_on = in_cs & np.where(state.engine_on, ~may_stop, want_on)
 
-    # the bus loads the engine must also cover: 12 V accessories and the HVAC (the
-    # heater draws ~4 kW at -7 degC; zero between 18 and 22 degC)
-    loads = p.aux.accessory_w + hvac_power_w(p.aux, demand.ambient_c)
+    loads = bus_loads_w(p, demand.ambient_c)
     p_e = (np.maximum(wheel, 0.0) / s.powertrain_efficiency + loads
            + s.soc_gain_w * (cs.target_soc - soc))
     p_e = np.clip(p_e, s.engine_min_power_w, p.drive_unit.engine_max_power_w)

@@ -27,7 +27,6 @@ from evgym.envs.bev_env import (
 )
 from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore
 from evgym.envs.single_base import CoreEnv
-from evgym.physics.auxiliaries import hvac_power_w
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import StepDemand
 from evgym.vehicles.loader import load_vehicle
@@ -143,12 +142,13 @@ class VoltCore(EpisodeCore):
             self._action_space = spaces.MultiDiscrete([N_MODES, self.n_power_levels])
         else:
             self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self._supervisor = self._sup_params = None
+        self._supervisor = self._sup_params = self._bus_loads = None
         if action_mode == "mode":
-            from agents.volt_rules import VoltSupervisorParams, volt_supervisor
+            from agents.volt_rules import VoltSupervisorParams, bus_loads_w, volt_supervisor
 
             self._supervisor = volt_supervisor
             self._sup_params = VoltSupervisorParams()
+            self._bus_loads = bus_loads_w
         self._resetting = np.zeros(0, dtype=np.int64)
         super().__init__(num_envs, init_soc=self.target_soc if init_soc is None else init_soc,
                          **core_kwargs)
@@ -196,7 +196,7 @@ class VoltCore(EpisodeCore):
         p, s = self.params, self._sup_params
         rule = self._supervisor(p, state, demand, s).engine_power_w
         need = (np.maximum(self.wheel_demand_w(demand), 0.0) / s.powertrain_efficiency
-                + p.aux.accessory_w + hvac_power_w(p.aux, demand.ambient_c)
+                + self._bus_loads(p, demand.ambient_c)
                 + s.soc_gain_w * np.maximum(self.target_soc - state.battery.soc, 0.0))
         need = np.clip(need, s.engine_min_power_w, self.engine_max_power_w)
         return np.where(rule > 0.0, rule, need)

@@ -872,19 +872,20 @@ def _to_float(raw, column: str, where: _Where, strict: bool = True) -> np.ndarra
     for i, c in enumerate(cells):
         try:
             _cell(c)
+        except _NonFiniteCell as exc:
+            raise where.at(f"value {exc.value!r} is not finite (leave the cell empty where "
+                           "the signal was not sampled)", column, i) from None
         except (TypeError, ValueError):
-            if isinstance(c, str) and _is_non_finite_text(c):
-                raise where.at(f"value {float(c)!r} is not finite (leave the cell empty where "
-                                "the signal was not sampled)", column, i) from None
             raise where.at(f"not a number: {c!r}", column, i) from None
     raise AssertionError("unreachable")  # pragma: no cover
 
 
-def _is_non_finite_text(c: str) -> bool:
-    try:
-        return not math.isfinite(float(c))
-    except ValueError:
-        return False
+class _NonFiniteCell(ValueError):
+    """A text cell that parses to NaN or inf (``value``)."""
+
+    def __init__(self, value: float):
+        super().__init__(f"not finite: {value!r}")
+        self.value = value
 
 
 def _cell(c) -> float:
@@ -898,7 +899,7 @@ def _cell(c) -> float:
             return math.nan
         x = float(c)
         if not math.isfinite(x):
-            raise ValueError(f"not finite: {c!r}")
+            raise _NonFiniteCell(x)
         return x
     if isinstance(c, (bool, np.bool_)):
         return float(c)

@@ -29,6 +29,7 @@ None of these is a calibration: the bundled configuration stays as it is.
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -42,9 +43,9 @@ from scipy.interpolate import PchipInterpolator  # noqa: E402
 from agents.bev_rules import max_regen  # noqa: E402
 from evgym.cycles import load_cycle  # noqa: E402
 from evgym.cycles.cycle import DriveCycle  # noqa: E402
+from evgym.discrepancy.effects import set_key  # noqa: E402
 from evgym.simulate import simulate_bev  # noqa: E402
 from evgym.vehicles.loader import (  # noqa: E402
-    _deep_merge,
     read_vehicle_mapping,
     resolve_vehicle_path,
     vehicle_from_mapping,
@@ -54,13 +55,14 @@ PAPER_RANGE_KM = 380.0  # bolt_bev_model_validated, "Model Performance ... EPA R
 WEIGHTS = {"udds": 0.55, "hwfet": 0.45}  # EPA two-cycle weighting
 ADJUSTMENT = 0.7  # EPA real-world adjustment of the two-cycle consumption
 
+# config keys each variant sets on the bundled bolt (dotted, as in effect configs)
 VARIANTS = {
     "stock": {},
-    "regen to standstill": {"regen": {"cutoff_speed_mps": 0.01, "full_speed_mps": 0.02}},
+    "regen to standstill": {"regen.cutoff_speed_mps": 0.01, "regen.full_speed_mps": 0.02},
     "smooth trace": {},
-    "no-load machine loss in ABC": {"machine": {
-        "hysteresis_w_per_radps": 0.0, "eddy_w_per_radps2": 0.0,
-        "windage_w_per_radps3": 0.0, "constant_loss_w": 0.0}},
+    "no-load machine loss in ABC": {
+        "machine.hysteresis_w_per_radps": 0.0, "machine.eddy_w_per_radps2": 0.0,
+        "machine.windage_w_per_radps3": 0.0, "machine.constant_loss_w": 0.0},
 }
 
 
@@ -90,8 +92,11 @@ def main() -> int:
     bundled = {n: load_cycle(n) for n in WEIGHTS}
     rows = []
     t0 = time.perf_counter()
-    for label, override in VARIANTS.items():
-        params = vehicle_from_mapping(_deep_merge(base, override), source=f"bolt ({label})")
+    for label, keys in VARIANTS.items():
+        mapping = copy.deepcopy(base)
+        for key, value in keys.items():
+            set_key(mapping, key, value)
+        params = vehicle_from_mapping(mapping, source=f"bolt ({label})")
         cycles = ({n: smooth_cycle(c) for n, c in bundled.items()} if label == "smooth trace"
                   else bundled)
         r = epa_range_km(params, cycles)

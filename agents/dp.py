@@ -100,8 +100,9 @@ pass 2 (default), after which value and replay agree to ~1e-12.
 
 Grids, presets, timings
 -----------------------
-Default SOC window [soc_min, target + 0.04] = [0.15, 0.21] (up to init SOC + 0.02),
-the target and the initial SOC always nodes. Presets (:func:`dp_settings`):
+Default SOC window [soc_min, target + 0.04] = [0.15, 0.21] (up to init SOC + 0.02;
+refused beyond twice that width, a charge-depleting start: pass ``soc_grid``), the
+target and the initial SOC always nodes. Presets (:func:`dp_settings`):
 ``coarse`` 31 nodes, 1 pass (tests, smoke runs); ``medium`` 61 nodes, 2 passes
 (the default); ``fine`` 121 nodes, 2 passes. Measured on one shared core: UDDS
 (1369 steps) ~15 s per pass of 61 nodes (backward) + ~3.5 s forward, i.e. ~37 s
@@ -154,6 +155,12 @@ UNMET_FACTOR = 10.0  # unmet energy costs 10 x its fuel equivalent (the env's we
 CHUNK_STEPS = 24  # time steps per batched physics call of the backward pass
 
 VOLT_ER_MODES = (LER, FER, HER)
+# The default SOC grid spans [soc_min, target + 0.04] (0.15..0.21 on the Volt); an
+# initial SOC above it widens it to init + 0.02 with the same node count. Beyond twice
+# the charge-sustaining width (init SOC > 0.25 on the Volt) the nodes are too far apart
+# for the result to be an optimum (from SOC 0.9: 0.013 SOC, and the DP used 3 % more
+# battery energy than the rule-based supervisor on 300 s of UDDS), so it refuses.
+DEFAULT_GRID_WIDEN_LIMIT = 2.0
 
 
 def dp_settings(preset: str = "medium", vehicle: str = "volt") -> dict:
@@ -559,7 +566,17 @@ def _costate(grid, j0, soc0, per_soc) -> float | None:
 def _soc_grid(p: VoltParams, soc_grid, n_soc, target, soc0):
     if soc_grid is None:
         lo = float(p.battery.soc_min)
-        hi = max(target + 0.04, soc0 + 0.02)
+        hi_cs = target + 0.04
+        hi = max(hi_cs, soc0 + 0.02)
+        if hi - lo > DEFAULT_GRID_WIDEN_LIMIT * (hi_cs - lo):
+            raise ValueError(
+                f"initial SOC {soc0:.3g} is far above the charge-sustaining target "
+                f"{target:.3g}: the default SOC grid would stretch to {hi:.3g}, "
+                f"{(hi - lo) / (int(n_soc) - 1):.2g} SOC between its {int(n_soc)} nodes "
+                f"against {(hi_cs - lo) / (int(n_soc) - 1):.2g} from the target, too coarse "
+                "for an optimum (a charge-depleting start: the Volt DP is charge "
+                "sustaining). Start near the target, or pass soc_grid= with the spacing "
+                "you need (e.g. np.linspace(0.15, 0.92, 800): ~13x the default's time)")
         grid = np.linspace(lo, hi, int(n_soc))
     else:
         grid = np.asarray(soc_grid, dtype=float).reshape(-1)
@@ -676,7 +693,8 @@ def dp_volt_cs(params: VoltParams, cycle, *, soc_grid=None, n_soc: int = 61,
     cycle: a :class:`~evgym.cycles.DriveCycle`, a bundled cycle name, or
         :class:`CycleDemands` (what :class:`DPAgent` passes: the env's own demands).
     soc_grid: SOC nodes; default ``n_soc`` nodes evenly over [soc_min, target +
-        0.05] (and up to init_soc + 0.02). The target and the initial SOC are always
+        0.04] (and up to init_soc + 0.02; an init_soc that stretches it beyond twice
+        that width raises ValueError). The target and the initial SOC are always
         added as nodes.
     n_power_levels: engine power levels ``j / (L - 1) x 75 kW`` (the env's).
     warm: warm engine (coolant at the thermostat, catalyst lit) for the initial

@@ -248,6 +248,23 @@ def test_volt_terminal_soc_corrected_and_errors():
         dp_settings("ultra")
 
 
+def test_volt_default_grid_refuses_a_charge_depleting_start():
+    # the default grid keeps its node count; stretched from SOC 0.9 it is 0.013 SOC
+    # apart, no optimum: dp_volt_cs and the DP agent on such an env refuse it
+    with pytest.raises(ValueError, match="far above the charge-sustaining target"):
+        dp_volt_cs(VOLT, TINY, init_soc=0.9)
+    env = gym.make("evgym/VoltPHEV-v0", action_mode="mode+power", cycles=[TINY])
+    obs, info = env.reset(seed=0, options={"init_soc": 0.9})
+    agent = make_agent("dp", env)
+    agent.reset(0)
+    with pytest.raises(ValueError, match="soc_grid="):
+        agent.act(obs, info)
+    # up to twice the charge-sustaining width, and with a grid of one's own, it runs
+    assert np.isfinite(dp_volt_cs(VOLT, TINY, n_soc=11, init_soc=0.24).cost_g)
+    r = dp_volt_cs(VOLT, TINY, init_soc=0.9, soc_grid=np.linspace(0.15, 0.92, 41))
+    assert r.actions.shape == (TINY.n_steps, 2) and np.isfinite(r.cost_g)
+
+
 # --------------------------------------------------------------------------- BEV
 
 

@@ -21,6 +21,10 @@ Public API
 :class:`DPAgent`, registered as ``dp`` (``dp:coarse`` / ``dp:fine`` pick a preset)
     Plans for the episode the env runs, on its first ``act`` (solutions cached by
     vehicle, demands, initial state and settings), then replays the actions.
+:class:`VoltDPPolicy` ``(params, result)``
+    The Volt DP's decision rule from any state at any step of its cycle (a result
+    solved with ``keep_tables=True``): the forward pass's choice, for a batch of
+    states; an expert for imitation learning (``benchmarks/volt_dp_imitation.py``).
 :func:`dp_settings` ``(preset, vehicle)``: the grid presets below.
 :class:`CycleDemands`: per-step demand arrays from a cycle or from an env's core.
 
@@ -375,11 +379,26 @@ class VoltDPResult:
     passes: list = field(default_factory=list)  # (value, forward cost) per pass
     cost_to_go: np.ndarray | None = None  # (N + 1, S, C) if keep_tables
     stages: list | None = None  # per step VoltStage if keep_tables
+    switch_cost_g: float = 0.0  # the extra cost per mode switch it was solved with
 
     @property
     def replay_gap(self) -> float:
         """(forward cost - DP value) / DP value: the modelling error of the backward pass."""
         return (self.forward_cost_g - self.cost_g) / max(abs(self.cost_g), 1e-9)
+
+
+def _volt_stage_cost(res, dt_s, unmet_g_per_j, soc_floor, switch_cost_g):
+    """Stage of the Volt DP per physics result: (cost without the infeasibility
+    charge (g), infeasible, next SOC)."""
+    unmet_w = np.maximum(res.unmet_power_w, 0.0)
+    bad = (unmet_w > UNMET_TOL_W) | (res.soc <= soc_floor)
+    cost = (res.fuel_g + unmet_g_per_j * unmet_w * dt_s
+            + switch_cost_g * np.asarray(res.switched, dtype=float))
+    return cost, bad, res.soc
+
+
+def _unmet_g_per_j(p: VoltParams) -> float:
+    return UNMET_FACTOR / (p.engine.fuel_lhv_j_per_kg * 1e-3 * ENGINE_TO_BATTERY_EFFICIENCY)
 
 
 class _VoltStageModel:
@@ -390,8 +409,7 @@ class _VoltStageModel:
         self.p, self.d, self.grid, self.ctrl, self.fill = p, demands, grid, ctrl, fill
         self.soc_ref = float(soc_ref)
         self.switch_cost_g = float(switch_cost_g)
-        lhv_g = p.engine.fuel_lhv_j_per_kg * 1e-3
-        self.unmet_g_per_j = UNMET_FACTOR / (lhv_g * ENGINE_TO_BATTERY_EFFICIENCY)
+        self.unmet_g_per_j = _unmet_g_per_j(p)
         self.soc_floor = float(p.battery.soc_min) + 1e-9
         n, c = demands.n_steps, ctrl.size
         # requested engine points of every control at every step (N, C)
@@ -447,11 +465,8 @@ class _VoltStageModel:
 
     def stage_cost(self, res):
         """(cost without the infeasibility charge (g), infeasible, next SOC), flat."""
-        unmet_w = np.maximum(res.unmet_power_w, 0.0)
-        bad = (unmet_w > UNMET_TOL_W) | (res.soc <= self.soc_floor)
-        cost = (res.fuel_g + self.unmet_g_per_j * unmet_w * self.d.dt_s
-                + self.switch_cost_g * np.asarray(res.switched, dtype=float))
-        return cost, bad, res.soc
+        return _volt_stage_cost(res, self.d.dt_s, self.unmet_g_per_j, self.soc_floor,
+                                self.switch_cost_g)
 
     def _steady(self, ks, soc):
         """Every control from its own class's steady state at SOC ``soc`` (K, B) where
@@ -792,7 +807,69 @@ def dp_volt_cs(params: VoltParams, cycle, *, soc_grid=None, n_soc: int = 61,
         terminal_cost=terminal_fn,
         touched_grid_top=bool(soc.max() >= grid[-1] - 1e-12), infeasible_steps=infeasible,
         timings_s=timings, passes=log, cost_to_go=tables if keep_tables else None,
-        stages=stages)
+        stages=stages, switch_cost_g=float(switch_cost_g))
+
+
+class VoltDPPolicy:
+    """The Volt DP's decision rule, from any state at any step of its cycle.
+
+    At step ``k`` it picks the control that minimises the stage cost (true physics
+    from the given state, as the forward pass does) plus the backward pass's
+    cost-to-go at step ``k + 1``, interpolated at the SOC the control leads to.
+    Along the DP's own trajectory this is its plan; off it (another SOC, mode or
+    engine point), it is the DP's answer there: an expert to label states with
+    (imitation learning, DAgger) or to study the optimum's feedback law.
+
+    ``result`` must come from :func:`dp_volt_cs` with ``keep_tables=True``, and the
+    states and demands must be those of its cycle (step ``k`` of ``result``).
+    """
+
+    def __init__(self, params: VoltParams, result: VoltDPResult):
+        if result.cost_to_go is None:
+            raise ValueError("VoltDPPolicy needs the cost-to-go: solve with "
+                             "dp_volt_cs(..., keep_tables=True)")
+        if result.vehicle != params.name:
+            raise ValueError(f"the DP result is for {result.vehicle!r}, the params are "
+                             f"{params.name!r}")
+        self.params = params
+        self.result = result
+        self.ctrl = VoltControlSet.build(params, result.n_power_levels)
+        self.n_steps = int(result.cost_to_go.shape[0] - 1)
+        self._unmet_g_per_j = _unmet_g_per_j(params)
+        self._soc_floor = float(params.battery.soc_min) + 1e-9
+
+    def control_costs(self, state: VoltState, demand: StepDemand, k) -> np.ndarray:
+        """(B, C) cost (g) of each control for each of the B states at steps ``k``:
+        stage + cost-to-go, infeasible controls charged ``BIG_G``."""
+        c = self.ctrl.size
+        soc = np.asarray(state.battery.soc, dtype=float).reshape(-1)
+        b = soc.size
+        k = np.broadcast_to(np.asarray(k, dtype=np.int64), (b,))
+        if np.any((k < 0) | (k >= self.n_steps)):
+            raise ValueError(f"step k must lie in [0, {self.n_steps}), got "
+                             f"{k.min()}..{k.max()}")
+        tiled = _tile_volt_state(state, c)
+        d = StepDemand(*[np.repeat(np.broadcast_to(np.asarray(a, dtype=float), (b,)), c)
+                         for a in demand[:4]], demand.dt_s)
+        controls = VoltControls(mode=np.tile(self.ctrl.mode, b),
+                                engine_power_w=np.tile(self.ctrl.power_w, b),
+                                regen_fraction=np.ones(b * c))
+        res, _ = volt_step(self.params, tiled, d, controls)
+        cost, bad, socn = _volt_stage_cost(res, demand.dt_s, self._unmet_g_per_j,
+                                           self._soc_floor, self.result.switch_cost_g)
+        grid = self.result.soc_grid
+        tab = self.result.cost_to_go[k + 1]  # (B, S, C)
+        q = socn.reshape(b, c)
+        i = np.clip(np.searchsorted(grid, q, side="right") - 1, 0, grid.size - 2)
+        w = np.clip((q - grid[i]) / (grid[i + 1] - grid[i]), 0.0, 1.0)
+        rows, cols = np.arange(b)[:, None], np.arange(c)[None, :]
+        j_next = (1.0 - w) * tab[rows, i, cols] + w * tab[rows, i + 1, cols]
+        return (cost + BIG_G * bad).reshape(b, c) + j_next
+
+    def __call__(self, state: VoltState, demand: StepDemand, k) -> np.ndarray:
+        """(B, 2) int64 actions of the env's ``"mode+power"`` action mode."""
+        best = np.argmin(self.control_costs(state, demand, k), axis=1)
+        return np.stack([self.ctrl.mode[best], self.ctrl.level[best]], axis=1).astype(np.int64)
 
 
 # --------------------------------------------------------------------------- BEV

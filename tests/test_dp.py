@@ -25,6 +25,7 @@ from agents.dp import (
     CycleDemands,
     DPAgent,
     VoltControlSet,
+    VoltDPPolicy,
     _nearest_index,
     clear_cache,
     dp_bev,
@@ -215,6 +216,34 @@ def test_volt_replay_through_env_reproduces_dp_cost(segment_dp):
     first = agent.act(None, {})
     assert agent.plan is r
     assert np.array_equal(first, r.actions[0])
+
+
+def test_volt_dp_policy_is_the_plan_on_its_trajectory_and_answers_off_it():
+    env = gym.make("evgym/VoltPHEV-v0", action_mode="mode+power", cycles=[SHORT])
+    env.reset(seed=0)
+    core = env.unwrapped.core
+    r = dp_volt_cs(VOLT, CycleDemands.from_core(core), initial_state=core.state, n_soc=21,
+                   passes=1, keep_tables=True)
+    policy = VoltDPPolicy(VOLT, r)
+    for k in range(SHORT.n_steps):  # along the plan: the plan's action, step by step
+        a = policy(core.state, core.demand_at(), k)
+        assert a.shape == (1, 2) and np.array_equal(a[0], r.actions[k]), k
+        env.step(a[0])
+    assert core.state.battery.soc[0] == pytest.approx(r.final_soc, abs=1e-12)
+    # a batch of states off the plan, each at its own step: finite costs, one action
+    # per state, and from the SOC floor it does not drive EV up the hill
+    states = _tile(warm_state(VOLT, 1, soc=0.17), 3)
+    states = states._replace(battery=states.battery._replace(
+        soc=np.array([0.151, 0.17, 0.2])))
+    demand = CycleDemands.from_cycle(SHORT).at([10, 10, 10], 1)
+    costs = policy.control_costs(states, demand, [10, 10, 10])
+    assert costs.shape == (3, policy.ctrl.size) and np.isfinite(costs).all()
+    a = policy(states, demand, 10)
+    assert a.shape == (3, 2) and a[0, 0] >= 2  # engine on at the floor (LER/FER/HER)
+    with pytest.raises(ValueError, match="step k"):
+        policy(states, demand, SHORT.n_steps)
+    with pytest.raises(ValueError, match="keep_tables=True"):
+        VoltDPPolicy(VOLT, dp_volt_cs(VOLT, TINY, n_soc=11, passes=1))
 
 
 def test_volt_dp_beats_rule_based_supervisor(segment_dp):

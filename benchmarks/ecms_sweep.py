@@ -1,14 +1,16 @@
 """Sweep the A-ECMS weights on a cycle the benchmark does not score (WLTC 3b).
 
     python benchmarks/ecms_sweep.py [--cycles wltc3b] [--s0 2.7,3.0,3.3]
-                                    [--kp 30,60,120] [--start-penalty-kj 0,10] [--json]
+                                    [--kp 30,60,120] [--ki 0] [--start-penalty-kj 0,10]
+                                    [--json]
 
 The defaults of :class:`agents.ecms.ECMSParams` (s0 3.0, k_p 60, no extra start
 penalty) were chosen on UDDS, HWFET and US06, the cycles ``evgym benchmark``
 scores them on. This script asks whether a cycle kept out of that scoring would
 have chosen differently: it runs the A-ECMS over the grid of equivalence factor
-``s0``, SOC gain ``k_p`` and extra engine-start penalty, charge sustaining with a
-warm engine from SOC 0.17 as the benchmark does, and prints each setting's
+``s0``, SOC gain ``k_p`` (and integral gain ``k_i``, default 0 only) and extra
+engine-start penalty, charge sustaining with a warm engine from SOC 0.17 as the
+benchmark does, and prints each setting's
 SOC-corrected fuel (SAE J1711 style, as the harness reports it), its gap to the
 DP optimum on the same cycle, and the final SOC (a setting that ends high is
 credited at the 0.30 J1711 efficiency, which over-credits charging; see
@@ -58,6 +60,7 @@ def main() -> int:
     ap.add_argument("--cycles", default="wltc3b", help="comma-separated cycles (default wltc3b)")
     ap.add_argument("--s0", type=floats, default=[2.7, 3.0, 3.3])
     ap.add_argument("--kp", type=floats, default=[30.0, 60.0, 120.0])
+    ap.add_argument("--ki", type=floats, default=[0.0])
     ap.add_argument("--start-penalty-kj", type=floats, default=[0.0, 10.0])
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
@@ -67,12 +70,13 @@ def main() -> int:
     dp_costs = {r["cycle"]: r["soc_corrected_fuel_g"] for r in dp}
     default = ECMSParams()
     rows = []
-    for s0, kp, start_kj in itertools.product(args.s0, args.kp, args.start_penalty_kj):
-        params = ECMSParams(s0=s0, kp=kp, start_penalty_j=start_kj * 1e3)
-        name = f"ecms-s0={s0:g}-kp={kp:g}-start={start_kj:g}kj"
+    for s0, kp, ki, start_kj in itertools.product(args.s0, args.kp, args.ki,
+                                                  args.start_penalty_kj):
+        params = ECMSParams(s0=s0, kp=kp, ki=ki, start_penalty_j=start_kj * 1e3)
+        name = f"ecms-s0={s0:g}-kp={kp:g}-ki={ki:g}-start={start_kj:g}kj"
         ecms_variant(name, params)
         for r in harness.evaluate("volt", [name], cycles, dp_costs=dp_costs):
-            rows.append({"s0": s0, "kp": kp, "start_penalty_kj": start_kj,
+            rows.append({"s0": s0, "kp": kp, "ki": ki, "start_penalty_kj": start_kj,
                          "default": params == default, "cycle": r["cycle"],
                          "soc_corrected_fuel_g": r["soc_corrected_fuel_g"],
                          "gap_to_dp": r["gap_to_dp"], "final_soc": r["final_soc"]})
@@ -80,11 +84,12 @@ def main() -> int:
         print(json.dumps({"dp": dp_costs, "rows": rows}, indent=2))
         return 0
     print("  ".join(f"DP {c}: {g:.1f} g" for c, g in dp_costs.items()))
-    print(f"{'s0':>5} {'k_p':>6} {'start kJ':>8} {'cycle':>7} {'SOC-corr. g':>11} "
+    print(f"{'s0':>5} {'k_p':>6} {'k_i':>5} {'start kJ':>8} {'cycle':>7} {'SOC-corr. g':>11} "
           f"{'gap %':>7} {'final SOC':>9}")
     for r in sorted(rows, key=lambda r: (r["cycle"], r["gap_to_dp"])):
         mark = "  <- default" if r["default"] else ""
-        print(f"{r['s0']:>5g} {r['kp']:>6g} {r['start_penalty_kj']:>8g} {r['cycle']:>7} "
+        print(f"{r['s0']:>5g} {r['kp']:>6g} {r['ki']:>5g} {r['start_penalty_kj']:>8g} "
+              f"{r['cycle']:>7} "
               f"{r['soc_corrected_fuel_g']:>11.1f} {100 * r['gap_to_dp']:>+7.2f} "
               f"{r['final_soc']:>9.4f}{mark}")
     print(f"\n{time.perf_counter() - t0:.0f} s")

@@ -235,11 +235,19 @@ def test_volt_dp_policy_is_the_plan_on_its_trajectory_and_answers_off_it():
     states = _tile(warm_state(VOLT, 1, soc=0.17), 3)
     states = states._replace(battery=states.battery._replace(
         soc=np.array([0.151, 0.17, 0.2])))
-    demand = CycleDemands.from_cycle(SHORT).at([10, 10, 10], 1)
-    costs = policy.control_costs(states, demand, [10, 10, 10])
+    steps = [10, 20, 30]
+    demand = CycleDemands.from_cycle(SHORT).at(steps, 1)
+    costs = policy.control_costs(states, demand, steps)
     assert costs.shape == (3, policy.ctrl.size) and np.isfinite(costs).all()
-    a = policy(states, demand, 10)
+    a = policy(states, demand, steps)
     assert a.shape == (3, 2) and a[0, 0] >= 2  # engine on at the floor (LER/FER/HER)
+    # each state is priced with its own step's cost-to-go: the rows are those of
+    # the states one at a time
+    for j, k in enumerate(steps):
+        one = _take(states, [j])
+        np.testing.assert_allclose(
+            policy.control_costs(one, CycleDemands.from_cycle(SHORT).at([k], 1), k)[0],
+            costs[j], rtol=1e-12)
     with pytest.raises(ValueError, match="step k"):
         policy(states, demand, SHORT.n_steps)
     with pytest.raises(ValueError, match="keep_tables=True"):

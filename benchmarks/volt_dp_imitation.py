@@ -171,12 +171,18 @@ def main() -> None:
                     help="soft-target temperature (g of fuel)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
+    wltc = load_cycle("wltc3b")
+    longest = int(wltc.time_s[-1] - wltc.time_s[0]) - 1
+    if not UNLABELLED_TAIL_STEPS < args.window <= longest:
+        ap.error(f"--window must lie in ({UNLABELLED_TAIL_STEPS}, {longest}] s, got "
+                 f"{args.window}")
+    if args.stride < 1 or args.rounds < 0 or not args.temperature_g > 0.0:
+        ap.error("--stride must be >= 1, --rounds >= 0 and --temperature-g > 0")
     import torch
 
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     p = load_vehicle("volt")
-    wltc = load_cycle("wltc3b")
     wins = windows(wltc, args.window, args.stride)
     experts = [VoltDPPolicy(p, dp_volt_cs(p, w, keep_tables=True)) for w in wins]
     refs = {name: dp_volt_cs(p, load_cycle(name)).soc_corrected_fuel_g

@@ -37,8 +37,13 @@ windows cover (a fit check, not held out).
 Measured figures (2-core machine, torch 1 thread, defaults, seed 0; 462 s)
 are in the README's Volt PPO paragraph. Needs torch (the ``rl`` extra).
 
+With ``--regret``, after the last round each evaluation cycle is driven once more
+and every state the policy reaches is priced by that cycle's own DP
+(``VoltDPPolicy``, a diagnosis only: the policy never sees these cycles): per 200 s,
+the one-step regret of the policy's control and how often each runs the engine.
+
 Usage: python benchmarks/volt_dp_imitation.py [--rounds 8] [--window 600] [--stride 150]
-       [--temperature-g 0.2] [--seed 0]
+       [--temperature-g 0.2] [--seed 0] [--regret]
 """
 
 from __future__ import annotations
@@ -48,7 +53,7 @@ import time
 
 import numpy as np
 
-from agents.dp import VoltDPPolicy, dp_volt_cs
+from agents.dp import BIG_G, VoltDPPolicy, dp_volt_cs
 from evgym.cycles import load_cycle
 from evgym.cycles.cycle import DriveCycle
 from evgym.envs.volt_env import build_volt_core
@@ -148,18 +153,46 @@ def collect(core, experts, net, steps: int):
     return np.concatenate(xs), np.concatenate(ys)
 
 
-def drive(net, cycle) -> tuple[float, float, int | None]:
-    """(fuel g, final SOC, second the battery hit soc_min or None) on a whole cycle."""
+def drive(net, cycle, expert=None):
+    """(fuel g, final SOC, second the battery hit soc_min or None, trace) on a whole
+    cycle. With ``expert`` (the cycle's own :class:`VoltDPPolicy`) the trace holds per
+    step: second, the policy's control, the expert's, and the regret (g) of the
+    policy's control under the expert's prices (NaN where the expert finds the
+    policy's control infeasible: demand unmet or SOC at the floor); else None."""
     core = build_volt_core(1, action_mode="mode+power", cycles=[cycle], init_soc=0.17,
                            cold_start=False, ambient_c=22.0)
     core.seed(0, 0)
     core.reset_envs([0])
     fuel = 0.0
+    trace = [] if expert is not None else None
     while True:
-        _, term, trunc, _, info = core.step(net.act(core.observe()))
+        obs = core.observe()
+        if expert is not None:
+            costs = expert.control_costs(core.state, core.demand_at(), int(core.k[0]))[0]
+            mine = int(net.control(obs)[0])
+            regret = float(costs[mine] - costs.min())
+            trace.append((int(core.k[0]), mine, int(costs.argmin()),
+                          regret if regret < 0.5 * BIG_G else np.nan))
+        _, term, trunc, _, info = core.step(net.act(obs))
         fuel += float(info["fuel_g"][0])
         if term[0] or trunc[0]:
-            return fuel, float(core.state.battery.soc[0]), int(core.k[0]) if term[0] else None
+            return (fuel, float(core.state.battery.soc[0]),
+                    int(core.k[0]) if term[0] else None, trace)
+
+
+def print_regret(name: str, trace, seg_s: int = 200) -> None:
+    """Where on ``name`` the policy departs from that cycle's own DP, per segment."""
+    t = np.array(trace)
+    bad = np.isnan(t[:, 3])
+    print(f"{name}: one-step regret under its own DP's prices {np.nansum(t[:, 3]):.1f} g, "
+          f"{int(bad.sum())} infeasible choices (not in the sum)")
+    print(f"{'seconds':>11} {'regret g':>8} {'engine on: policy':>17} {'DP':>5} {'differ':>6}")
+    for a in range(0, int(t[-1, 0]) + 1, seg_s):
+        m = (t[:, 0] >= a) & (t[:, 0] < a + seg_s)
+        if m.any():
+            print(f"{a:>5}-{a + seg_s:<5} {np.nansum(t[m, 3]):>8.1f} "
+                  f"{np.mean(t[m, 1] >= 2):>17.2f} {np.mean(t[m, 2] >= 2):>5.2f} "
+                  f"{np.mean(t[m, 1] != t[m, 2]):>6.2f}")
 
 
 def main() -> None:
@@ -170,6 +203,9 @@ def main() -> None:
     ap.add_argument("--temperature-g", type=float, default=0.2,
                     help="soft-target temperature (g of fuel)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--regret", action="store_true",
+                    help="after the last round, show per 200 s where the policy departs "
+                         "from each evaluation cycle's own DP (its prices, its choice)")
     args = ap.parse_args()
     wltc = load_cycle("wltc3b")
     longest = int(wltc.time_s[-1] - wltc.time_s[0]) - 1
@@ -185,8 +221,9 @@ def main() -> None:
     p = load_vehicle("volt")
     wins = windows(wltc, args.window, args.stride)
     experts = [VoltDPPolicy(p, dp_volt_cs(p, w, keep_tables=True)) for w in wins]
-    refs = {name: dp_volt_cs(p, load_cycle(name)).soc_corrected_fuel_g
-            for name in (*EVAL_CYCLES, "wltc3b")}
+    ref_dp = {name: dp_volt_cs(p, load_cycle(name), keep_tables=args.regret)
+              for name in (*EVAL_CYCLES, "wltc3b")}
+    refs = {name: r.soc_corrected_fuel_g for name, r in ref_dp.items()}
     print(f"DP on {len(wins)} WLTC 3b windows of {args.window} s and on the evaluation "
           f"cycles: {time.perf_counter() - t0:.0f} s")
     print("DP SOC-corrected fuel: " + ", ".join(f"{k} {v:.1f} g" for k, v in refs.items()))
@@ -208,13 +245,17 @@ def main() -> None:
         acc = net.fit(x, y, 20 if r == 0 else 8, rng)
         cells = []
         for name in (*EVAL_CYCLES, "wltc3b"):
-            fuel, soc, empty = drive(net, load_cycle(name))
+            fuel, soc, empty, _ = drive(net, load_cycle(name))
             sc = soc_corrected_fuel_g(fuel, 0.17, soc, p.battery.nominal_energy_wh,
                                       p.engine.fuel_lhv_j_per_kg)
             cells.append(f"EMPTY at {empty} s" if empty is not None else
                          f"{sc:.1f} g {100 * (sc / refs[name] - 1):+.1f} % {soc:.3f}")
         print(f"{r:>5} {len(x):>7} {acc:>5.3f} | " + " | ".join(f"{c:>24}" for c in cells),
               flush=True)
+    if args.regret:
+        for name in EVAL_CYCLES:
+            *_, trace = drive(net, load_cycle(name), VoltDPPolicy(p, ref_dp[name]))
+            print_regret(name, trace)
     print(f"total {time.perf_counter() - t0:.0f} s")
 
 

@@ -618,6 +618,31 @@ def _tile_volt_state(state: VoltState, reps: int) -> VoltState:
                      *[rep(a) for a in state[1:]])
 
 
+def _price_controls(p: VoltParams, ctrl: VoltControlSet, state: VoltState,
+                    demand: StepDemand, j_next: np.ndarray, grid: np.ndarray,
+                    unmet_g_per_j: float, soc_floor: float, switch_cost_g: float):
+    """Every control from each of B states through the true physics, priced as the
+    forward pass does: stage cost + BIG_G if infeasible + the cost-to-go ``j_next``
+    ((B, S, C): each state's table of the next step) interpolated at the SOC the
+    control leads to. Returns (physics result and next state, flat B x C with the
+    controls fastest; total cost (B, C))."""
+    c = ctrl.size
+    b = np.asarray(state.battery.soc).reshape(-1).size
+    d = StepDemand(*[np.repeat(np.broadcast_to(np.asarray(a, dtype=float), (b,)), c)
+                     for a in demand[:4]], demand.dt_s)
+    controls = VoltControls(mode=np.tile(ctrl.mode, b), engine_power_w=np.tile(ctrl.power_w, b),
+                            regen_fraction=np.ones(b * c))
+    res, nxt = volt_step(p, _tile_volt_state(state, c), d, controls)
+    cost, bad, socn = _volt_stage_cost(res, demand.dt_s, unmet_g_per_j, soc_floor,
+                                       switch_cost_g)
+    q = socn.reshape(b, c)
+    i = np.clip(np.searchsorted(grid, q, side="right") - 1, 0, grid.size - 2)
+    w = np.clip((q - grid[i]) / (grid[i + 1] - grid[i]), 0.0, 1.0)
+    rows, cols = np.arange(b)[:, None], np.arange(c)[None, :]
+    jn = (1.0 - w) * j_next[rows, i, cols] + w * j_next[rows, i + 1, cols]
+    return res, nxt, (cost + BIG_G * bad).reshape(b, c) + jn
+
+
 def _volt_backward(model: _VoltStageModel, j_end: np.ndarray, nearest: bool,
                    keep_tables: bool):
     d, grid, c = model.d, model.grid, model.ctrl.size
@@ -649,9 +674,7 @@ def _volt_backward(model: _VoltStageModel, j_end: np.ndarray, nearest: bool,
 def _volt_forward(model: _VoltStageModel, tables, state0: VoltState):
     """Greedy pass through the exact physics with the DP's cost-to-go."""
     p, d, ctrl, grid = model.p, model.d, model.ctrl, model.grid
-    n, c = d.n_steps, ctrl.size
-    controls = VoltControls(mode=ctrl.mode.copy(), engine_power_w=ctrl.power_w.copy(),
-                            regen_fraction=np.ones(c))
+    n = d.n_steps
     state = state0
     choice = np.empty(n, dtype=np.int64)
     fuel = np.empty(n)
@@ -661,7 +684,6 @@ def _volt_forward(model: _VoltStageModel, tables, state0: VoltState):
     pens = {"catalyst": 0.0, "cold_start": 0.0, "cranking": 0.0, "transient": 0.0}
     starts = switches = infeasible = 0
     traj = {k: np.empty(n) for k in VoltFill._fields}
-    cols = np.arange(c)
     for k in range(n):
         traj["v1_v"][k] = state.battery.v1_v[0]
         traj["v2_v"][k] = state.battery.v2_v[0]
@@ -669,11 +691,11 @@ def _volt_forward(model: _VoltStageModel, tables, state0: VoltState):
         traj["coolant_c"][k] = state.coolant_c[0]
         traj["catalyst_c"][k] = state.catalyst_c[0]
         traj["time_since_switch_s"][k] = state.time_since_switch_s[0]
-        tiled = _tile_volt_state(state, c)
-        res, nxt = volt_step(p, tiled, d.at([k], c), controls)
-        cost, bad, socn = model.stage_cost(res)
-        total = cost + BIG_G * bad + _interp_columns(grid, tables[k + 1], socn, cols)
-        best = int(np.argmin(total))
+        res, nxt, total = _price_controls(p, ctrl, state, d.at([k], 1), tables[k + 1][None],
+                                          grid, model.unmet_g_per_j, model.soc_floor,
+                                          model.switch_cost_g)
+        cost, bad, _ = model.stage_cost(res)
+        best = int(np.argmin(total[0]))
         if bad[best]:
             infeasible += 1
         choice[k] = best
@@ -841,30 +863,16 @@ class VoltDPPolicy:
     def control_costs(self, state: VoltState, demand: StepDemand, k) -> np.ndarray:
         """(B, C) cost (g) of each control for each of the B states at steps ``k``:
         stage + cost-to-go, infeasible controls charged ``BIG_G``."""
-        c = self.ctrl.size
-        soc = np.asarray(state.battery.soc, dtype=float).reshape(-1)
-        b = soc.size
+        b = np.asarray(state.battery.soc).reshape(-1).size
         k = np.broadcast_to(np.asarray(k, dtype=np.int64), (b,))
         if np.any((k < 0) | (k >= self.n_steps)):
             raise ValueError(f"step k must lie in [0, {self.n_steps}), got "
                              f"{k.min()}..{k.max()}")
-        tiled = _tile_volt_state(state, c)
-        d = StepDemand(*[np.repeat(np.broadcast_to(np.asarray(a, dtype=float), (b,)), c)
-                         for a in demand[:4]], demand.dt_s)
-        controls = VoltControls(mode=np.tile(self.ctrl.mode, b),
-                                engine_power_w=np.tile(self.ctrl.power_w, b),
-                                regen_fraction=np.ones(b * c))
-        res, _ = volt_step(self.params, tiled, d, controls)
-        cost, bad, socn = _volt_stage_cost(res, demand.dt_s, self._unmet_g_per_j,
-                                           self._soc_floor, self.result.switch_cost_g)
-        grid = self.result.soc_grid
-        tab = self.result.cost_to_go[k + 1]  # (B, S, C)
-        q = socn.reshape(b, c)
-        i = np.clip(np.searchsorted(grid, q, side="right") - 1, 0, grid.size - 2)
-        w = np.clip((q - grid[i]) / (grid[i + 1] - grid[i]), 0.0, 1.0)
-        rows, cols = np.arange(b)[:, None], np.arange(c)[None, :]
-        j_next = (1.0 - w) * tab[rows, i, cols] + w * tab[rows, i + 1, cols]
-        return (cost + BIG_G * bad).reshape(b, c) + j_next
+        *_, total = _price_controls(self.params, self.ctrl, state, demand,
+                                    self.result.cost_to_go[k + 1], self.result.soc_grid,
+                                    self._unmet_g_per_j, self._soc_floor,
+                                    self.result.switch_cost_g)
+        return total
 
     def __call__(self, state: VoltState, demand: StepDemand, k) -> np.ndarray:
         """(B, 2) int64 actions of the env's ``"mode+power"`` action mode."""

@@ -135,12 +135,12 @@ def collect(core, experts, net, steps: int):
         obs = core.observe()
         ks = core.k.copy()
         costs = np.empty((core.num_envs, experts[0].ctrl.size))
+        d = core.demand_at()
         for c in np.unique(core.cycle_index):  # one expert per window
             m = core.cycle_index == c
             st = type(core.state)(type(core.state.battery)(
                 *[np.asarray(a)[m] for a in core.state.battery]),
                 *[np.asarray(a)[m] for a in core.state[1:]])
-            d = core.demand_at()
             costs[m] = experts[c].control_costs(
                 st, type(d)(*[np.asarray(a)[m] for a in d[:4]], d.dt_s), ks[m])
         keep = ks < core.end - UNLABELLED_TAIL_STEPS

@@ -25,6 +25,8 @@ Public API
     The Volt DP's decision rule from any state at any step of its cycle (a result
     solved with ``keep_tables=True``): the forward pass's choice, for a batch of
     states; an expert for imitation learning (``benchmarks/volt_dp_imitation.py``).
+:func:`default_grid_problem` ``(params, soc0)``: why the default SOC grid cannot
+    serve a start at ``soc0`` (a charge-depleting one), or None.
 :func:`dp_settings` ``(preset, vehicle)``: the grid presets below.
 :class:`CycleDemands`: per-step demand arrays from a cycle or from an env's core.
 
@@ -578,21 +580,32 @@ def _costate(grid, j0, soc0, per_soc) -> float | None:
     return float(lam)
 
 
+def default_grid_problem(p: VoltParams, soc0: float, target: float | None = None,
+                         n_soc: int = 61) -> str | None:
+    """Why the default SOC grid cannot serve a start at ``soc0`` (None if it can):
+    stretched beyond ``DEFAULT_GRID_WIDEN_LIMIT`` x its charge-sustaining width."""
+    target = float(p.charge_sustaining.target_soc if target is None else target)
+    lo = float(p.battery.soc_min)
+    hi_cs = target + 0.04
+    hi = max(hi_cs, soc0 + 0.02)
+    if hi - lo <= DEFAULT_GRID_WIDEN_LIMIT * (hi_cs - lo):
+        return None
+    return (f"initial SOC {soc0:.3g} is far above the charge-sustaining target "
+            f"{target:.3g}: the default SOC grid would stretch to {hi:.3g}, "
+            f"{(hi - lo) / (int(n_soc) - 1):.2g} SOC between its {int(n_soc)} nodes "
+            f"against {(hi_cs - lo) / (int(n_soc) - 1):.2g} from the target, too coarse "
+            "for an optimum (a charge-depleting start: the Volt DP is charge "
+            "sustaining). Start near the target, or pass soc_grid= with the spacing "
+            "you need (e.g. np.linspace(0.15, 0.92, 800): ~13x the default's time)")
+
+
 def _soc_grid(p: VoltParams, soc_grid, n_soc, target, soc0):
     if soc_grid is None:
-        lo = float(p.battery.soc_min)
-        hi_cs = target + 0.04
-        hi = max(hi_cs, soc0 + 0.02)
-        if hi - lo > DEFAULT_GRID_WIDEN_LIMIT * (hi_cs - lo):
-            raise ValueError(
-                f"initial SOC {soc0:.3g} is far above the charge-sustaining target "
-                f"{target:.3g}: the default SOC grid would stretch to {hi:.3g}, "
-                f"{(hi - lo) / (int(n_soc) - 1):.2g} SOC between its {int(n_soc)} nodes "
-                f"against {(hi_cs - lo) / (int(n_soc) - 1):.2g} from the target, too coarse "
-                "for an optimum (a charge-depleting start: the Volt DP is charge "
-                "sustaining). Start near the target, or pass soc_grid= with the spacing "
-                "you need (e.g. np.linspace(0.15, 0.92, 800): ~13x the default's time)")
-        grid = np.linspace(lo, hi, int(n_soc))
+        problem = default_grid_problem(p, soc0, target, n_soc)
+        if problem is not None:
+            raise ValueError(problem)
+        grid = np.linspace(float(p.battery.soc_min), max(target + 0.04, soc0 + 0.02),
+                           int(n_soc))
     else:
         grid = np.asarray(soc_grid, dtype=float).reshape(-1)
     grid = np.unique(np.concatenate([grid, [target, soc0]]))

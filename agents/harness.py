@@ -170,21 +170,36 @@ def resolve_action_mode(spec: str, kind: str, env_id: str) -> str | None:
     return agent_env_kwargs(spec, kind, env_id).get("action_mode")
 
 
+def initial_soc(kind: str, mode: str, params) -> float:
+    """The SOC the harness starts an episode at (see the module doc)."""
+    if kind != "volt":
+        return BEV_INITIAL_SOC
+    return params.charge_sustaining.target_soc if mode == "cs" else CD_INITIAL_SOC
+
+
 def check_agents(agents: Sequence[str], kind: str, vehicle: str,
-                 env_id: str | None = None, mode: str = "cs") -> None:
+                 env_id: str | None = None, mode: str = "cs", params=None) -> None:
     """Raise ValueError for unknown agents, agents that do not drive ``kind``, the
-    Volt's DP in charge-depleting mode and, with ``env_id``, agents whose env
-    settings cannot be resolved (e.g. a policy file that is missing)."""
+    Volt's DP from a start its default grid cannot serve (charge depleting; the
+    rule of :func:`agents.dp.default_grid_problem`, checked before any run) and,
+    with ``env_id``, agents whose env settings cannot be resolved (e.g. a policy
+    file that is missing). ``params``: the vehicle's (loaded from ``vehicle`` if
+    needed)."""
     for spec in agents:
         name, _, vehicles = agent_info(spec)  # unknown -> ValueError naming the known
         if kind not in vehicles:
             raise ValueError(f"agent '{spec}' does not drive the {vehicle} "
                              f"(it supports: {', '.join(vehicles)})")
-        if kind == "volt" and mode == "cd" and _is_dp(spec):
-            raise ValueError(
-                f"agent '{spec}' is the Volt's charge-sustaining optimum (agents.dp."
-                "dp_volt_cs); from the charge-depleting start (SOC 0.9) its SOC grid is "
-                "too coarse to be an optimum; run it with mode 'cs'")
+        if kind == "volt" and _is_dp(spec):
+            from agents.dp import default_grid_problem
+
+            if params is None:
+                params = resolve_vehicle(vehicle)[1]
+            problem = default_grid_problem(params, initial_soc(kind, mode, params))
+            if problem is not None:
+                raise ValueError(f"agent '{spec}' is the Volt's charge-sustaining optimum "
+                                 f"(agents.dp.dp_volt_cs): in mode {mode!r}, {problem}; run "
+                                 "it with mode 'cs'")
         if env_id is not None:
             agent_env_kwargs(spec, kind, env_id)
 
@@ -194,12 +209,9 @@ def _env_kwargs(kind, vehicle, cycle, mode, warm, ambient_c, agent_kw, params):
     kw.update(agent_kw)
     if ambient_c is not None:
         kw["ambient_c"] = float(ambient_c)
+    kw["init_soc"] = initial_soc(kind, mode, params)
     if kind == "volt":
-        kw["init_soc"] = (params.charge_sustaining.target_soc if mode == "cs"
-                          else CD_INITIAL_SOC)
         kw["cold_start"] = not warm
-    else:
-        kw["init_soc"] = BEV_INITIAL_SOC
     return kw
 
 
@@ -224,7 +236,7 @@ def run_episode(vehicle: str, agent: str, cycle, *, mode: str = "cs", seed: int 
     if mode not in RUN_MODES:
         raise ValueError(f"mode must be one of {list(RUN_MODES)}, got {mode!r}")
     name, params, env_id, kind = resolve_vehicle(vehicle)
-    check_agents([agent], kind, name)
+    check_agents([agent], kind, name, mode=mode, params=params)
     kw = _env_kwargs(kind, vehicle, cycle, mode, warm, ambient_c,
                      agent_env_kwargs(agent, kind, env_id), params)
     kw.update(env_kwargs or {})
@@ -409,8 +421,8 @@ def evaluate(vehicle: str, agents: Sequence[str], cycles: Sequence, mode: str = 
         raise ValueError("agents must name at least one agent")
     if not cycles:
         raise ValueError("cycles must name at least one cycle")
-    name, _, env_id, kind = resolve_vehicle(vehicle)
-    check_agents(agents, kind, name, env_id, mode=mode)
+    name, params, env_id, kind = resolve_vehicle(vehicle)
+    check_agents(agents, kind, name, env_id, mode=mode, params=params)
     from evgym.cycles import load_cycle
 
     for c in cycles:

@@ -96,8 +96,9 @@ def run(args) -> int:
     if not cycles:
         return _error("--cycles names no cycle")
     try:
-        _, _, env_id, kind = harness.resolve_vehicle(args.vehicle)
-        harness.check_agents(agents, kind, args.vehicle, env_id, mode=args.mode)
+        _, params, env_id, kind = harness.resolve_vehicle(args.vehicle)
+        harness.check_agents(agents, kind, args.vehicle, env_id, mode=args.mode,
+                             params=params)
         for c in cycles:
             load_cycle(c)
     except (ValueError, OSError) as exc:

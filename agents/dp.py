@@ -393,7 +393,10 @@ def _volt_stage_cost(res, dt_s, unmet_g_per_j, soc_floor, switch_cost_g):
     """Stage of the Volt DP per physics result: (cost without the infeasibility
     charge (g), infeasible, next SOC)."""
     unmet_w = np.maximum(res.unmet_power_w, 0.0)
-    bad = (unmet_w > UNMET_TOL_W) | (res.soc <= soc_floor)
+    # an ER control whose engine cannot run (FER outside the engine's running
+    # window: it stalls) is not the engine-on control the DP's state says it is
+    stalled = (np.asarray(res.mode) >= LER) & ~np.asarray(res.engine_on, dtype=bool)
+    bad = (unmet_w > UNMET_TOL_W) | (res.soc <= soc_floor) | stalled
     cost = (res.fuel_g + unmet_g_per_j * unmet_w * dt_s
             + switch_cost_g * np.asarray(res.switched, dtype=float))
     return cost, bad, res.soc

@@ -401,6 +401,29 @@ def test_infeasible_request_is_clipped_and_reported(name, mode, power_w, v0, v1)
         assert r.unmet_wheel_w[0] > 0.0  # 1 g+ launches are beyond the powertrain
 
 
+def test_fer_outside_the_engine_running_window_stalls():
+    """FER ties the engine to the wheels: below 1000 rpm (standstill, 5 m/s) it cannot
+    run there. It stalls: off, no fuel, no torque, flagged; the next ER step is a start
+    with its cranking grams. Inside the window (25 m/s) FER runs the engine."""
+    p = volt()
+    du = p.drive_unit
+    ratio_speed = du.fer_engine_ratio / du.wheel_radius_m  # engine rad/s per m/s
+    assert 5.0 * ratio_speed < du.engine_min_speed_radps < 25.0 * ratio_speed
+    state = warm_state(p, 1, soc=0.5)
+    _, state = volt_step(p, state, demand(5.0, 5.0), controls(LER, 20e3))
+    assert state.engine_on[0]  # running in LER before
+    for v in (5.0, 0.0):
+        r, state = volt_step(p, state, demand(v, v), controls(FER, 20e3))
+        assert r.mode[0] == FER and not r.engine_on[0] and r.limit_hit[0]
+        assert r.fuel_g[0] == 0.0 and r.engine_torque_nm[0] == 0.0
+        assert not state.engine_on[0]
+    r, state = volt_step(p, state, demand(25.0, 25.0), controls(FER, 20e3))
+    assert r.engine_on[0] and r.engine_started[0] and r.fuel_g[0] > 0.0
+    assert r.pen_cranking_g[0] > 0.0
+    resid, scale = step_residual(r)
+    assert abs(resid[0]) <= STEP_IDENTITY_RTOL * (scale[0] + 1.0)
+
+
 # --------------------------------------------------------------------------- invariants
 
 

@@ -129,7 +129,11 @@ def test_reward_terms_sum_to_reward(mode):
         assert info["penalty_g"] == pytest.approx(
             info["pen_catalyst_g"] + info["pen_cold_start_g"] + info["pen_cranking_g"]
             + info["pen_transient_g"])
-        assert info["engine_on"] == (info["mode"] >= LER)
+        if info["mode"] >= LER and not info["engine_on"]:
+            # a stall: FER ties the engine to the wheels, below its running window
+            assert info["mode"] == FER and info["limit_hit"]
+        else:
+            assert info["engine_on"] == (info["mode"] >= LER)
         assert (info["fuel_g"] > 0.0) == info["engine_on"]
         fuel_seen |= info["fuel_g"] > 0.0
         if term or trunc:

@@ -8,7 +8,10 @@ auxiliary pump with its mode-switch spike) -> battery -> engine fuel with the
 thermal penalties -> coolant and catalyst temperatures -> step result.
 
 Engine: runs in the extended-range modes (LER, FER, HER) and is off in EV1/EV2.
-A switch from off to on is an engine start (cranking penalty, and the drive unit
+In FER its speed is the wheels' (x the FER ratio): outside its running window
+(below 1000 rpm, e.g. at standstill, or over its top speed) it cannot run there:
+it stalls (off: no fuel, no torque; flagged ``limit_hit``), and the next ER step
+starts it again. A switch from off to on is an engine start (cranking penalty, and the drive unit
 spins the engine up: its inertia term). Requested engine brake power is met on the
 optimal operating line in LER/HER (free engine speed) and at the kinematic speed
 in FER. All fuel, penalties included, is booked as fuel energy (LHV); what is not
@@ -285,7 +288,10 @@ def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
     switched = mode != state.mode
     t_switch = advance_switch_timer(state.mode, mode, state.time_since_switch_s, dt)
     pump = aux_pump_power_w(p.aux_pump, mode, res.output_torque_nm, v, t_switch, dt)
-    on = mode >= LER
+    # the engine runs in the ER modes, where its speed lies in its running window: FER
+    # ties it to the wheels, and below 1000 rpm (or over its top speed) it cannot run
+    # there (a stall: no fuel, no torque; the next ER step is a start)
+    on = (mode >= LER) & (res.engine_max_torque_nm > 0.0)
     started = on & ~state.engine_on
     w_e, t_e = res.engine_speed_radps, np.where(on, res.engine_torque_nm, 0.0)
     base_gps = eng.fuel_rate_gps(p.engine, w_e, t_e, on)

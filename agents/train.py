@@ -762,7 +762,7 @@ def _normalize_kwargs(norm) -> dict | None:
 
 
 # action modes that give each algorithm the space it needs, per env id
-DISCRETE_ACTION_MODES = {"evgym/VoltPHEV-v0": ("mode",), "evgym/Bolt2Speed-v0": ("gear",)}
+DISCRETE_ACTION_MODES = {"evgym/VoltPHEV-v0": ("mode", "control"), "evgym/Bolt2Speed-v0": ("gear",)}
 BOX_ACTION_MODES = {"evgym/VoltPHEV-v0": ("continuous",),
                     "evgym/Bolt2Speed-v0": ("gear+regen", "regen"),
                     "evgym/BoltBEV-v0": ("regen",)}

@@ -171,6 +171,11 @@ def test_algorithm_must_fit_the_action_space():
     with pytest.raises(ConfigError, match="SAC needs a continuous.*action_mode 'mode'.*"
                        "set env_kwargs.action_mode to 'continuous'"):
         tr.build_envs(cfg)
+    cfg = tr.resolve_config(VOLT, "dqn")
+    cfg.section["env_kwargs"] = {"action_mode": "mode+power"}
+    with pytest.raises(ConfigError, match="DQN needs a Discrete.*action_mode 'mode\\+power'.*"
+                       "set env_kwargs.action_mode to 'mode' or 'control'"):
+        tr.build_envs(cfg)
     cfg = tr.resolve_config("evgym/BoltBEV-v0", "dqn")
     with pytest.raises(ConfigError, match="DQN needs a Discrete.*the env's default.*"
                        "BoltBEV-v0 has no such action mode; use --algo ppo or sac"):

@@ -20,10 +20,11 @@ from evgym.testing import (
     check_vector_matches_single,
     env_variants,
 )
+from evgym.vehicles.loader import load_vehicle
 from evgym.vehicles.volt import EV1, EV2, FER, HER, LER
 
 ENV_ID = "evgym/VoltPHEV-v0"
-MODES = ("mode", "mode+power", "continuous")
+MODES = ("mode", "mode+power", "continuous", "control")
 # Short episodes: UDDS segments of 60..120 s.
 FAST = {"cycles": ["udds"], "random_segment": True, "min_segment_s": 60.0,
         "max_segment_s": 120.0}
@@ -66,6 +67,9 @@ def test_spaces_and_defaults():
         gym.spaces.MultiDiscrete([5, 4])
     assert VoltPHEVEnv(action_mode="continuous").action_space == \
         gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    assert VoltPHEVEnv(action_mode="control").action_space == gym.spaces.Discrete(35)
+    assert VoltPHEVEnv(action_mode="control", n_power_levels=4).action_space == \
+        gym.spaces.Discrete(14)
     _, info = env.reset(seed=0)
     assert info["soc"] == pytest.approx(0.17)  # the charge-sustaining target
     assert info["ambient_c"] == 22.0 and info["batt_temp_c"] == 22.0
@@ -210,6 +214,29 @@ def test_mode_power_levels():
     assert info["engine_power_request_w"] == 0.0 and not info["engine_on"]
 
 
+def test_control_action_is_the_dp_control_set():
+    """Each "control" index asks for the mode and engine power of the DP's control
+    of that index, and the same as the "mode+power" action (mode, level) would."""
+    from agents.dp import VoltControlSet
+
+    ctrl = VoltControlSet.build(load_vehicle("volt"), 6)
+    assert ctrl.size == 2 + 3 * 6
+    joint = VoltPHEVEnv(action_mode="control", n_power_levels=6, cycles=["hwfet"])
+    pair = VoltPHEVEnv(action_mode="mode+power", n_power_levels=6, cycles=["hwfet"])
+    joint.reset(seed=0)
+    pair.reset(seed=0)
+    seen = set()
+    for c in [*range(ctrl.size), 0, 7, 1, 19]:  # every control, then back and forth
+        _, r_joint, _, _, a = joint.step(c)
+        _, r_pair, _, _, b = pair.step(np.array([ctrl.mode[c], ctrl.level[c]]))
+        assert a["mode_requested"] == ctrl.mode[c]
+        assert a["engine_power_request_w"] == pytest.approx(ctrl.power_w[c])
+        assert a["engine_power_request_w"] == b["engine_power_request_w"]
+        assert r_joint == r_pair and a["fuel_g"] == b["fuel_g"] and a["soc"] == b["soc"]
+        seen.add((int(a["mode_requested"]), a["engine_power_request_w"]))
+    assert len(seen) == ctrl.size  # no two indices ask for the same thing
+
+
 def test_mode_action_uses_supervisor_power():
     from agents.volt_rules import volt_supervisor
 
@@ -241,8 +268,8 @@ def test_bad_action_raises(mode):
     env = gym.make(ENV_ID, action_mode=mode, **FAST)
     env.reset(seed=0)
     space = env.action_space
-    if mode == "mode":
-        bad = [5, -1, 0.5, np.nan, np.array([1])]
+    if mode in ("mode", "control"):
+        bad = [space.n, -1, 0.5, np.nan, np.array([1])]
     elif mode == "mode+power":
         bad = [np.array([5, 0]), np.array([0, 11]), np.array([-1, 0]), np.array([0.0, 1.0]),
                np.array([np.nan, 1.0]), np.array([0, 1, 2]), 3]

@@ -74,7 +74,20 @@ ACTION_MODE_DOCS = {
                   "j / (n_power_levels - 1) x engine max power",
     "continuous": "Box([-1, -1], [1, 1]) float32: a[0] -> mode (5 equal bins of [-1, 1]), "
                   "a[1] -> engine power (a[1] + 1) / 2 x engine max power",
+    "control": "Discrete(2 + 3 n_power_levels): one joint control, 0 EV1, 1 EV2, then "
+               "LER, FER, HER at each engine power level (the DP's control set)",
 }
+
+
+def control_mode_level(index, n_power_levels: int) -> tuple[np.ndarray, np.ndarray]:
+    """(mode, power level) of ``"control"`` actions: 0 EV1, 1 EV2, then ``LER + k``
+    for ER mode ``LER + k // n_power_levels`` at level ``k % n_power_levels`` (an EV
+    mode's level is 0). The order is ``agents.dp.VoltControlSet``'s."""
+    index = np.asarray(index, dtype=np.int64)
+    k = np.maximum(index - LER, 0)
+    ev = index < LER
+    return (np.where(ev, index, LER + k // n_power_levels),
+            np.where(ev, 0, k % n_power_levels))
 
 
 def _non_negative(value, name: str) -> float:
@@ -140,6 +153,8 @@ class VoltCore(EpisodeCore):
             self._action_space = spaces.Discrete(N_MODES)
         elif action_mode == "mode+power":
             self._action_space = spaces.MultiDiscrete([N_MODES, self.n_power_levels])
+        elif action_mode == "control":
+            self._action_space = spaces.Discrete(LER + (N_MODES - LER) * self.n_power_levels)
         else:
             self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._supervisor = self._sup_params = self._bus_loads = None
@@ -210,6 +225,10 @@ class VoltCore(EpisodeCore):
             a = actions.reshape(n, 2)
             mode = a[:, 0].astype(np.int64)
             power = self.power_levels_w[a[:, 1]]
+        elif self.action_mode == "control":
+            mode, level = control_mode_level(actions.reshape(n).astype(np.int64),
+                                             self.n_power_levels)
+            power = self.power_levels_w[level]
         else:
             a = actions.reshape(n, 2)
             mode = np.clip(np.floor((a[:, 0] + 1.0) * 0.5 * N_MODES), 0, N_MODES - 1
@@ -385,6 +404,12 @@ class VoltPHEVEnv(CoreEnv):
         - ``"mode+power"``: ``MultiDiscrete([5, n_power_levels])``: ``a[0]`` the
           mode, ``a[1] = j`` the engine power ``j / (n_power_levels - 1) x 75 kW``
           (default 11 levels: 0, 7.5, ..., 75 kW).
+        - ``"control"``: ``Discrete(2 + 3 n_power_levels)`` (35 by default), one joint
+          control: 0 EV1, 1 EV2, then ``2 + i x n_power_levels + j`` for ER mode
+          LER / FER / HER (``i`` = 0 / 1 / 2) at power level ``j`` (as in
+          ``"mode+power"``). This is the DP's control set (``agents.dp.VoltControlSet``,
+          same order), with no EV mode repeated at every level: a policy over it (PPO,
+          or DQN, which needs a ``Discrete`` space) picks mode and power together.
         - ``"continuous"`` (for SAC): ``Box([-1, -1], [1, 1], float32)``: ``a[0]``
           in 5 equal bins of [-1, 1] -> mode ``min(floor((a[0] + 1) / 2 x 5), 4)``
           (-1 -> EV1, 1 -> HER); ``a[1]`` -> engine power ``(a[1] + 1) / 2 x 75 kW``.
@@ -460,7 +485,7 @@ class VoltPHEVEnv(CoreEnv):
 
     Arguments
         ``vehicle`` (bundled name or YAML path, or a VoltParams; default ``"volt"``),
-        ``action_mode``, ``n_power_levels`` (11; ``"mode+power"`` only),
+        ``action_mode``, ``n_power_levels`` (11; ``"mode+power"`` and ``"control"``),
         ``cycles`` (names, CSV paths or DriveCycles; default ``["wltc3b"]``),
         ``init_soc`` (default the charge-sustaining target 0.17), ``ambient_c``
         (default 22 degC; ``None`` uses the cycle's ambient column, else 20),

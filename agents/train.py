@@ -71,7 +71,7 @@ REPORT_FILE = "report.json"
 # Info keys the evaluation env passes on (per-cycle metrics); training envs pass none.
 EVAL_INFO_KEYS = ("fuel_g", "batt_energy_j", "soc", "speed_mps", "switched",
                   "engine_started", "shifted", "cycle")
-REWARDS = ("env", "soc-dense")
+REWARDS = ("env", "soc-dense", "soc-costate")
 
 
 def default_config_path() -> Path:
@@ -343,8 +343,8 @@ class SocDenseReward:
 
     def __init__(self, core):
         if not hasattr(core, "batt_nominal_energy_j") or not hasattr(core, "cs_efficiency"):
-            raise ConfigError("reward 'soc-dense' is for the Volt PHEV env (it needs the "
-                              "battery's nominal energy and the CS efficiency)")
+            raise ConfigError("rewards 'soc-dense' and 'soc-costate' are for the Volt PHEV env "
+                              "(they need the battery's nominal energy and the CS efficiency)")
         from evgym.envs.bev_env import ENERGY_UNIT_J
 
         self.scale = core.batt_nominal_energy_j / core.cs_efficiency / ENERGY_UNIT_J
@@ -352,6 +352,10 @@ class SocDenseReward:
 
     def reset(self, reset_infos: Sequence[Mapping]) -> None:
         self.prev_soc = np.array([float(info["soc"]) for info in reset_infos])
+
+    def value(self, soc: float) -> float:
+        """Reward units the battery holds at ``soc`` (the step reward adds its change)."""
+        return soc * self.scale
 
     def __call__(self, reward: np.ndarray, infos: Sequence[Mapping], terminated: np.ndarray,
                  truncated: np.ndarray, reset_infos: Sequence[Mapping]) -> np.ndarray:
@@ -361,9 +365,45 @@ class SocDenseReward:
             terms = info["rewards"]
             soc = float(info["soc"])
             out[i] = (terms["fuel"] + terms["switch"] + terms["unmet"]
-                      - (self.prev_soc[i] - soc) * self.scale)
+                      + self.value(soc) - self.value(float(self.prev_soc[i])))
             self.prev_soc[i] = float(reset_infos[i]["soc"]) if dones[i] else soc
         return out
+
+
+class SocCostateReward(SocDenseReward):
+    """``soc-dense`` with the SOC priced as the Volt DP prices the end of a trip.
+
+    The J1711 price of ``soc-dense`` (``1 / cs_efficiency``, 0.30) is below the
+    marginal engine-to-battery efficiency of the Volt's good operating points, so a
+    policy that sets the engine power itself (``"mode+power"``, ``"control"``)
+    earns reward by charging: measured, a DP-imitating PPO policy ran HWFET up to
+    SOC 0.40 within 400 k steps. Here the battery at SOC ``s`` is worth
+    ``lambda x (s - target) x (1 + band)`` below the target and ``x (1 - band)``
+    above it, where ``lambda`` is the DP's costate (marginal fuel per unit SOC of
+    ``agents.dp.dp_volt_cs``, warm, charge sustaining) averaged over the training
+    cycles, and ``band`` the DP's own ``COSTATE_BAND`` (0.25): the terminal cost
+    the DP optimises, spread over the trip as the SOC changes. Summed over an
+    episode the reward is ``-(fuel + switch + unmet penalties) + V(soc_end) -
+    V(soc_0)`` in reward units. Solving the DP takes about 40 s per WLTC 3b.
+    """
+
+    def __init__(self, core):
+        super().__init__(core)
+        from agents.dp import COSTATE_BAND, dp_volt_cs
+        from evgym.envs.bev_env import ENERGY_UNIT_J
+
+        lams = [dp_volt_cs(core.params, c).costate_g_per_soc for c in core.cycles]
+        if any(lam is None for lam in lams):
+            raise ConfigError("reward 'soc-costate': the DP found no costate on "
+                              f"{[c.name for c in core.cycles]}")
+        self.costate_g_per_soc = float(np.mean(lams))
+        self.band = float(COSTATE_BAND)
+        self.target = float(core.target_soc)
+        self.per_soc = self.costate_g_per_soc * core.fuel_lhv_j_per_g / ENERGY_UNIT_J
+
+    def value(self, soc: float) -> float:
+        d = soc - self.target
+        return self.per_soc * d * ((1.0 + self.band) if d < 0.0 else (1.0 - self.band))
 
 
 # =========================================================================== configuration
@@ -380,7 +420,10 @@ SECTION_KEYS = {
     "checkpoint_freq": "checkpoint every this many env steps (0: never)",
     "max_minutes": "stop training after this wall time, then save (null: no limit)",
     "policy_kwargs": "policy keyword arguments (net_arch, activation_fn: tanh|relu|...)",
-    "reward": "training reward: env (the env's own) or soc-dense (Volt, see SocDenseReward)",
+    "reward": "training reward: env (the env's own), soc-dense or soc-costate (Volt, see "
+              "SocDenseReward, SocCostateReward)",
+    "pretrain": "Volt PPO in action mode 'control' only: DAgger imitation of the DP before "
+                "PPO, a mapping of agents.imitation.PRETRAIN_DEFAULTS' keys (or true)",
     "bootstrap_on_terminate": "treat terminations as truncations when bootstrapping "
                               "(see SB3VecEnv)",
     "terminal_penalty": "reward units subtracted on a terminating step (see SB3VecEnv)",
@@ -396,7 +439,7 @@ SECTION_DEFAULTS: dict[str, Any] = {
     "policy": "MlpPolicy", "n_timesteps": 100_000, "n_envs": 8, "normalize": False,
     "env_kwargs": {}, "eval_env_kwargs": {}, "eval_freq": 20_000, "checkpoint_freq": 50_000,
     "max_minutes": None, "policy_kwargs": {}, "reward": "env", "bootstrap_on_terminate": False,
-    "terminal_penalty": 0.0,
+    "terminal_penalty": 0.0, "pretrain": None,
 }
 
 
@@ -470,6 +513,9 @@ def validate_section(section: Any, env_id: str, algo: str, where: str) -> dict:
         tp = out["terminal_penalty"]
         if isinstance(tp, bool) or not isinstance(tp, (int, float)) or not tp >= 0:
             raise ConfigError(f"{where}.terminal_penalty must be a number >= 0, got {tp!r}")
+    if "pretrain" in out and not isinstance(out["pretrain"], (bool, Mapping, type(None))):
+        raise ConfigError(f"{where}.pretrain must be a mapping (or true / false / null), got "
+                          f"{out['pretrain']!r}")
     if "reward" in out and out["reward"] not in REWARDS:
         raise ConfigError(f"{where}.reward must be one of {', '.join(REWARDS)}, got "
                           f"{out['reward']!r}{_hint(out['reward'], REWARDS)}")
@@ -735,14 +781,16 @@ def make_sb3_vec_env(env_id: str, num_envs: int, env_kwargs: Mapping | None = No
                      terminal_penalty: float = 0.0) -> SB3VecEnv:
     """``gymnasium.make_vec(env_id, num_envs, "vector_entry_point", **env_kwargs)`` for SB3.
 
-    ``reward="soc-dense"`` rebuilds the Volt reward with :class:`SocDenseReward`.
+    ``reward="soc-dense"`` rebuilds the Volt reward with :class:`SocDenseReward`,
+    ``"soc-costate"`` with :class:`SocCostateReward`.
     """
     env_id = resolve_env_id(env_id)
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point",
                         **dict(env_kwargs or {}))
     transform = None
-    if reward == "soc-dense":
-        transform = SocDenseReward(getattr(venv, "core", None))
+    if reward in ("soc-dense", "soc-costate"):
+        cls = SocDenseReward if reward == "soc-dense" else SocCostateReward
+        transform = cls(getattr(venv, "core", None))
         keys = set(info_keys) if info_keys is not None else None
         info_keys = None if keys is None else tuple(keys | set(SocDenseReward.info_keys))
     elif reward != "env":
@@ -1053,6 +1101,7 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
     # torch's thread pool on busy shared cores (measured: a 64x64 softmax took
     # ~7 ms with the default pool on 2 loaded cores).
     torch.set_num_threads(1)
+    t_start = time.perf_counter()
     out = Path(out) if out is not None else default_out_dir(cfg)
     held = [f for f in (MODEL_FILE, REPORT_FILE) if (out / f).exists()]
     if held and not overwrite:
@@ -1071,22 +1120,40 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
         log("train: tensorboard is not installed; skipping TensorBoard logs "
             "(pip install tensorboard); progress.csv is written")
 
+    pre = {}
+    if cfg.get("pretrain") not in (None, False):
+        from agents import imitation
+
+        pre = imitation.check_pretrain(cfg.get("pretrain"), cfg.env_id, cfg.algo,
+                                       cfg.env_kwargs, "pretrain")
     with open(out / "config.yaml", "w", encoding="utf-8") as fh:
         yaml.safe_dump(cfg.as_yaml_mapping(), fh, sort_keys=False)
 
     train_env, eval_env, eval_cycles = build_envs(cfg)
     n_envs = train_env.num_envs
+    adapter = train_env.unwrapped
+    costate = getattr(adapter.reward_transform, "costate_g_per_soc", None)
+    if costate is not None:
+        log(f"train: reward soc-costate prices SOC at the DP's costate on the training cycles, "
+            f"{costate:.0f} g per unit SOC")
     hp = cfg.hyperparams
     if "learning_rate" in hp:
         hp["learning_rate"] = _schedule(hp["learning_rate"])
     algo_cls = _algo_class(cfg.algo)
+    pk = _policy_kwargs(cfg.get("policy_kwargs") or {})
+    if pre:
+        pk["features_extractor_class"] = imitation.Standardize
     model = algo_cls(cfg.get("policy"), train_env, seed=cfg.seed, verbose=verbose,
-                     device="cpu", policy_kwargs=_policy_kwargs(cfg.get("policy_kwargs") or {}),
-                     **hp)
+                     device="cpu", policy_kwargs=pk, **hp)
     model.set_logger(configure(str(out / "logs"), formats))
     eval_env.seed(cfg.seed + 10_000)
     callbacks, eval_cb, wall = _make_callbacks(cfg, eval_env, eval_cycles, out, n_envs,
                                                use_bar, log)
+    pre_report = None
+    if pre:
+        pre_report = imitation.pretrain_ppo(model, adapter.venv.core, cfg.env_kwargs, pre,
+                                            cfg.seed, log)
+        callbacks.append(imitation.CriticWarmup(int(pre["critic_steps"]), log))
     total = int(cfg.get("n_timesteps"))
     train_cycles = cfg.env_kwargs.get("cycles")
     log(f"train: {cfg.algo} on {cfg.env_id} for {total} steps ({n_envs} envs, seed "
@@ -1116,7 +1183,9 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
     report = _report(cfg, out, done, total, wall_s, eval_cycles, final,
                      eval_cb.history if eval_cb is not None else [],
                      stopped_by_wall=bool(wall and wall.hit), interrupted=interrupted,
-                     normalized=vecnorm is not None, feats=feats)
+                     normalized=vecnorm is not None, feats=feats,
+                     extra={"pretrain": pre_report, "soc_costate_g_per_soc": costate,
+                            "total_wall_s": round(time.perf_counter() - t_start, 1)})
     model.logger.close()  # progress.csv: closed here, not whenever the model is collected
     train_env.close()
     eval_env.close()
@@ -1136,7 +1205,8 @@ def _versions() -> dict:
 
 def _report(cfg: TrainConfig, out: Path, done: int, total: int, wall_s: float,
             eval_cycles: list[str], final: dict, history: list[dict], *, stopped_by_wall: bool,
-            interrupted: bool, normalized: bool, feats: dict) -> dict:
+            interrupted: bool, normalized: bool, feats: dict,
+            extra: Mapping | None = None) -> dict:
     train_kwargs = cfg.env_kwargs
     train_cycles = train_kwargs.get("cycles")
     train_cycles = [train_cycles] if isinstance(train_cycles, str) else list(train_cycles)
@@ -1165,6 +1235,7 @@ def _report(cfg: TrainConfig, out: Path, done: int, total: int, wall_s: float,
         "versions": _versions(),
         "command": _command(cfg),
     }
+    report.update({k: v for k, v in (extra or {}).items() if v is not None})
     report = _plain(report)
     (out / REPORT_FILE).write_text(json.dumps(report, indent=2, allow_nan=False,
                                               default=_json_default) + "\n", encoding="utf-8")
@@ -1206,9 +1277,19 @@ def report_markdown(report: Mapping) -> str:
         f"- action mode: {r.get('action_mode') or 'default'}; reward: {r.get('reward')}",
         f"- timesteps: {r['timesteps']} of {r['timesteps_requested']}{stop}, "
         f"{r['wall_s']:.0f} s, {r['steps_per_s']:.0f} steps/s on "
-        f"{r['hardware']['cpu_count']} CPU cores, {r['n_envs']} envs",
+        f"{r['hardware']['cpu_count']} CPU cores, {r['n_envs']} envs"
+        + (f"; {r['total_wall_s']:.0f} s in all" if r.get("total_wall_s") else ""),
         f"- training cycles: {', '.join(r['training']['cycles'])} "
         f"(random segments: {bool(r['training']['env_kwargs'].get('random_segment'))})",
+        *([f"- started from DAgger imitation of the DP ({r['pretrain']['windows']} windows of "
+           f"{r['pretrain']['window_s']} s, {len(r['pretrain']['rounds']) - 1} rounds, "
+           f"{r['pretrain']['rounds'][-1]['labels']} labelled states, the DP's cheapest "
+           f"control on {100 * r['pretrain']['rounds'][-1]['accuracy']:.1f} % of them, "
+           f"{r['pretrain']['wall_s']:.0f} s), critic alone for the first "
+           f"{r['pretrain']['critic_steps']} steps"] if r.get("pretrain") else []),
+        *([f"- SOC priced at the DP's costate on the training cycles, "
+           f"{r['soc_costate_g_per_soc']:.0f} g per unit SOC"]
+          if r.get("soc_costate_g_per_soc") else []),
         f"- evaluation cycles: {', '.join(r['evaluation']['cycles'])} "
         f"(whole cycles, one deterministic episode each; "
         + ("held out from training)" if r["evaluation"]["held_out"] else

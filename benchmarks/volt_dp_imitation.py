@@ -54,26 +54,20 @@ import time
 import numpy as np
 
 from agents.dp import BIG_G, VoltDPPolicy, dp_volt_cs
+from agents.imitation import (
+    INIT_SOC,
+    UNLABELLED_TAIL_STEPS,
+    collect,
+    soft_targets,
+    solve_experts,
+)
 from evgym.cycles import load_cycle
-from evgym.cycles.cycle import DriveCycle
 from evgym.envs.volt_env import build_volt_core
 from evgym.simulate import soc_corrected_fuel_g
 from evgym.vehicles.loader import load_vehicle
 
 N_ENVS = 32
-INIT_SOC = (0.151, 0.195)  # down to the floor (0.15): the states where a start matters
-UNLABELLED_TAIL_STEPS = 60
 EVAL_CYCLES = ("udds", "hwfet", "us06")
-
-
-def windows(cycle: DriveCycle, length: int, stride: int) -> list[DriveCycle]:
-    out = []
-    for s0 in range(0, cycle.time_s.size - length, stride):
-        sl = slice(s0, s0 + length + 1)
-        out.append(DriveCycle(name=f"{cycle.name}_{s0}", time_s=cycle.time_s[sl] - cycle.time_s[s0],
-                              speed_mps=cycle.speed_mps[sl], grade=cycle.grade[sl],
-                              source=f"{cycle.source} [{s0}, {s0 + length}] s"))
-    return out
 
 
 class Net:
@@ -102,9 +96,7 @@ class Net:
         th = self.th
         if self.mu is None:
             self.mu, self.sd = x.mean(axis=0), x.std(axis=0) + 1e-3
-        regret = np.minimum(costs - costs.min(axis=1, keepdims=True), 50.0)
-        target = np.exp(-regret / self.temperature_g)
-        target /= target.sum(axis=1, keepdims=True)
+        target = soft_targets(costs, self.temperature_g)
         xt, yt = self._x(x), th.as_tensor(target, dtype=th.float32)
         for _ in range(epochs):
             perm = th.as_tensor(rng.permutation(len(xt)))
@@ -127,30 +119,6 @@ class Net:
 
 def to_actions(ctrl, index) -> np.ndarray:
     return np.stack([ctrl.mode[index], ctrl.level[index]], axis=1).astype(np.int64)
-
-
-def collect(core, experts, net, steps: int):
-    xs, ys = [], []
-    for _ in range(steps):
-        obs = core.observe()
-        ks = core.k.copy()
-        costs = np.empty((core.num_envs, experts[0].ctrl.size))
-        d = core.demand_at()
-        for c in np.unique(core.cycle_index):  # one expert per window
-            m = core.cycle_index == c
-            st = type(core.state)(type(core.state.battery)(
-                *[np.asarray(a)[m] for a in core.state.battery]),
-                *[np.asarray(a)[m] for a in core.state[1:]])
-            costs[m] = experts[c].control_costs(
-                st, type(d)(*[np.asarray(a)[m] for a in d[:4]], d.dt_s), ks[m])
-        keep = ks < core.end - UNLABELLED_TAIL_STEPS
-        xs.append(obs[keep])
-        ys.append(costs[keep])
-        action = (to_actions(experts[0].ctrl, costs.argmin(axis=1)) if net is None
-                  else net.act(obs))
-        _, term, trunc, _, _ = core.step(action)
-        core.reset_envs(np.flatnonzero(term | trunc))
-    return np.concatenate(xs), np.concatenate(ys)
 
 
 def drive(net, cycle, expert=None):
@@ -219,8 +187,7 @@ def main() -> None:
     torch.set_num_threads(1)
     t0 = time.perf_counter()
     p = load_vehicle("volt")
-    wins = windows(wltc, args.window, args.stride)
-    experts = [VoltDPPolicy(p, dp_volt_cs(p, w, keep_tables=True)) for w in wins]
+    experts, wins = solve_experts(p, [wltc], args.window, args.stride)
     ref_dp = {name: dp_volt_cs(p, load_cycle(name), keep_tables=args.regret)
               for name in (*EVAL_CYCLES, "wltc3b")}
     refs = {name: r.soc_corrected_fuel_g for name, r in ref_dp.items()}
@@ -235,12 +202,16 @@ def main() -> None:
     core.reset_envs(np.arange(N_ENVS))
     rng = np.random.default_rng(args.seed)
     x, y = collect(core, experts, None, 1500)
+
+    def act(obs, _costs):
+        return net.act(obs)
+
     net = Net(x.shape[1], experts[0].ctrl, args.temperature_g, args.seed)
     header = " | ".join(f"{c:>24}" for c in (*EVAL_CYCLES, "wltc3b (fit)"))
     print(f"{'round':>5} {'labels':>7} {'acc':>5} | {header}")
     for r in range(args.rounds + 1):
         if r:
-            xn, yn = collect(core, experts, net, 1000)
+            xn, yn = collect(core, experts, act, 1000)
             x, y = np.concatenate([x, xn]), np.concatenate([y, yn])
         acc = net.fit(x, y, 20 if r == 0 else 8, rng)
         cells = []

@@ -1,4 +1,4 @@
-"""benchmarks/volt_dp_imitation.py: its windows and its cost-sensitive fit."""
+"""benchmarks/volt_dp_imitation.py: its cost-sensitive fit (windows: test_imitation.py)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from agents.dp import VoltControlSet
-from evgym.cycles import load_cycle
 from evgym.vehicles.loader import load_vehicle
 
 pytest.importorskip("torch")
@@ -22,15 +21,6 @@ def mod():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
-
-
-def test_windows_are_slices_of_the_cycle_from_time_zero(mod):
-    udds = load_cycle("udds")
-    wins = mod.windows(udds, 300, 500)
-    assert [w.name for w in wins] == ["udds_0", "udds_500", "udds_1000"]
-    for s0, w in zip((0, 500, 1000), wins, strict=True):
-        assert w.time_s[0] == 0.0 and w.time_s[-1] == pytest.approx(300.0)
-        np.testing.assert_array_equal(w.speed_mps, udds.speed_mps[s0:s0 + 301])
 
 
 def test_soft_targets_learn_the_cheapest_control_and_map_to_env_actions(mod):

@@ -208,6 +208,35 @@ presets:
   # with 64 envs (6M steps in 333 s), volt-ppo-mode 3056 with 16 (3.6M in 1178 s).
   # max_minutes stops training (and still saves and reports) if a slower machine
   # would run over.
+  volt-ppo-dp:
+    env: evgym/VoltPHEV-v0
+    algo: ppo
+    seed: 0
+    description: >-
+      PPO choosing the Volt's mode and engine power together (action mode
+      control: the DP's 35 joint controls), started from a DAgger imitation of
+      the DP on windows of WLTC 3b and trained with SOC priced at the DP's
+      costate; charge sustaining with a warm engine at 22 degC; evaluated on
+      UDDS, HWFET and US06.
+    n_timesteps: 2200000
+    # imitation first (agents/imitation.py): the DP on 9 windows of 600 s, DAgger
+    # for 8 rounds into the policy's 35-way head, then 200k steps with the actor
+    # frozen so the critic learns the imitated policy's values
+    pretrain: {window_s: 600, stride_s: 150, rounds: 8, temperature_g: 0.2,
+               critic_steps: 200000}
+    reward: soc-costate
+    # the imitation fixes the input statistics (agents.imitation.Standardize)
+    normalize: {norm_obs: false, norm_reward: true}
+    env_kwargs: {action_mode: control}
+    # small steps from the imitation (ASSUMPTION, chosen by us; 3e-4 and clip 0.2,
+    # the SB3 defaults, move a policy far in one update); no entropy bonus
+    learning_rate: 2.0e-5
+    clip_range: 0.1
+    ent_coef: 0.0
+    policy_kwargs: {net_arch: [128, 128], activation_fn: tanh}
+    eval_freq: 400000
+    checkpoint_freq: 1100000
+    max_minutes: 22
   volt-ppo-mode:
     env: evgym/VoltPHEV-v0
     algo: ppo

@@ -34,7 +34,7 @@ from evgym.config import ConfigError
 from evgym.cycles.cycle import DriveCycle
 
 INIT_SOC = (0.151, 0.195)  # down to the floor (0.15): the states where a start matters
-UNLABELLED_TAIL_STEPS = 60  # the DP knows its window ends there: not labelled
+UNLABELLED_TAIL_STEPS = 60  # steps (60 s at 1 s): the DP knows its window ends there
 
 # Keys of a training section's ``pretrain`` mapping, with their defaults.
 PRETRAIN_DEFAULTS: dict[str, float | int] = {
@@ -56,14 +56,19 @@ PRETRAIN_DOCS = {
 }
 
 
-def windows(cycle: DriveCycle, length: int, stride: int) -> list[DriveCycle]:
-    """Windows ``[s0, s0 + length]`` s of ``cycle`` every ``stride`` s (1 s samples)."""
+def windows(cycle: DriveCycle, length: float, stride: float) -> list[DriveCycle]:
+    """Windows of ``length`` s of ``cycle`` every ``stride`` s, each from time 0
+    (``cycle`` on a uniform step, as the envs hold their cycles)."""
+    dt = float(np.median(np.diff(cycle.time_s)))
+    n, step = round(length / dt), max(round(stride / dt), 1)
     out = []
-    for s0 in range(0, cycle.time_s.size - length, stride):
-        sl = slice(s0, s0 + length + 1)
-        out.append(DriveCycle(name=f"{cycle.name}_{s0}", time_s=cycle.time_s[sl] - cycle.time_s[s0],
+    for i0 in range(0, cycle.time_s.size - n, step):
+        sl = slice(i0, i0 + n + 1)
+        t0 = float(cycle.time_s[i0] - cycle.time_s[0])
+        out.append(DriveCycle(name=f"{cycle.name}_{t0:g}",
+                              time_s=cycle.time_s[sl] - cycle.time_s[i0],
                               speed_mps=cycle.speed_mps[sl], grade=cycle.grade[sl],
-                              source=f"{cycle.source} [{s0}, {s0 + length}] s"))
+                              source=f"{cycle.source} [{t0:g}, {t0 + n * dt:g}] s"))
     return out
 
 

@@ -37,6 +37,9 @@ def test_windows_are_slices_of_the_cycle_from_time_zero():
     for s0, w in zip((0, 500, 1000), wins, strict=True):
         assert w.time_s[0] == 0.0 and w.time_s[-1] == pytest.approx(300.0)
         np.testing.assert_array_equal(w.speed_mps, udds.speed_mps[s0:s0 + 301])
+    half = imitation.windows(udds.resample(0.5), 300, 500)  # lengths in seconds, not samples
+    assert [w.name for w in half] == ["udds_0", "udds_500", "udds_1000"]
+    assert half[1].time_s[-1] == pytest.approx(300.0) and half[1].time_s.size == 601
 
 
 def test_soft_targets():

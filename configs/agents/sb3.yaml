@@ -1,7 +1,8 @@
 # Hyperparameters of the stable-baselines3 agents, RL Zoo style: one section per
 # env id and algorithm (see agents/train.py, load_config). Keys of a section:
 # policy, n_timesteps, n_envs, normalize, env_kwargs, eval_env_kwargs, eval_freq,
-# checkpoint_freq, max_minutes, policy_kwargs, reward, plus the algorithm's own
+# checkpoint_freq, max_minutes, policy_kwargs, reward, bootstrap_on_terminate,
+# terminal_penalty, pretrain (Volt PPO, agents/imitation.py), plus the algorithm's own
 # constructor arguments (learning_rate, n_steps, batch_size, gamma, ...).
 #
 # Cycles: training on WLTC class 3b (random segments); evaluation on whole UDDS,
@@ -205,7 +206,9 @@ presets:
   # Each preset finishes within 30 minutes on 2 CPU cores: n_timesteps is set from
   # the training throughput we measured (2 cores, another training on the second
   # one, nice 5, torch 1 thread, evaluations included): bolt2-ppo 18000 env steps/s
-  # with 64 envs (6M steps in 333 s), volt-ppo-mode 3056 with 16 (3.6M in 1178 s).
+  # with 64 envs (6M steps in 333 s), volt-ppo-mode 3056 with 16 (3.6M in 1178 s),
+  # volt-ppo-dp 3856 with 16 (2.2M in 572 s, after 412 s of DP and imitation and
+  # ~40 s for the reward's DP costate: about 17 min in all).
   # max_minutes stops training (and still saves and reports) if a slower machine
   # would run over.
   volt-ppo-dp:

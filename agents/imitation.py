@@ -32,6 +32,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from evgym.config import ConfigError
 from evgym.cycles.cycle import DriveCycle
+from evgym.envs.volt_env import DEFAULT_AMBIENT_C
 
 INIT_SOC = (0.151, 0.195)  # down to the floor (0.15): the states where a start matters
 UNLABELLED_TAIL_STEPS = 60  # steps (60 s at 1 s): the DP knows its window ends there
@@ -120,8 +121,10 @@ def collect(core, experts: Sequence, act: Callable[[np.ndarray, np.ndarray], np.
 
 
 def solve_experts(params, cycles: Sequence[DriveCycle], window_s: int, stride_s: int,
-                  log: Callable[[str], None] | None = None) -> tuple[list, list[DriveCycle]]:
-    """(experts, windows): the DP on every window of every cycle, with its tables."""
+                  log: Callable[[str], None] | None = None,
+                  ambient_c: float = DEFAULT_AMBIENT_C) -> tuple[list, list[DriveCycle]]:
+    """(experts, windows): the DP on every window of every cycle (at ``ambient_c``),
+    with its tables."""
     from agents.dp import VoltDPPolicy, dp_volt_cs
 
     wins = [w for c in cycles for w in windows(c, window_s, stride_s)]
@@ -129,7 +132,8 @@ def solve_experts(params, cycles: Sequence[DriveCycle], window_s: int, stride_s:
         raise ConfigError(f"pretrain: no {window_s} s window fits the training cycles "
                           f"({', '.join(c.name for c in cycles)})")
     t0 = time.perf_counter()
-    experts = [VoltDPPolicy(params, dp_volt_cs(params, w, keep_tables=True)) for w in wins]
+    experts = [VoltDPPolicy(params, dp_volt_cs(params, w, keep_tables=True,
+                                               ambient_c=ambient_c)) for w in wins]
     if log is not None:
         log(f"pretrain: DP on {len(wins)} windows of {window_s} s every {stride_s} s: "
             f"{time.perf_counter() - t0:.0f} s")
@@ -138,9 +142,11 @@ def solve_experts(params, cycles: Sequence[DriveCycle], window_s: int, stride_s:
 
 # =========================================================================== PPO start
 
-def check_pretrain(pre, env_id: str, algo: str, env_kwargs: Mapping, where: str) -> dict:
+def check_pretrain(pre, env_id: str, algo: str, env_kwargs: Mapping, where: str,
+                   norm_obs: bool = False) -> dict:
     """The validated ``pretrain`` mapping of a training section (defaults filled in);
-    ``env_id`` is the resolved id."""
+    ``env_id`` is the resolved id, ``norm_obs`` whether the section normalises the
+    observations (VecNormalize)."""
     if pre in (None, False):
         return {}
     if pre is True:
@@ -178,6 +184,13 @@ def check_pretrain(pre, env_id: str, algo: str, env_kwargs: Mapping, where: str)
     if env_kwargs.get("cold_start", False):
         raise ConfigError(f"{where}.pretrain imitates the warm charge-sustaining DP: "
                           "env_kwargs.cold_start must be false")
+    amb = env_kwargs.get("ambient_c", DEFAULT_AMBIENT_C)
+    if isinstance(amb, bool) or not isinstance(amb, (int, float)):
+        raise ConfigError(f"{where}.pretrain solves the DP at one ambient temperature: "
+                          f"env_kwargs.ambient_c must be a number, got {amb!r}")
+    if norm_obs:
+        raise ConfigError(f"{where}.pretrain fixes the policy's input statistics itself "
+                          "(Standardize): set normalize.norm_obs false")
     return out
 
 
@@ -244,7 +257,8 @@ def pretrain_ppo(model, train_core, env_kwargs: Mapping, pre: Mapping, seed: int
     policy = model.policy
     p = train_core.params
     experts, wins = solve_experts(p, train_core.cycles, int(pre["window_s"]),
-                                  int(pre["stride_s"]), log)
+                                  int(pre["stride_s"]), log,
+                                  float(env_kwargs.get("ambient_c", DEFAULT_AMBIENT_C)))
     ctrl = experts[0].ctrl
     if policy.action_space.n != ctrl.size:
         raise ConfigError(f"pretrain: the policy has {policy.action_space.n} actions, the DP "

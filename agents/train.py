@@ -380,11 +380,12 @@ class SocCostateReward(SocDenseReward):
     SOC 0.40 within 400 k steps. Here the battery at SOC ``s`` is worth
     ``lambda x (s - target) x (1 + band)`` below the target and ``x (1 - band)``
     above it, where ``lambda`` is the DP's costate (marginal fuel per unit SOC of
-    ``agents.dp.dp_volt_cs``, warm, charge sustaining) averaged over the training
-    cycles, and ``band`` the DP's own ``COSTATE_BAND`` (0.25): the terminal cost
-    the DP optimises, spread over the trip as the SOC changes. Summed over an
-    episode the reward is ``-(fuel + switch + unmet penalties) + V(soc_end) -
-    V(soc_0)`` in reward units. Solving the DP takes about 40 s per WLTC 3b.
+    ``agents.dp.dp_volt_cs``, warm, charge sustaining, at the env's ambient
+    temperature) averaged over the training cycles, and ``band`` the DP's own
+    ``COSTATE_BAND`` (0.25): the terminal cost the DP optimises, spread over the
+    trip as the SOC changes. Summed over an episode the reward is ``-(fuel + switch
+    + unmet penalties) + V(soc_end) - V(soc_0)`` in reward units. Solving the DP
+    takes about 40 s per WLTC 3b.
     """
 
     def __init__(self, core):
@@ -392,7 +393,12 @@ class SocCostateReward(SocDenseReward):
         from agents.dp import COSTATE_BAND, dp_volt_cs
         from evgym.envs.bev_env import ENERGY_UNIT_J
 
-        lams = [dp_volt_cs(core.params, c).costate_g_per_soc for c in core.cycles]
+        lo, hi = core.ambient_c if core.ambient_c is not None else (None, None)
+        if lo is None or lo != hi:
+            raise ConfigError("reward 'soc-costate' solves the DP at one ambient temperature: "
+                              f"env_kwargs.ambient_c must be a number, got {core.ambient_c}")
+        lams = [dp_volt_cs(core.params, c, ambient_c=lo).costate_g_per_soc
+                for c in core.cycles]
         if any(lam is None for lam in lams):
             raise ConfigError("reward 'soc-costate': the DP found no costate on "
                               f"{[c.name for c in core.cycles]}")
@@ -1124,8 +1130,10 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
     if cfg.get("pretrain") not in (None, False):
         from agents import imitation
 
+        norm = _normalize_kwargs(cfg.get("normalize"))
         pre = imitation.check_pretrain(cfg.get("pretrain"), cfg.env_id, cfg.algo,
-                                       cfg.env_kwargs, "pretrain")
+                                       cfg.env_kwargs, "pretrain",
+                                       norm_obs=bool(norm and norm.get("norm_obs")))
     with open(out / "config.yaml", "w", encoding="utf-8") as fh:
         yaml.safe_dump(cfg.as_yaml_mapping(), fh, sort_keys=False)
 

@@ -60,10 +60,15 @@ def test_soft_targets():
     ({}, VOLT, "dqn", {"action_mode": "control"}, r"with --algo ppo, not .* with dqn"),
     ({}, "evgym/Bolt2Speed-v0", "ppo", {}, r"for evgym/VoltPHEV-v0"),
     ("yes", VOLT, "ppo", {"action_mode": "control"}, r"must be a mapping"),
+    ({}, VOLT, "ppo", {"action_mode": "control", "ambient_c": [0.0, 30.0]},
+     r"one ambient temperature"),
+    ({}, VOLT, "ppo", {"action_mode": "control", "norm": True}, r"normalize.norm_obs false"),
 ])
 def test_pretrain_config_errors(pre, env_id, algo, kwargs, match):
+    kwargs = dict(kwargs)
+    norm_obs = kwargs.pop("norm", False)
     with pytest.raises(ConfigError, match=match):
-        imitation.check_pretrain(pre, env_id, algo, kwargs, "pretrain")
+        imitation.check_pretrain(pre, env_id, algo, kwargs, "pretrain", norm_obs=norm_obs)
 
 
 def test_pretrain_defaults():
@@ -190,3 +195,11 @@ def test_train_with_pretrain_smoke(tmp_path, wltc_head_csv):
     ext = PPO.load(tmp_path / "run" / "model.zip", device="cpu").policy.features_extractor
     assert isinstance(ext, imitation.Standardize)
     assert not np.allclose(ext.std.numpy(), 1.0)  # the imitation's input statistics
+
+
+def test_soc_costate_reward_needs_one_ambient():
+    with pytest.raises(ConfigError, match="one ambient temperature.*ambient_c must be a number"):
+        tr.make_sb3_vec_env(VOLT, 1, {"action_mode": "control", "ambient_c": [0.0, 30.0]},
+                            reward="soc-costate")
+    with pytest.raises(ConfigError, match="are for the Volt PHEV env"):
+        tr.make_sb3_vec_env("evgym/Bolt2Speed-v0", 1, {}, reward="soc-costate")

@@ -80,9 +80,9 @@ ACTION_MODE_DOCS = {
 
 
 def control_mode_level(index, n_power_levels: int) -> tuple[np.ndarray, np.ndarray]:
-    """(mode, power level) of ``"control"`` actions: 0 EV1, 1 EV2, then ``LER + k``
-    for ER mode ``LER + k // n_power_levels`` at level ``k % n_power_levels`` (an EV
-    mode's level is 0). The order is ``agents.dp.VoltControlSet``'s."""
+    """(mode, power level) of ``"control"`` actions: 0 EV1, 1 EV2, and index
+    ``2 + k`` is ER mode ``LER + k // n_power_levels`` at level ``k % n_power_levels``
+    (an EV mode's level is 0). The order is ``agents.dp.VoltControlSet``'s."""
     index = np.asarray(index, dtype=np.int64)
     k = np.maximum(index - LER, 0)
     ev = index < LER

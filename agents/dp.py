@@ -641,7 +641,7 @@ def _price_controls(p: VoltParams, ctrl: VoltControlSet, state: VoltState,
     forward pass does: stage cost + BIG_G if infeasible + the cost-to-go ``j_next``
     ((B, S, C): each state's table of the next step) interpolated at the SOC the
     control leads to. Returns (physics result and next state, flat B x C with the
-    controls fastest; total cost (B, C))."""
+    controls fastest; its stage cost and infeasible flags, flat; total cost (B, C))."""
     c = ctrl.size
     b = np.asarray(state.battery.soc).reshape(-1).size
     d = StepDemand(*[np.repeat(np.broadcast_to(np.asarray(a, dtype=float), (b,)), c)
@@ -656,7 +656,7 @@ def _price_controls(p: VoltParams, ctrl: VoltControlSet, state: VoltState,
     w = np.clip((q - grid[i]) / (grid[i + 1] - grid[i]), 0.0, 1.0)
     rows, cols = np.arange(b)[:, None], np.arange(c)[None, :]
     jn = (1.0 - w) * j_next[rows, i, cols] + w * j_next[rows, i + 1, cols]
-    return res, nxt, (cost + BIG_G * bad).reshape(b, c) + jn
+    return res, nxt, cost, bad, (cost + BIG_G * bad).reshape(b, c) + jn
 
 
 def _volt_backward(model: _VoltStageModel, j_end: np.ndarray, nearest: bool,
@@ -707,10 +707,9 @@ def _volt_forward(model: _VoltStageModel, tables, state0: VoltState):
         traj["coolant_c"][k] = state.coolant_c[0]
         traj["catalyst_c"][k] = state.catalyst_c[0]
         traj["time_since_switch_s"][k] = state.time_since_switch_s[0]
-        res, nxt, total = _price_controls(p, ctrl, state, d.at([k], 1), tables[k + 1][None],
-                                          grid, model.unmet_g_per_j, model.soc_floor,
-                                          model.switch_cost_g)
-        cost, bad, _ = model.stage_cost(res)
+        res, nxt, cost, bad, total = _price_controls(
+            p, ctrl, state, d.at([k], 1), tables[k + 1][None], grid, model.unmet_g_per_j,
+            model.soc_floor, model.switch_cost_g)
         best = int(np.argmin(total[0]))
         if bad[best]:
             infeasible += 1

@@ -58,18 +58,15 @@ PRETRAIN_DOCS = {
 
 
 def windows(cycle: DriveCycle, length: float, stride: float) -> list[DriveCycle]:
-    """Windows of ``length`` s of ``cycle`` every ``stride`` s, each from time 0
-    (``cycle`` on a uniform step, as the envs hold their cycles)."""
-    dt = float(np.median(np.diff(cycle.time_s)))
-    n, step = round(length / dt), max(round(stride / dt), 1)
+    """Windows of ``length`` s of ``cycle`` every ``stride`` s (its ``segment``), each
+    on a clock from 0 and named after its start."""
+    start, end = float(cycle.time_s[0]), float(cycle.time_s[-1])
     out = []
-    for i0 in range(0, cycle.time_s.size - n, step):
-        sl = slice(i0, i0 + n + 1)
-        t0 = float(cycle.time_s[i0] - cycle.time_s[0])
-        out.append(DriveCycle(name=f"{cycle.name}_{t0:g}",
-                              time_s=cycle.time_s[sl] - cycle.time_s[i0],
-                              speed_mps=cycle.speed_mps[sl], grade=cycle.grade[sl],
-                              source=f"{cycle.source} [{t0:g}, {t0 + n * dt:g}] s"))
+    for t0 in np.arange(start, end - length + 1e-9, stride):
+        w = cycle.segment(t0, t0 + length)
+        out.append(DriveCycle(name=f"{cycle.name}_{t0 - start:g}", time_s=w.time_s - w.time_s[0],
+                              speed_mps=w.speed_mps, grade=w.grade, ambient_c=w.ambient_c,
+                              source=w.source))
     return out
 
 

@@ -17,19 +17,12 @@ from __future__ import annotations
 import numpy as np
 
 from evgym.vehicles.bev import BEVControls, BEVParams, BEVState, StepDemand, bev_step
+from evgym.vehicles.rows import repeat_rows
 
 
 def max_regen(params: BEVParams, state: BEVState, demand: StepDemand) -> BEVControls:
     n = state.gear.shape[0]
     return BEVControls(gear=state.gear.copy(), regen_fraction=np.ones(n))
-
-
-def _tile_state(state: BEVState, reps: int) -> BEVState:
-    def rep(a):
-        return np.repeat(np.asarray(a), reps, axis=0)
-
-    return BEVState(battery=type(state.battery)(*[rep(a) for a in state.battery]),
-                    gear=rep(state.gear), time_in_gear_s=rep(state.time_in_gear_s))
 
 
 def best_gear(params: BEVParams, state: BEVState, demand: StepDemand,
@@ -38,8 +31,8 @@ def best_gear(params: BEVParams, state: BEVState, demand: StepDemand,
     n, g = state.gear.shape[0], params.n_gears
     if g == 1:
         return max_regen(params, state, demand)
-    tiled = _tile_state(state, g)
-    d = StepDemand(*(np.repeat(np.asarray(x), g, axis=0) for x in demand[:4]), demand.dt_s)
+    tiled = repeat_rows(state, g)
+    d = repeat_rows(demand, g)
     gears = np.tile(np.arange(g), n)
     res, _ = bev_step(params, tiled, d, BEVControls(gear=gears, regen_fraction=np.ones(n * g)))
     cost = (res.batt_power_w + 10.0 * res.unmet_power_w).reshape(n, g)

@@ -138,6 +138,7 @@ from evgym.vehicles.bev import (
     feasible_gear,
 )
 from evgym.vehicles.bev import initial_state as bev_initial_state
+from evgym.vehicles.rows import map_rows, repeat_rows, take_rows
 from evgym.vehicles.volt import (
     ENGINE_TO_BATTERY_EFFICIENCY,
     EV1,
@@ -626,14 +627,6 @@ def _volt_fill_warm(p: VoltParams, n: int, batt_temp_c: float, warm: bool,
                     np.full(n, st.catalyst_c[0]), np.full(n, 1e3))
 
 
-def _tile_volt_state(state: VoltState, reps: int) -> VoltState:
-    def rep(a):
-        return np.repeat(np.asarray(a), reps, axis=0)
-
-    return VoltState(BatteryState(*[rep(a) for a in state.battery]),
-                     *[rep(a) for a in state[1:]])
-
-
 def _price_controls(p: VoltParams, ctrl: VoltControlSet, state: VoltState,
                     demand: StepDemand, j_next: np.ndarray, grid: np.ndarray,
                     unmet_g_per_j: float, soc_floor: float, switch_cost_g: float):
@@ -644,11 +637,10 @@ def _price_controls(p: VoltParams, ctrl: VoltControlSet, state: VoltState,
     controls fastest; its stage cost and infeasible flags, flat; total cost (B, C))."""
     c = ctrl.size
     b = np.asarray(state.battery.soc).reshape(-1).size
-    d = StepDemand(*[np.repeat(np.broadcast_to(np.asarray(a, dtype=float), (b,)), c)
-                     for a in demand[:4]], demand.dt_s)
+    d = map_rows(demand, lambda a: np.repeat(np.broadcast_to(a.astype(float), (b,)), c))
     controls = VoltControls(mode=np.tile(ctrl.mode, b), engine_power_w=np.tile(ctrl.power_w, b),
                             regen_fraction=np.ones(b * c))
-    res, nxt = volt_step(p, _tile_volt_state(state, c), d, controls)
+    res, nxt = volt_step(p, repeat_rows(state, c), d, controls)
     cost, bad, socn = _volt_stage_cost(res, demand.dt_s, unmet_g_per_j, soc_floor,
                                        switch_cost_g)
     q = socn.reshape(b, c)
@@ -722,8 +714,7 @@ def _volt_forward(model: _VoltStageModel, tables, state0: VoltState):
         pens["transient"] += float(res.pen_transient_g[best])
         starts += int(res.engine_started[best])
         switches += int(res.switched[best])
-        state = VoltState(BatteryState(*[np.asarray(a)[best:best + 1] for a in nxt.battery]),
-                          *[np.asarray(a)[best:best + 1] for a in nxt[1:]])
+        state = take_rows(nxt, slice(best, best + 1))
         soc[k + 1] = float(state.battery.soc[0])
     fill = VoltFill(*(traj[f] for f in VoltFill._fields))
     return choice, fuel, stage, soc, pens, starts, switches, infeasible, fill
@@ -922,14 +913,6 @@ class BEVDPResult:
         return (self.forward_cost_j - self.cost_j) / max(abs(self.cost_j), 1e-9)
 
 
-def _tile_bev_state(state: BEVState, reps: int) -> BEVState:
-    def rep(a):
-        return np.repeat(np.asarray(a), reps, axis=0)
-
-    return BEVState(BatteryState(*[rep(a) for a in state.battery]), rep(state.gear),
-                    rep(state.time_in_gear_s))
-
-
 def dp_bev(params: BEVParams, cycle, *, regen_levels=(0.0, 0.25, 0.5, 0.75, 1.0),
            init_soc: float = 0.9, ambient_c: float | None = None,
            batt_temp_c: float | None = None, initial_state: BEVState | None = None,
@@ -1016,7 +999,7 @@ def dp_bev(params: BEVParams, cycle, *, regen_levels=(0.0, 0.25, 0.5, 0.75, 1.0)
         for k in range(n):
             for f in BatteryState._fields:
                 traj[f][k] = float(getattr(state.battery, f)[0])
-            tiled = _tile_bev_state(state, c)
+            tiled = repeat_rows(state, c)
             res, nxt = bev_step(p, tiled, d.at([k], c), ctl)
             cost, unmet = stage(res)
             total = cost + tables[k + 1][np.asarray(res.gear)]
@@ -1026,8 +1009,7 @@ def dp_bev(params: BEVParams, cycle, *, regen_levels=(0.0, 0.25, 0.5, 0.75, 1.0)
             penalty += float(cost[best] - res.batt_power_w[best] * dt)
             unmet_total += float(unmet[best])
             shifts += int(res.shifted[best])
-            state = BEVState(BatteryState(*[np.asarray(a)[best:best + 1] for a in nxt.battery]),
-                             nxt.gear[best:best + 1], nxt.time_in_gear_s[best:best + 1])
+            state = take_rows(nxt, slice(best, best + 1))
             soc[k + 1] = float(state.battery.soc[0])
         t2 = time.perf_counter()
         timings[f"backward_{it + 1}"] = t1 - t0
@@ -1131,9 +1113,7 @@ class DPAgent(Agent):
     def _solve(self):
         core = self.core
         d = CycleDemands.from_core(core, 0)
-        state = type(core.state)(*[
-            type(core.state.battery)(*[np.asarray(a)[:1].copy() for a in core.state.battery])
-            if i == 0 else np.asarray(a)[:1].copy() for i, a in enumerate(core.state)])
+        state = map_rows(core.state, lambda a: a[:1].copy())
         kw = dict(self.dp_kwargs)
         if self.kind == "volt":
             kw.setdefault("n_power_levels", core.n_power_levels)

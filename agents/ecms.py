@@ -74,6 +74,7 @@ import numpy as np
 from agents.protocol import Agent, register_agent
 from agents.rule_agents import volt_action
 from evgym.vehicles.bev import StepDemand
+from evgym.vehicles.rows import repeat_rows, take_rows
 from evgym.vehicles.volt import (
     EV1,
     EV2,
@@ -117,14 +118,6 @@ def candidate_controls(power_levels_w: np.ndarray):
     return modes, power
 
 
-def _tile_state(state: VoltState, k: int) -> VoltState:
-    def rep(a):
-        return np.repeat(np.asarray(a)[:1], k, axis=0)
-
-    return VoltState(type(state.battery)(*[rep(a) for a in state.battery]),
-                     *[rep(a) for a in state[1:]])
-
-
 def ecms_costs(p: VoltParams, state: VoltState, demand: StepDemand, modes, power,
                s: float, e: ECMSParams, engine_may_stop: bool = True):
     """Equivalent power (W) of every candidate for env 0, one batched physics call.
@@ -132,8 +125,8 @@ def ecms_costs(p: VoltParams, state: VoltState, demand: StepDemand, modes, power
     Returns (cost, result) with ``result`` the candidates' :class:`VoltStepResult`.
     """
     k = modes.size
-    tiled = _tile_state(state, k)
-    d = StepDemand(*(np.repeat(np.asarray(x)[:1], k) for x in demand[:4]), demand.dt_s)
+    tiled = repeat_rows(take_rows(state, slice(0, 1)), k)
+    d = repeat_rows(take_rows(demand, slice(0, 1)), k)
     res, _ = volt_step(p, tiled, d, VoltControls(mode=modes, engine_power_w=power,
                                                  regen_fraction=np.ones(k)))
     dt = demand.dt_s

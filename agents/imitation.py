@@ -33,6 +33,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from evgym.config import ConfigError
 from evgym.cycles.cycle import DriveCycle
 from evgym.envs.volt_env import DEFAULT_AMBIENT_C
+from evgym.vehicles.rows import take_rows
 
 INIT_SOC = (0.151, 0.195)  # down to the floor (0.15): the states where a start matters
 UNLABELLED_TAIL_STEPS = 60  # steps (60 s at 1 s): the DP knows its window ends there
@@ -85,10 +86,7 @@ def price_states(core, experts: Sequence) -> np.ndarray:
     state = core.state
     for c in np.unique(core.cycle_index):  # one expert per window
         m = core.cycle_index == c
-        st = type(state)(type(state.battery)(*[np.asarray(a)[m] for a in state.battery]),
-                         *[np.asarray(a)[m] for a in state[1:]])
-        costs[m] = experts[c].control_costs(
-            st, type(d)(*[np.asarray(a)[m] for a in d[:4]], d.dt_s), core.k[m])
+        costs[m] = experts[c].control_costs(take_rows(state, m), take_rows(d, m), core.k[m])
     return costs
 
 

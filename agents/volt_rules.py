@@ -34,6 +34,7 @@ from evgym.physics import engine as eng
 from evgym.physics import machine
 from evgym.physics.auxiliaries import hvac_power_w
 from evgym.vehicles.bev import StepDemand
+from evgym.vehicles.rows import repeat_rows
 from evgym.vehicles.volt import (
     EV1,
     EV2,
@@ -141,14 +142,6 @@ def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
 _ER_MODES = np.array([LER, FER, HER])
 
 
-def _tile(state: VoltState, reps: int) -> VoltState:
-    def rep(a):
-        return np.repeat(np.asarray(a), reps, axis=0)
-
-    return VoltState(type(state.battery)(*[rep(a) for a in state.battery]),
-                     *[rep(a) for a in state[1:]])
-
-
 def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
     """Keep the preferred ER mode unless it leaves demand unmet (a machine or the
     engine at a limit, e.g. MGB at its top speed in HER at high engine speed); then
@@ -157,8 +150,8 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
     if not np.any(engine_on):
         return preferred
     n, k = preferred.shape[0], len(_ER_MODES)
-    tiled = _tile(state, k)
-    d = StepDemand(*(np.repeat(np.asarray(x), k, axis=0) for x in demand[:4]), demand.dt_s)
+    tiled = repeat_rows(state, k)
+    d = repeat_rows(demand, k)
     modes = np.tile(_ER_MODES, n)
     res, _ = volt_step(p, tiled, d, VoltControls(mode=modes, engine_power_w=np.repeat(p_e, k),
                                                  regen_fraction=np.ones(n * k)))

@@ -46,6 +46,7 @@ import numpy as np
 from gymnasium import spaces
 
 from evgym.cycles import DriveCycle, load_cycle
+from evgym.vehicles.rows import scatter_rows
 
 # Scales of the cycle features (DESIGN.md "Envs": documented, scaled features).
 SPEED_SCALE_MPS = 40.0
@@ -162,15 +163,6 @@ def _pad(rows: list[np.ndarray]) -> np.ndarray:
         out[i, : r.size] = r
         out[i, r.size:] = r[-1]
     out.setflags(write=False)
-    return out
-
-
-def _tree_scatter(tree, idx: np.ndarray, new):
-    """Copy of a (nested) NamedTuple of arrays with rows ``idx`` replaced by ``new``."""
-    if isinstance(tree, tuple) and hasattr(tree, "_fields"):
-        return type(tree)(*(_tree_scatter(a, idx, b) for a, b in zip(tree, new, strict=True)))
-    out = np.array(tree, copy=True)
-    out[idx] = new
     return out
 
 
@@ -521,7 +513,7 @@ class EpisodeCore(ABC):
                 idx, np.arange(self.num_envs)):
             self.state = new
         else:
-            self.state = _tree_scatter(self.state, idx, new)
+            self.state = scatter_rows(self.state, idx, new)
         if self.record_history:
             info = self.state_info(self.state)
             info.update(self.cycle_info())

@@ -1,0 +1,48 @@
+"""Row operations on batched vehicle states and step demands.
+
+A state (:class:`~evgym.vehicles.bev.BEVState`, :class:`~evgym.vehicles.volt.VoltState`,
+their :class:`~evgym.physics.battery.BatteryState`) is a nested NamedTuple whose
+leaves are arrays with one row per vehicle of the batch. A
+:class:`~evgym.vehicles.bev.StepDemand` is the same except for ``dt_s``, one step
+length for the whole batch, which these functions pass through unchanged.
+
+Agents that price several candidate controls from each state (DP, ECMS, the
+rule-based mode and gear choices) repeat every row once per candidate; the
+env cores and the DP's forward pass pick or replace rows.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from evgym.vehicles.bev import StepDemand
+
+
+def map_rows(tree, fn: Callable[[np.ndarray], np.ndarray]):
+    """``tree`` with ``fn`` applied to every per-row array (``StepDemand.dt_s`` kept)."""
+    if isinstance(tree, StepDemand):
+        return StepDemand(*(fn(np.asarray(a)) for a in tree[:4]), tree.dt_s)
+    if isinstance(tree, tuple) and hasattr(tree, "_fields"):
+        return type(tree)(*(map_rows(a, fn) for a in tree))
+    return fn(np.asarray(tree))
+
+
+def repeat_rows(tree, reps: int):
+    """Every row ``reps`` times in a row (row-major: row 0 ``reps`` times, then row 1, ...)."""
+    return map_rows(tree, lambda a: np.repeat(a, reps, axis=0))
+
+
+def take_rows(tree, idx):
+    """Rows ``idx`` (an index array, boolean mask or slice) of every array."""
+    return map_rows(tree, lambda a: a[idx])
+
+
+def scatter_rows(tree, idx, new):
+    """Copy of ``tree`` with rows ``idx`` replaced by the rows of ``new`` (same structure)."""
+    if isinstance(tree, tuple) and hasattr(tree, "_fields"):
+        return type(tree)(*(scatter_rows(a, idx, b) for a, b in zip(tree, new, strict=True)))
+    out = np.array(tree, copy=True)
+    out[idx] = new
+    return out

@@ -217,6 +217,10 @@ def test_gear_mode_needs_gears():
     ({"cycles": []}, "at least one cycle"),
     ({"cycles": ["udsd"]}, "did you mean 'udds'"),
     ({"preview_s": -1.0}, "preview_s"),
+    ({"route_preview_s": 60.0}, "route_preview_s must be a list"),
+    ({"route_preview_s": [60.0, 0.0]}, "route_preview_s entry must be a positive"),
+    ({"route_preview_s": [60.0, 60.0]}, "repeated horizons"),
+    ({"route_preview_s": [0.2]}, "shorter than one step"),
     ({"shift_penalty": -1.0}, "shift_penalty"),
     ({"min_segment_s": 100.0, "max_segment_s": 50.0}, "max_segment_s must be >="),
 ])
@@ -309,6 +313,34 @@ def test_observation_layout_and_bounds():
         assert obs in env.observation_space
         assert obs[0] == pytest.approx(info["speed_mps"] / 40.0, rel=1e-6)
         assert obs[names.index("gear_0") + info["gear"]] == 1.0
+
+
+def test_route_preview_means_and_time_to_go():
+    """Mean speed over each horizon ahead (0 past the episode's end) and the time to go,
+    against slices of the cycle, in the single env and in the vector env."""
+    speed = np.concatenate([np.linspace(0.0, 20.0, 40), np.full(40, 20.0),
+                            np.linspace(20.0, 0.0, 21)])
+    trip = cycle_from_arrays(np.arange(speed.size, dtype=float), speed, name="trip")
+    env = BoltBEVEnv(cycles=[trip], route_preview_s=[10, 30])
+    names = env.observation_names
+    assert names[-3:] == ["mean_speed_next_10s", "mean_speed_next_30s", "time_to_go"]
+    assert env.observation_space.shape == (len(names),)
+    vec = BoltBEVVectorEnv(2, cycles=[trip], route_preview_s=[10, 30])
+    obs, _ = env.reset(seed=0)
+    vobs, _ = vec.reset(seed=0)
+    end = speed.size - 1
+    for k in range(end):
+        for m, name in ((10, "mean_speed_next_10s"), (30, "mean_speed_next_30s")):
+            ahead = speed[k + 1:k + 1 + m]  # what is left of the trip, then standing
+            assert obs[names.index(name)] == pytest.approx(ahead.sum() / m / 40.0, abs=1e-6)
+        assert obs[-1] == pytest.approx(min((end - k) / 30.0, 1.0), abs=1e-6)
+        np.testing.assert_array_equal(vobs[0], obs)
+        np.testing.assert_array_equal(vobs[1], obs)
+        obs, _, term, trunc, _ = env.step(np.array([1.0], np.float32))
+        vobs, *_ = vec.step(np.ones((2, 1), np.float32))
+        assert not term and trunc == (k == end - 1)
+    assert obs[-1] == 0.0 and obs[-3] == 0.0  # the final observation: the trip is over
+    assert "time_to_go" not in BoltBEVEnv(cycles=[trip]).observation_names
 
 
 def test_battery_empty_terminates():

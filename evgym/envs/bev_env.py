@@ -227,7 +227,7 @@ class BEVCore(EpisodeCore):
 def build_bev_core(env_cls, num_envs: int, *, vehicle=None, action_mode=None, cycles=None,
                    init_soc=0.9, ambient_c=None, batt_temp_c=None, random_segment=False,
                    min_segment_s=DEFAULT_MIN_SEGMENT_S, max_segment_s=None, dt_s=None,
-                   preview_s=5.0, shift_penalty=DEFAULT_SHIFT_PENALTY,
+                   preview_s=5.0, route_preview_s=(), shift_penalty=DEFAULT_SHIFT_PENALTY,
                    unmet_penalty=DEFAULT_UNMET_PENALTY, render_mode=None) -> BEVCore:
     """The core of ``env_cls`` (its defaults and action modes) for ``num_envs`` envs."""
     _check_choice(render_mode, "render_mode", RENDER_MODES)
@@ -239,6 +239,7 @@ def build_bev_core(env_cls, num_envs: int, *, vehicle=None, action_mode=None, cy
         unmet_penalty=unmet_penalty, cycles=cycles, init_soc=init_soc, ambient_c=ambient_c,
         batt_temp_c=batt_temp_c, random_segment=random_segment, min_segment_s=min_segment_s,
         max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
+        route_preview_s=route_preview_s,
         record_history=render_mode is not None,
     )
 
@@ -253,13 +254,14 @@ class _BEVEnv(CoreEnv):
     def __init__(self, *, vehicle=None, action_mode=None, cycles=None, init_soc=0.9,
                  ambient_c=None, batt_temp_c=None, random_segment=False,
                  min_segment_s=DEFAULT_MIN_SEGMENT_S, max_segment_s=None, dt_s=None,
-                 preview_s=5.0, shift_penalty=DEFAULT_SHIFT_PENALTY,
+                 preview_s=5.0, route_preview_s=(), shift_penalty=DEFAULT_SHIFT_PENALTY,
                  unmet_penalty=DEFAULT_UNMET_PENALTY, render_mode=None):
         self.core = build_bev_core(
             type(self), 1, vehicle=vehicle, action_mode=action_mode, cycles=cycles,
             init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
             random_segment=random_segment, min_segment_s=min_segment_s,
             max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
+            route_preview_s=route_preview_s,
             shift_penalty=shift_penalty, unmet_penalty=unmet_penalty, render_mode=render_mode)
         self._adopt_core(render_mode)
 
@@ -294,6 +296,11 @@ class BoltBEVEnv(_BEVEnv):
         ambient               ambient temperature / 50 degC               [-2, 2]
         preview_speed_1..P    next P = round(preview_s / dt_s) sample     [0, 2]
                               speeds / 40 m/s (held at the episode end)
+        mean_speed_next_{H}s  only with ``route_preview_s``: mean speed   [0, 2]
+                              over the next H s of the episode / 40 m/s
+                              (0 past its end), one per horizon H
+        time_to_go            only with ``route_preview_s``: episode      [0, 1]
+                              time left / the longest H, clipped
         ====================  ==========================================  ===========
 
     Reward
@@ -315,6 +322,8 @@ class BoltBEVEnv(_BEVEnv):
         ``["wltc3b"]``), ``init_soc``, ``ambient_c``, ``batt_temp_c`` (each a number
         or a ``(low, high)`` range drawn per episode), ``random_segment``,
         ``min_segment_s``, ``max_segment_s``, ``dt_s``, ``preview_s`` (5),
+        ``route_preview_s`` (horizons in s of a navigation-style route preview,
+        default none; see :class:`evgym.envs.core.EpisodeCore`),
         ``shift_penalty`` (0.1 unit per shift, assumption), ``unmet_penalty``
         (10 per unit of unmet energy, assumption), ``render_mode``
         (``None`` or ``"rgb_array"``: a 480x640x3 uint8 dashboard).

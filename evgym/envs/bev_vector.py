@@ -52,13 +52,14 @@ class _BEVVectorEnv(CoreVectorEnv):
     def __init__(self, num_envs: int = 1, *, vehicle=None, action_mode=None, cycles=None,
                  init_soc=0.9, ambient_c=None, batt_temp_c=None, random_segment=False,
                  min_segment_s=DEFAULT_MIN_SEGMENT_S, max_segment_s=None, dt_s=None,
-                 preview_s=5.0, shift_penalty=DEFAULT_SHIFT_PENALTY,
+                 preview_s=5.0, route_preview_s=(), shift_penalty=DEFAULT_SHIFT_PENALTY,
                  unmet_penalty=DEFAULT_UNMET_PENALTY, render_mode=None):
         self.core = build_bev_core(
             self.single_env_class, num_envs, vehicle=vehicle, action_mode=action_mode,
             cycles=cycles, init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
             random_segment=random_segment, min_segment_s=min_segment_s,
             max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
+            route_preview_s=route_preview_s,
             shift_penalty=shift_penalty, unmet_penalty=unmet_penalty, render_mode=render_mode)
         self._setup_from_core(render_mode)
 

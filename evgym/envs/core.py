@@ -25,7 +25,8 @@ The core knows nothing about a particular vehicle. A subclass (the BEV core in
 Observation layout (all float32, clipped into the bounds of the space)::
 
     [speed / 40 m/s, accel / 4 m/s^2, *vehicle features, ambient / 50 degC,
-     next preview_steps sample speeds / 40 m/s]
+     next preview_steps sample speeds / 40 m/s,
+     (with route_preview_s) mean speed over each horizon ahead / 40 m/s, time to go]
 
 Episode end: ``truncated`` when the episode's (segment of the) cycle is used up
 (the time limit lives here, so envs are registered with
@@ -115,6 +116,20 @@ def _positive(value, name: str, allow_none: bool = False, allow_zero: bool = Fal
         raise ValueError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} "
                          f"finite number, got {value!r}")
     return x
+
+
+def _horizons(value, dt_s: float) -> tuple[float, ...]:
+    """Route preview horizons [s]: a sequence of distinct numbers of at least one step."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        raise ValueError(f"route_preview_s must be a list of horizons in seconds, got {value!r}")
+    out = tuple(_positive(h, "route_preview_s entry") for h in value)
+    if len(set(out)) != len(out):
+        raise ValueError(f"route_preview_s has repeated horizons: {list(value)!r}")
+    short = [h for h in out if round(h / dt_s) < 1]
+    if short:
+        raise ValueError(f"route_preview_s horizons {short} are shorter than one step "
+                         f"({dt_s:g} s)")
+    return out
 
 
 def load_cycle_set(cycles, dt_s: float | None) -> tuple[list[DriveCycle], float]:
@@ -276,6 +291,12 @@ class EpisodeCore(ABC):
     preview_s:
         Length of the speed preview in the observation [s] (``round(preview_s /
         dt_s)`` future samples; 0 for none).
+    route_preview_s:
+        Horizons [s] of a route preview, as a navigation system knows the trip
+        ahead (default ``()``: none). Adds, per horizon ``H``, the mean speed over
+        the next ``H`` s of the episode (``mean_speed_next_{H}s``; past the
+        episode's end the vehicle counts as standing, the trip is over), and one
+        ``time_to_go``: the episode time left / the longest horizon, clipped to 1.
     record_history:
         Keep per-step traces of :attr:`history_signals` (for rendering).
     """
@@ -287,7 +308,7 @@ class EpisodeCore(ABC):
                  min_segment_s: float = DEFAULT_MIN_SEGMENT_S,
                  max_segment_s: float | None = None, init_soc=0.9, ambient_c=None,
                  batt_temp_c=None, dt_s: float | None = None, preview_s: float = 5.0,
-                 record_history: bool = False):
+                 route_preview_s=(), record_history: bool = False):
         if not isinstance(num_envs, (int, np.integer)) or isinstance(num_envs, bool) \
                 or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -316,6 +337,9 @@ class EpisodeCore(ABC):
         preview = _positive(preview_s, "preview_s", allow_zero=True)
         self.preview_s = preview
         self.preview_steps = int(round(preview / self.dt_s))
+        self.route_preview_s = _horizons(route_preview_s, self.dt_s)
+        self.route_steps = np.array([int(round(h / self.dt_s)) for h in self.route_preview_s],
+                                    dtype=np.int64)
 
         # Padded per-sample arrays (n_cycles, max_samples).
         self.n_cycle_steps = np.array([c.n_steps for c in self.cycles], dtype=np.int64)
@@ -324,6 +348,9 @@ class EpisodeCore(ABC):
         self._grade = _pad([c.grade for c in self.cycles])
         self._amb = _pad([c.ambient_c if c.ambient_c is not None
                           else np.full(c.time_s.size, DEFAULT_AMBIENT_C) for c in self.cycles])
+        # _speed_sum[c, j]: sum of the first j sample speeds (route preview means)
+        self._speed_sum = np.concatenate([np.zeros((len(self.cycles), 1)),
+                                          np.cumsum(self._speed, axis=1)], axis=1)
 
         n = self.num_envs
         self.rngs: list[np.random.Generator | None] = [None] * n
@@ -342,14 +369,19 @@ class EpisodeCore(ABC):
 
         names, low, high = self.vehicle_feature_bounds()
         preview_names = [f"preview_speed_{j}" for j in range(1, self.preview_steps + 1)]
-        self.observation_names = ["speed", "accel", *names, "ambient", *preview_names]
-        p = self.preview_steps
+        route_names = [f"mean_speed_next_{h:g}s" for h in self.route_preview_s]
+        route_names += ["time_to_go"] if route_names else []
+        self.observation_names = ["speed", "accel", *names, "ambient", *preview_names,
+                                  *route_names]
+        p, r = self.preview_steps, len(self.route_preview_s)
+        route_low = np.zeros(r + 1 if r else 0)
+        route_high = np.concatenate([np.full(r, SPEED_BOUNDS[1]), [1.0]]) if r else route_low
         self.obs_low = np.concatenate([[SPEED_BOUNDS[0], ACCEL_BOUNDS[0]], low,
-                                       [AMBIENT_BOUNDS[0]], np.full(p, SPEED_BOUNDS[0])]
-                                      ).astype(np.float32)
+                                       [AMBIENT_BOUNDS[0]], np.full(p, SPEED_BOUNDS[0]),
+                                       route_low]).astype(np.float32)
         self.obs_high = np.concatenate([[SPEED_BOUNDS[1], ACCEL_BOUNDS[1]], high,
-                                        [AMBIENT_BOUNDS[1]], np.full(p, SPEED_BOUNDS[1])]
-                                       ).astype(np.float32)
+                                        [AMBIENT_BOUNDS[1]], np.full(p, SPEED_BOUNDS[1]),
+                                        route_high]).astype(np.float32)
         self.single_observation_space = spaces.Box(self.obs_low, self.obs_high,
                                                    dtype=np.float32)
 
@@ -587,8 +619,22 @@ class EpisodeCore(ABC):
             ahead = np.minimum(k[:, None] + np.arange(1, self.preview_steps + 1)[None, :],
                                self.end[:, None])
             cols.append(self._speed[c[:, None], ahead] / SPEED_SCALE_MPS)
+        if self.route_steps.size:
+            cols.append(self.route_features())
         obs = np.concatenate(cols, axis=1)
         return np.clip(obs, self.obs_low, self.obs_high).astype(np.float32)
+
+    def route_features(self) -> np.ndarray:
+        """(num_envs, horizons + 1): mean speed over each route horizon ahead / 40 m/s
+        (samples after the episode's end count as 0), then the time to go / the
+        longest horizon, clipped to 1."""
+        c, k, end = self.cycle_index, self.k, self.end
+        m = self.route_steps[None, :]
+        last = np.minimum(k[:, None] + m, end[:, None])  # last sample inside the window
+        total = self._speed_sum[c[:, None], last + 1] - self._speed_sum[c, k + 1][:, None]
+        mean = total / m / SPEED_SCALE_MPS
+        to_go = np.minimum((end - k) / self.route_steps.max(), 1.0)
+        return np.concatenate([mean, to_go[:, None]], axis=1)
 
     def info_now(self) -> dict[str, np.ndarray]:
         """Signals of the current state of every env (reset info)."""

@@ -357,7 +357,7 @@ def build_volt_core(num_envs: int, *, vehicle="volt", action_mode="mode",
                     n_power_levels=DEFAULT_N_POWER_LEVELS, cycles=None, init_soc=None,
                     ambient_c=DEFAULT_AMBIENT_C, batt_temp_c=None, cold_start=False,
                     random_segment=False, min_segment_s=DEFAULT_MIN_SEGMENT_S,
-                    max_segment_s=None, dt_s=None, preview_s=5.0,
+                    max_segment_s=None, dt_s=None, preview_s=5.0, route_preview_s=(),
                     switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
                     soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
                     render_mode=None) -> VoltCore:
@@ -370,6 +370,7 @@ def build_volt_core(num_envs: int, *, vehicle="volt", action_mode="mode",
         init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
         random_segment=random_segment, min_segment_s=min_segment_s,
         max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
+        route_preview_s=route_preview_s,
         record_history=render_mode is not None,
     )
 
@@ -443,6 +444,11 @@ class VoltPHEVEnv(CoreEnv):
         ambient                ambient temperature / 50 degC              [-2, 2]
         preview_speed_1..P     next P = round(preview_s / dt_s) sample    [0, 2]
                                speeds / 40 m/s (held at the episode end)
+        mean_speed_next_{H}s   only with ``route_preview_s``: mean speed  [0, 2]
+                               over the next H s of the episode / 40 m/s
+                               (0 past its end), one per horizon H
+        time_to_go             only with ``route_preview_s``: episode     [0, 1]
+                               time left / the longest H, clipped
         =====================  =========================================  =============
 
     Reward
@@ -494,7 +500,9 @@ class VoltPHEVEnv(CoreEnv):
         coolant at the 90 degC thermostat and catalyst lit; True: coolant and
         catalyst at the episode's starting ambient), ``random_segment``,
         ``min_segment_s``, ``max_segment_s``, ``dt_s``, ``preview_s`` (5),
-        ``switch_penalty``, ``unmet_penalty``, ``soc_correction`` (True),
+        ``route_preview_s`` (horizons in s of a navigation-style route preview,
+        default none; see :class:`evgym.envs.core.EpisodeCore`), ``switch_penalty``,
+        ``unmet_penalty``, ``soc_correction`` (True),
         ``cs_efficiency`` (0.3), ``render_mode`` (``None`` or ``"rgb_array"``: a
         480x640x3 uint8 dashboard of speed, SOC, mode and engine power).
         ``reset(options=...)`` takes ``cycle`` (name or index in the set),
@@ -509,7 +517,7 @@ class VoltPHEVEnv(CoreEnv):
                  n_power_levels=DEFAULT_N_POWER_LEVELS, cycles=None, init_soc=None,
                  ambient_c=DEFAULT_AMBIENT_C, batt_temp_c=None, cold_start=False,
                  random_segment=False, min_segment_s=DEFAULT_MIN_SEGMENT_S,
-                 max_segment_s=None, dt_s=None, preview_s=5.0,
+                 max_segment_s=None, dt_s=None, preview_s=5.0, route_preview_s=(),
                  switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
                  soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY, render_mode=None):
         self.core = build_volt_core(
@@ -517,6 +525,7 @@ class VoltPHEVEnv(CoreEnv):
             cycles=cycles, init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
             cold_start=cold_start, random_segment=random_segment, min_segment_s=min_segment_s,
             max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
+            route_preview_s=route_preview_s,
             switch_penalty=switch_penalty, unmet_penalty=unmet_penalty,
             soc_correction=soc_correction, cs_efficiency=cs_efficiency,
             render_mode=render_mode)

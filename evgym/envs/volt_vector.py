@@ -52,7 +52,7 @@ class VoltPHEVVectorEnv(CoreVectorEnv):
                  n_power_levels=DEFAULT_N_POWER_LEVELS, cycles=None, init_soc=None,
                  ambient_c=DEFAULT_AMBIENT_C, batt_temp_c=None, cold_start=False,
                  random_segment=False, min_segment_s=DEFAULT_MIN_SEGMENT_S,
-                 max_segment_s=None, dt_s=None, preview_s=5.0,
+                 max_segment_s=None, dt_s=None, preview_s=5.0, route_preview_s=(),
                  switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
                  soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY, render_mode=None):
         self.core = build_volt_core(
@@ -60,6 +60,7 @@ class VoltPHEVVectorEnv(CoreVectorEnv):
             cycles=cycles, init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
             cold_start=cold_start, random_segment=random_segment, min_segment_s=min_segment_s,
             max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
+            route_preview_s=route_preview_s,
             switch_penalty=switch_penalty, unmet_penalty=unmet_penalty,
             soc_correction=soc_correction, cs_efficiency=cs_efficiency,
             render_mode=render_mode)

@@ -143,8 +143,9 @@ def agent_env_kwargs(spec: str, kind: str, env_id: str) -> dict:
     """Env kwargs an agent needs (``{"action_mode": ...}`` or ``{}``: the env default).
 
     In order: the action mode the agent is registered with; for a trained SB3
-    policy (``ppo``, ``sac``, ``dqn``), the mode it was trained in
-    (:func:`agents.sb3_agents.policy_env_kwargs`); for an agent that adapts to any
+    policy (``ppo``, ``sac``, ``dqn``), the mode it was trained in and the env
+    kwargs that shaped its spaces (:func:`agents.sb3_agents.policy_env_kwargs`:
+    e.g. a ``route_preview_s``); for an agent that adapts to any
     mode, ``agents.rule_agents.PREFERRED_ACTION_MODES[(name, kind)]`` where the env
     accepts that mode; else the env's default.
     """

@@ -111,8 +111,14 @@ def _training_report(model_path: Path) -> dict:
     return {}
 
 
+# training env kwargs that shape the policy's observation or action space: an env
+# for the policy is made with the values it was trained with
+POLICY_SPACE_KWARGS = ("n_power_levels", "preview_s", "route_preview_s")
+
+
 def policy_env_kwargs(spec: str, env_id: str) -> dict:
-    """Env kwargs a spec's policy needs (``{"action_mode": ...}``), before an env exists.
+    """Env kwargs a spec's policy needs, before an env exists: its ``action_mode``
+    and whichever of :data:`POLICY_SPACE_KWARGS` its training env set.
 
     Read from the training report beside the model; ``{}`` where it is not known.
     """
@@ -124,7 +130,10 @@ def policy_env_kwargs(spec: str, env_id: str) -> dict:
         raise ValueError(f"{path} (spec '{spec}') was trained on {trained_env}; it cannot "
                          f"drive {env_id}")
     mode = report.get("action_mode")
-    return {"action_mode": mode} if mode else {}
+    trained_kw = report.get("training", {}).get("env_kwargs", {})
+    out = {"action_mode": mode} if mode else {}
+    out.update({k: trained_kw[k] for k in POLICY_SPACE_KWARGS if k in trained_kw})
+    return out
 
 
 class SB3Agent(Agent):

@@ -255,20 +255,31 @@ def test_train_volt_ppo_save_load_act(tmp_path, short_cycle_csv, monkeypatch):
 
 
 def test_train_bolt2_ppo_gear_regen_load_act(tmp_path, short_cycle_csv):
-    cfg = _tiny(tr.resolve_config(preset="bolt2-ppo"), short_cycle_csv)
+    """Trained with a route preview: the harness makes the policy's env with it."""
+    from agents.harness import run_episode
+    from agents.sb3_agents import policy_env_kwargs
+
+    cfg = _tiny(tr.resolve_config(preset="bolt2-ppo"), short_cycle_csv, route_preview_s=[10.0])
     cfg.section["checkpoint_freq"] = 0
     out = tmp_path / "bolt2"
     report = tr.train(cfg, out, progress=False, log=lambda m: None)
     row = report["final_evaluation"]["mini"]
     assert row["wh_per_km"] is not None and np.isfinite(row["battery_kwh"])
     assert report["action_mode"] == "gear+regen"
-    env = gym.make(BOLT2, action_mode="gear+regen", cycles=[str(short_cycle_csv)])
+    env = gym.make(BOLT2, action_mode="gear+regen", cycles=[str(short_cycle_csv)],
+                   route_preview_s=[10.0])
     agent = make_agent(f"ppo:{out / 'model.zip'}", env)
     obs, info = env.reset(seed=1)
     for _ in range(5):
         action = agent.act(obs, info)
         assert env.action_space.contains(action)
         obs, *_rest, info = env.step(action)
+    assert policy_env_kwargs(f"ppo:{out}", BOLT2) == {"action_mode": "gear+regen",
+                                                       "route_preview_s": [10.0]}
+    summary, _ = run_episode("bolt2", f"ppo:{out}", str(short_cycle_csv))
+    assert summary["completed"] and np.isfinite(summary["battery_kwh"])
+    with pytest.raises(ValueError, match="the model observes shape"):  # without the preview
+        make_agent(f"ppo:{out}", gym.make(BOLT2, action_mode="gear+regen"))
 
 
 @pytest.mark.parametrize("bootstrap", [False, True])

@@ -166,7 +166,8 @@ def test_critic_warmup_freezes_the_actor_only(wltc_head_csv):
 def test_train_with_pretrain_smoke(tmp_path, wltc_head_csv):
     from agents import harness
 
-    cfg = tr.resolve_config(preset="volt-ppo-dp")
+    cfg = tr.resolve_config(preset="volt-ppo-route")  # the bundled default's recipe
+    assert cfg.env_kwargs["route_preview_s"] == [60, 300]
     cfg.section.update(n_timesteps=512, n_envs=2, n_steps=128, batch_size=128, n_epochs=2,
                        eval_freq=0, checkpoint_freq=0, policy_kwargs={"net_arch": [16, 16]},
                        pretrain={"window_s": 120, "stride_s": 150, "rounds": 1,

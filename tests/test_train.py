@@ -150,7 +150,8 @@ def test_config_errors(tmp_path, text, pattern):
 
 def test_bundled_config_and_presets():
     cfg = tr.load_config()
-    assert {"volt-ppo-dp", "volt-ppo-mode", "bolt2-ppo"} <= set(cfg["presets"])
+    assert {"volt-ppo-route", "volt-ppo-dp", "volt-ppo-mode", "bolt2-ppo"} <= set(
+        cfg["presets"])
     volt = tr.resolve_config(preset="volt-ppo-mode")
     assert volt.env_id == VOLT and volt.algo == "ppo"
     assert volt.env_kwargs["action_mode"] == "mode" and volt.env_kwargs["cold_start"] is False
@@ -244,12 +245,12 @@ def test_train_volt_ppo_save_load_act(tmp_path, short_cycle_csv, monkeypatch):
         make_agent(f"ppo:{out / 'model.zip'}", other)
     # no path: the bundled pretrained policy of the preset, or a how-to-train error
     monkeypatch.setattr(tr, "PRETRAINED_DIR", tmp_path / "pretrained")
-    with pytest.raises(ValueError, match="evgym train --preset volt-ppo-dp"):
+    with pytest.raises(ValueError, match="evgym train --preset volt-ppo-route"):
         make_agent("ppo", env)
-    (tmp_path / "pretrained" / "volt-ppo-dp").mkdir(parents=True)
-    (tmp_path / "pretrained" / "volt-ppo-dp" / "model.zip").write_bytes(
+    (tmp_path / "pretrained" / "volt-ppo-route").mkdir(parents=True)
+    (tmp_path / "pretrained" / "volt-ppo-route" / "model.zip").write_bytes(
         (out / "model.zip").read_bytes())
-    assert make_agent("ppo", env).model_path.parent.name == "volt-ppo-dp"
+    assert make_agent("ppo", env).model_path.parent.name == "volt-ppo-route"
     with pytest.raises(ValueError, match="model file not found"):
         make_agent(f"ppo:{tmp_path / 'missing.zip'}", env)
 

@@ -208,9 +208,37 @@ presets:
   # one, nice 5, torch 1 thread, evaluations included): bolt2-ppo 18000 env steps/s
   # with 64 envs (6M steps in 333 s), volt-ppo-mode 3056 with 16 (3.6M in 1178 s),
   # volt-ppo-dp 3856 with 16 (2.2M in 572 s, after 412 s of DP and imitation and
-  # ~40 s for the reward's DP costate: about 17 min in all).
+  # ~40 s for the reward's DP costate: about 17 min in all), volt-ppo-route 3620
+  # with 16 (2.2M in 609 s; 997 s in all).
   # max_minutes stops training (and still saves and reports) if a slower machine
   # would run over.
+  volt-ppo-route:
+    env: evgym/VoltPHEV-v0
+    algo: ppo
+    seed: 0
+    description: >-
+      PPO choosing the Volt's mode and engine power together (action mode
+      control: the DP's 35 joint controls) with a route preview in the
+      observation (mean speed over the next 60 s and 300 s of the trip, and the
+      time to go, as a navigation system knows them), started from a DAgger
+      imitation of the DP on windows of WLTC 3b and trained with SOC priced at
+      the DP's costate; charge sustaining with a warm engine at 22 degC;
+      evaluated on UDDS, HWFET and US06.
+    n_timesteps: 2200000
+    # as volt-ppo-dp below, plus env_kwargs.route_preview_s (horizons chosen by us,
+    # ASSUMPTION: about one acceleration-cruise-stop and about one WLTC phase)
+    pretrain: {window_s: 600, stride_s: 150, rounds: 8, temperature_g: 0.2,
+               critic_steps: 200000}
+    reward: soc-costate
+    normalize: {norm_obs: false, norm_reward: true}
+    env_kwargs: {action_mode: control, route_preview_s: [60, 300]}
+    learning_rate: 2.0e-5
+    clip_range: 0.1
+    ent_coef: 0.0
+    policy_kwargs: {net_arch: [128, 128], activation_fn: tanh}
+    eval_freq: 400000
+    checkpoint_freq: 1100000
+    max_minutes: 22
   volt-ppo-dp:
     env: evgym/VoltPHEV-v0
     algo: ppo

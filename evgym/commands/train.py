@@ -2,6 +2,7 @@
 
 Usage::
 
+    evgym train --preset volt-ppo-route [--out DIR]
     evgym train --preset volt-ppo-dp [--out DIR]
     evgym train --preset volt-ppo-mode [--out DIR]
     evgym train --preset bolt2-ppo --out agents/pretrained/bolt2-ppo --overwrite
@@ -52,8 +53,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="env id, e.g. evgym/VoltPHEV-v0, evgym/Bolt2Speed-v0, evgym/BoltBEV-v0")
     p.add_argument("--algo", choices=ALGOS, help="algorithm")
     p.add_argument("--preset", metavar="NAME",
-                   help="named preset (env, algorithm, hyperparameters): volt-ppo-dp, "
-                        "volt-ppo-mode, bolt2-ppo; see --list-presets")
+                   help="named preset (env, algorithm, hyperparameters): volt-ppo-route, "
+                        "volt-ppo-dp, volt-ppo-mode, bolt2-ppo; see --list-presets")
     p.add_argument("--config", metavar="YAML",
                    help="hyperparameter file (default: the bundled configs/agents/sb3.yaml)")
     p.add_argument("--steps", type=int_arg(1), metavar="N",

@@ -341,6 +341,8 @@ def test_route_preview_means_and_time_to_go():
         assert not term and trunc == (k == end - 1)
     assert obs[-1] == 0.0 and obs[-3] == 0.0  # the final observation: the trip is over
     assert "time_to_go" not in BoltBEVEnv(cycles=[trip]).observation_names
+    as_array = BoltBEVEnv(cycles=[trip], route_preview_s=np.array([10.0, 30.0]))
+    assert as_array.observation_names == names
 
 
 def test_battery_empty_terminates():

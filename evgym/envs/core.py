@@ -120,7 +120,7 @@ def _positive(value, name: str, allow_none: bool = False, allow_zero: bool = Fal
 
 def _horizons(value, dt_s: float) -> tuple[float, ...]:
     """Route preview horizons [s]: a sequence of distinct numbers of at least one step."""
-    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+    if isinstance(value, (str, bytes)) or np.ndim(value) != 1:
         raise ValueError(f"route_preview_s must be a list of horizons in seconds, got {value!r}")
     out = tuple(_positive(h, "route_preview_s entry") for h in value)
     if len(set(out)) != len(out):

@@ -7,17 +7,19 @@ Specs (:func:`agents.protocol.make_agent`)::
     make_agent("ppo", env)    # the bundled pretrained policy of the env's preset
 
 Without a path the agent loads ``agents/pretrained/<preset>/model.zip`` of the
-preset (``configs/agents/sb3.yaml``) whose env id and algorithm match the env
-and the spec (``volt-ppo-mode`` for ``evgym/VoltPHEV-v0``, ``bolt2-ppo`` for
+first preset (``configs/agents/sb3.yaml``) whose env id and algorithm match the
+env and the spec (``volt-ppo-route`` for ``evgym/VoltPHEV-v0``, ``bolt2-ppo`` for
 ``evgym/Bolt2Speed-v0``); where none is bundled the error says how to train one.
 
 ``act(obs, info)`` is ``model.predict(obs, deterministic=True)``, after the
 observation normalization of training (``vecnormalize.pkl`` beside the model,
 when training used ``normalize: {norm_obs: true}``). The env must have the
-observation and action spaces the model was trained on; otherwise the error
-names the action mode of training (from the folder's ``report.json``). Use
-:func:`policy_env_kwargs` to learn, before building the env, which
-``action_mode`` a spec needs.
+observation and action spaces the model was trained on, and the same
+:data:`POLICY_SPACE_KWARGS` where training set them; otherwise the error names
+what training used (from the folder's ``report.json``). Use
+:func:`policy_env_kwargs` to learn, before building the env, which env kwargs
+a spec needs: the bundled Volt ``ppo`` needs ``action_mode="control"`` and
+``route_preview_s=[60, 300]``.
 """
 
 from __future__ import annotations
@@ -174,10 +176,22 @@ class SB3Agent(Agent):
             hint = (f"; make the env with action_mode={trained_mode!r}" if trained_mode else "")
             raise ValueError(f"{where}: the model acts in {self.model.action_space}, the env's "
                              f"action space is {env.action_space}{hint}")
+        trained_kw = self.report.get("training", {}).get("env_kwargs", {})
+        shaping = {k: trained_kw[k] for k in POLICY_SPACE_KWARGS if k in trained_kw}
+        make_with = ", ".join(f"{k}={v!r}" for k, v in shaping.items())
+        core = getattr(getattr(env, "unwrapped", env), "core", None)
+        for key, value in shaping.items():
+            have = getattr(core, key, None)
+            if have is not None and not np.array_equal(np.asarray(have, dtype=float),
+                                                       np.asarray(value, dtype=float)):
+                raise ValueError(f"{where}: the model was trained with {key}={value!r}, the "
+                                 f"env has {key}={have!r}; make the env with {make_with}")
         if env.observation_space.shape != self.model.observation_space.shape:
+            hint = (f"make the env with {make_with}" if shaping
+                    else "same preview_s / route_preview_s as in training?")
             raise ValueError(f"{where}: the model observes shape "
                              f"{self.model.observation_space.shape}, the env gives "
-                             f"{env.observation_space.shape} (same preview_s as in training?)")
+                             f"{env.observation_space.shape} ({hint})")
 
     def _load_normalizer(self):
         from agents.train import VECNORMALIZE_FILE

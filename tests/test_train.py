@@ -279,8 +279,13 @@ def test_train_bolt2_ppo_gear_regen_load_act(tmp_path, short_cycle_csv):
                                                        "route_preview_s": [10.0]}
     summary, _ = run_episode("bolt2", f"ppo:{out}", str(short_cycle_csv))
     assert summary["completed"] and np.isfinite(summary["battery_kwh"])
-    with pytest.raises(ValueError, match="the model observes shape"):  # without the preview
+    # without the preview, or with another horizon (same shape): refused, with the fix
+    fix = r"make the env with route_preview_s=\[10.0\]"
+    with pytest.raises(ValueError, match=r"route_preview_s=\(\); " + fix):
         make_agent(f"ppo:{out}", gym.make(BOLT2, action_mode="gear+regen"))
+    with pytest.raises(ValueError, match=r"route_preview_s=\(20.0,\); " + fix):
+        make_agent(f"ppo:{out}", gym.make(BOLT2, action_mode="gear+regen",
+                                          route_preview_s=[20.0]))
 
 
 @pytest.mark.parametrize("bootstrap", [False, True])

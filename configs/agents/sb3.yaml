@@ -226,7 +226,7 @@ presets:
       evaluated on UDDS, HWFET and US06.
     n_timesteps: 2200000
     # as volt-ppo-dp below, plus env_kwargs.route_preview_s (horizons chosen by us,
-    # ASSUMPTION: about one acceleration-cruise-stop and about one WLTC phase)
+    # ASSUMPTION: about one acceleration-cruise-stop, and a few minutes of driving)
     pretrain: {window_s: 600, stride_s: 150, rounds: 8, temperature_g: 0.2,
                critic_steps: 200000}
     reward: soc-costate

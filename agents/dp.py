@@ -319,6 +319,11 @@ class VoltControlSet:
     def engine_on(self) -> np.ndarray:
         return self.mode >= LER
 
+    def mode_power_actions(self, index) -> np.ndarray:
+        """(N, 2) int64 ``"mode+power"`` env actions (mode, power level) of controls
+        ``index`` (N,)."""
+        return np.stack([self.mode[index], self.level[index]], axis=1).astype(np.int64)
+
     def index(self, mode: int, level: int) -> int:
         if mode < LER:
             return int(mode)
@@ -883,7 +888,7 @@ class VoltDPPolicy:
     def __call__(self, state: VoltState, demand: StepDemand, k) -> np.ndarray:
         """(B, 2) int64 actions of the env's ``"mode+power"`` action mode."""
         best = np.argmin(self.control_costs(state, demand, k), axis=1)
-        return np.stack([self.ctrl.mode[best], self.ctrl.level[best]], axis=1).astype(np.int64)
+        return self.ctrl.mode_power_actions(best)
 
 
 # --------------------------------------------------------------------------- BEV

@@ -108,8 +108,7 @@ def collect(core, experts: Sequence, act: Callable[[np.ndarray, np.ndarray], np.
             action = act(obs, costs)
         else:
             best = costs.argmin(axis=1)
-            action = (best if core.action_mode == "control" else
-                      np.stack([ctrl.mode[best], ctrl.level[best]], axis=1).astype(np.int64))
+            action = best if core.action_mode == "control" else ctrl.mode_power_actions(best)
         _, term, trunc, _, _ = core.step(action)
         core.reset_envs(np.flatnonzero(term | trunc))
     return np.concatenate(xs), np.concatenate(ys)

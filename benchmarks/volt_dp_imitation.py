@@ -114,11 +114,7 @@ class Net:
 
     def act(self, obs) -> np.ndarray:
         """The env's "mode+power" actions of the argmax control."""
-        return to_actions(self.ctrl, self.control(obs))
-
-
-def to_actions(ctrl, index) -> np.ndarray:
-    return np.stack([ctrl.mode[index], ctrl.level[index]], axis=1).astype(np.int64)
+        return self.ctrl.mode_power_actions(self.control(obs))
 
 
 def drive(net, cycle, expert=None):

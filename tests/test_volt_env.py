@@ -228,13 +228,16 @@ def test_control_action_is_the_dp_control_set():
     seen = set()
     for c in [*range(ctrl.size), 0, 7, 1, 19]:  # every control, then back and forth
         _, r_joint, _, _, a = joint.step(c)
-        _, r_pair, _, _, b = pair.step(np.array([ctrl.mode[c], ctrl.level[c]]))
+        _, r_pair, _, _, b = pair.step(ctrl.mode_power_actions(np.array([c]))[0])
         assert a["mode_requested"] == ctrl.mode[c]
         assert a["engine_power_request_w"] == pytest.approx(ctrl.power_w[c])
         assert a["engine_power_request_w"] == b["engine_power_request_w"]
         assert r_joint == r_pair and a["fuel_g"] == b["fuel_g"] and a["soc"] == b["soc"]
         seen.add((int(a["mode_requested"]), a["engine_power_request_w"]))
     assert len(seen) == ctrl.size  # no two indices ask for the same thing
+    pairs = ctrl.mode_power_actions(np.arange(ctrl.size))
+    assert pairs.dtype == np.int64
+    assert [ctrl.index(m, lv) for m, lv in pairs] == list(range(ctrl.size))
 
 
 def test_mode_action_uses_supervisor_power():

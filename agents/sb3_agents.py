@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import pickle
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -118,6 +119,12 @@ def _training_report(model_path: Path) -> dict:
 POLICY_SPACE_KWARGS = ("n_power_levels", "preview_s", "route_preview_s")
 
 
+def _space_kwargs(report: Mapping) -> dict:
+    """Those of :data:`POLICY_SPACE_KWARGS` that the training env of ``report`` set."""
+    trained_kw = report.get("training", {}).get("env_kwargs", {})
+    return {k: trained_kw[k] for k in POLICY_SPACE_KWARGS if k in trained_kw}
+
+
 def policy_env_kwargs(spec: str, env_id: str) -> dict:
     """Env kwargs a spec's policy needs, before an env exists: its ``action_mode``
     and whichever of :data:`POLICY_SPACE_KWARGS` its training env set.
@@ -132,10 +139,7 @@ def policy_env_kwargs(spec: str, env_id: str) -> dict:
         raise ValueError(f"{path} (spec '{spec}') was trained on {trained_env}; it cannot "
                          f"drive {env_id}")
     mode = report.get("action_mode")
-    trained_kw = report.get("training", {}).get("env_kwargs", {})
-    out = {"action_mode": mode} if mode else {}
-    out.update({k: trained_kw[k] for k in POLICY_SPACE_KWARGS if k in trained_kw})
-    return out
+    return {**({"action_mode": mode} if mode else {}), **_space_kwargs(report)}
 
 
 class SB3Agent(Agent):
@@ -176,8 +180,7 @@ class SB3Agent(Agent):
             hint = (f"; make the env with action_mode={trained_mode!r}" if trained_mode else "")
             raise ValueError(f"{where}: the model acts in {self.model.action_space}, the env's "
                              f"action space is {env.action_space}{hint}")
-        trained_kw = self.report.get("training", {}).get("env_kwargs", {})
-        shaping = {k: trained_kw[k] for k in POLICY_SPACE_KWARGS if k in trained_kw}
+        shaping = _space_kwargs(self.report)
         make_with = ", ".join(f"{k}={v!r}" for k, v in shaping.items())
         core = getattr(getattr(env, "unwrapped", env), "core", None)
         for key, value in shaping.items():

@@ -157,14 +157,13 @@ def check_pretrain(pre, env_id: str, algo: str, env_kwargs: Mapping, where: str,
     for k, v in pre.items():
         if k == "temperature_g":
             ok = isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
+            need = "a number > 0"
         else:
             lo = 0 if k in ("rounds", "critic_steps") else 1
             ok = isinstance(v, int) and not isinstance(v, bool) and v >= lo
+            need = f"an integer >= {lo}"
         if not ok:
-            raise ConfigError(f"{where}.pretrain.{k} must be "
-                              + ("a number > 0" if k == "temperature_g" else
-                                 f"an integer >= {0 if k in ('rounds', 'critic_steps') else 1}")
-                              + f", got {v!r}")
+            raise ConfigError(f"{where}.pretrain.{k} must be {need}, got {v!r}")
         out[k] = v
     if out["window_s"] <= UNLABELLED_TAIL_STEPS:
         raise ConfigError(f"{where}.pretrain.window_s must exceed the {UNLABELLED_TAIL_STEPS} s "

@@ -673,7 +673,10 @@ def _volt_backward(model: _VoltStageModel, j_end: np.ndarray, nearest: bool,
             k = int(ks[i])
             socn = socn_st[i][:, None, :] + dsoc[i][None, :, :]  # (S, C', C)
             jn = _interp_columns(grid, j_next, socn, cols, nearest=nearest)
-            bad = bad_st[i][:, None, :] | bad_p[i][None, :, :]
+            # the pair's SOC change can take a steady next SOC under the floor (a
+            # switch's clutch-sync energy, drawn where the battery has none left)
+            bad = (bad_st[i][:, None, :] | bad_p[i][None, :, :]
+                   | (socn <= model.soc_floor))
             q = cost_st[i][:, None, :] + dcost[i][None, :, :] + BIG_G * bad + jn
             j_now = q.min(axis=2)
             tables[k] = j_now

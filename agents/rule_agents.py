@@ -54,7 +54,11 @@ from evgym.vehicles.volt import FER, HER, LER, N_MODES, VoltControls, VoltParams
 
 # (agent name, vehicle kind) -> env action mode the harness should use when the
 # agent is registered with ``action_mode=None`` (None here: the env's default).
-PREFERRED_ACTION_MODES: dict[tuple[str, str], str] = {("rule-based", "volt"): "mode+power"}
+# The Volt supervisor asks for a continuous, rate-limited engine power (3 kW/s):
+# "continuous" passes it on as it is. Rounded to the "mode+power" levels (7.5 kW
+# apart) the limited request could never leave a level (rounding took it back), and
+# the engine stayed there while the battery emptied (seen on HWFET).
+PREFERRED_ACTION_MODES: dict[tuple[str, str], str] = {("rule-based", "volt"): "continuous"}
 
 
 def vehicle_kind(params) -> str:

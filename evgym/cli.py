@@ -293,6 +293,7 @@ VOLT_SINK_ROWS = (
     ("inverter loss", "inverter_loss"),
     ("final drive loss", "final_drive_loss"),
     ("drive-unit inertia (net)", "drive_unit_inertia_net"),
+    ("drive-unit clutch sync (net)", "drive_unit_sync_net"),
     ("auxiliary pump", "aux_pump"),
     ("accessories (12 V)", "accessories"),
     ("HVAC", "hvac"),

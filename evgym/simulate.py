@@ -331,6 +331,7 @@ class VoltSimResult(SimResult):
             "inverter_loss": tot("tpim_a_loss_w") + tot("tpim_b_loss_w"),
             "final_drive_loss": tot("final_drive_loss_w"),
             "drive_unit_inertia_net": tot("inertia_power_w"),
+            "drive_unit_sync_net": tot("rotor_sync_w"),
             "aux_pump": tot("aux_pump_w"),
             "accessories": tot("accessory_w"),
             "hvac": tot("hvac_w"),

@@ -139,8 +139,11 @@ def test_volt_dp_close_to_brute_force_on_exact_physics():
     one of them); its value within 2 %. (The value's error here is the class model's:
     the engine is started straight into 75 kW, cannot reach it within the step, and
     the next step's transient starts from the reduced torque, while the class assumes
-    the held point; with the env's 11 levels such starts are rare.)"""
-    r = dp_volt_cs(VOLT, TINY, soc_grid=np.linspace(0.165, 0.175, 41), n_power_levels=2,
+    the held point; with the env's 11 levels such starts are rare.) The grid: 161
+    nodes over 0.01 of SOC. A switch's clutch-sync energy (tens of kJ here) moves SOC
+    by several spacings of a 41-node grid, where the replay came out 1.7 % above the
+    best (81 nodes: 1.2 %, 161 and 321: 0.18 %)."""
+    r = dp_volt_cs(VOLT, TINY, soc_grid=np.linspace(0.165, 0.175, 161), n_power_levels=2,
                    terminal="constraint", passes=1)
     best = _volt_exact_brute_force(TINY, 2, r.terminal_cost)
     assert r.forward_cost_g >= best - 1e-9
@@ -169,9 +172,11 @@ def _terminal(r, soc):
     return float(r.terminal_cost(soc))
 
 
-# 61 SOC nodes, one pass: the replay within 1 % on this segment (coarser grids are
-# pessimistic by a few %: see docs/dp.md)
-SEGMENT_SETTINGS = {"n_soc": 61, "passes": 1}
+# 121 SOC nodes, one pass: the replay within 1 % on this segment. Coarser grids are
+# pessimistic on a segment this short (docs/dp.md): one pass gives value - replay
+# +1.9 % at 61 nodes, +0.3 % at 121, -0.2 % at 241 (a switch's clutch-sync energy
+# moves SOC by up to a few 61-node spacings; before it was booked, 61 nodes gave 0.5 %)
+SEGMENT_SETTINGS = {"n_soc": 121, "passes": 1}
 
 
 @pytest.fixture(scope="module")

@@ -129,7 +129,8 @@ def test_audit_closes(name, mode):
     bd = s["breakdown"]
     sources = bd["fuel_energy"] + bd["cells_net"] + bd["unmet"]
     sinks = sum(bd[k] for k in ("engine_loss", "mga_loss", "mgb_loss", "inverter_loss",
-                                "final_drive_loss", "drive_unit_inertia_net", "aux_pump",
+                                "final_drive_loss", "drive_unit_inertia_net", "drive_unit_sync_net",
+                                "aux_pump",
                                 "accessories", "hvac", "battery_loss", "road_rolling",
                                 "road_aero", "grade_net", "kinetic_net", "friction_braking"))
     assert sinks == pytest.approx(sources, rel=AUDIT_TOLERANCE)
@@ -422,6 +423,55 @@ def test_fer_outside_the_engine_running_window_stalls():
     assert r.pen_cranking_g[0] > 0.0
     resid, scale = step_residual(r)
     assert abs(resid[0]) <= STEP_IDENTITY_RTOL * (scale[0] + 1.0)
+
+
+@pytest.mark.parametrize("loop", [
+    pytest.param([(HER, 10e3), (FER, 25e3)] * 4 + [(HER, 10e3)], id="her-fer-her"),
+    pytest.param([(EV1, 0.0), (HER, 30e3), (HER, 10e3), (EV1, 0.0)] * 2, id="ev1-her-ev1"),
+    pytest.param([(EV2, 0.0), (LER, 20e3), (FER, 20e3), (EV1, 0.0)], id="ev2-ler-fer-ev1"),
+])
+def test_rotating_energy_over_a_closed_loop_of_switches_is_zero(loop):
+    """At constant speed, a loop of mode switches that ends where it started (mode,
+    engine speed) leaves the drive unit's rotating energy as it was: the inertia
+    torques plus the clutch-sync exchange book zero net, and every step books the
+    change of ``rotating_energy_j``. The inertia torques alone do not (a mode switch
+    moves the node speeds outside them): a DP once drew free energy from HER <-> FER
+    switching that way."""
+    p = volt()
+    v = 25.0
+    state = warm_state(p, 1, soc=0.5)
+    first_mode, first_power = loop[-1]
+    _, state = volt_step(p, state, demand(v, v), controls(first_mode, first_power))
+    start_speed = state.engine_speed_radps.copy()
+    booked = inertia_only = 0.0
+    for mode, power in loop:
+        r, state = volt_step(p, state, demand(v, v), controls(mode, power))
+        booked += float(r.inertia_power_w[0] + r.rotor_sync_w[0])
+        inertia_only += float(r.inertia_power_w[0])
+        resid, scale = step_residual(r)
+        assert abs(resid[0]) <= STEP_IDENTITY_RTOL * (scale[0] + 1.0)
+    assert state.mode[0] == first_mode
+    np.testing.assert_allclose(state.engine_speed_radps, start_speed, rtol=1e-9, atol=1e-9)
+    assert abs(booked) < 1e-6
+    assert abs(inertia_only) > 500.0  # J over 1 s steps: what the torques alone miss
+
+
+def test_rotating_energy_of_fer_by_hand():
+    """FER: MGA held by C1 + C2, the engine at the fixed ratio to the axle, MGB and the
+    carrier at their axle ratios: 1/2 sum I w^2 of the moving parts."""
+    from evgym.physics.planetary import rotating_energy_j, speeds
+
+    p = volt()
+    du = p.drive_unit
+    w_ax = 60.0
+    s = speeds(du, FER, w_ax)
+    assert s.mga_radps == pytest.approx(0.0, abs=1e-12)
+    assert s.engine_radps == pytest.approx(du.fer_engine_ratio * w_ax)
+    hand = 0.5 * (du.engine_inertia_kgm2 * (du.fer_engine_ratio * w_ax) ** 2
+                  + p.mgb.rotor_inertia_kgm2 * float(s.mgb_radps) ** 2
+                  + du.carrier_inertia_kgm2 * (du.final_drive_ratio * w_ax) ** 2)
+    assert float(rotating_energy_j(du, p.mga, p.mgb, FER, w_ax)) == pytest.approx(hand,
+                                                                                rel=1e-12)
 
 
 # --------------------------------------------------------------------------- invariants

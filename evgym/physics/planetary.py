@@ -75,6 +75,10 @@ is held by C1 + C2 and carries no torque.
 
 Engine start/stop transients (cranking through MGA) are not modelled here; the
 engine-start penalty belongs to the EV -> ER mode-switch model (thesis 4.3).
+The inertia terms are those of one mode: a mode switch changes the kinematics, and
+the jump of the node speeds it implies is outside them. ``rotating_energy_j`` gives
+the rotating kinetic energy, so that the vehicle step books that jump
+(``evgym.vehicles.volt``, "Rotating energy").
 """
 
 from __future__ import annotations
@@ -320,6 +324,27 @@ def speeds(p: DriveUnitParams, mode, output_speed_radps, engine_speed_radps=0.0)
     w_a = j.a_c * w_c + j.a_e * w_e_in
     w_b = j.b_c * w_c + j.b_e * w_e_in
     return NodeSpeeds(mga_radps=w_a, mgb_radps=w_b, engine_radps=w_e)
+
+
+def rotating_energy_j(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams, mode,
+                      output_speed_radps, engine_speed_radps=0.0) -> np.ndarray:
+    """Kinetic energy (J) of the drive unit's rotating parts at these speeds.
+
+    The inertias :func:`solve_torques` uses: MGA (with the PG2 ring in HER), MGB, the
+    engine and the carrier, at the node speeds of :func:`speeds`. The inertia torques
+    of a step book ``I dw/dt`` at the step's speeds within one mode; the difference
+    of this energy across a step also counts what they cannot: the jump of the node
+    speeds when the mode (the clutch constraints) changes, and the engine's speed
+    change in LER/HER, which they book at the step's final engine speed.
+    """
+    m = _as_mode(mode)
+    w_ax = _as_float("output_speed_radps", output_speed_radps)
+    s = speeds(p, m, w_ax, engine_speed_radps)
+    i_a = mga.rotor_inertia_kgm2 + np.where(m == HER, p.pg2_ring_inertia_kgm2, 0.0)
+    w_c = p.final_drive_ratio * w_ax
+    return 0.5 * (i_a * s.mga_radps**2 + mgb.rotor_inertia_kgm2 * s.mgb_radps**2
+                  + p.engine_inertia_kgm2 * s.engine_radps**2
+                  + p.carrier_inertia_kgm2 * w_c**2)
 
 
 def engine_speed_window_radps(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams,

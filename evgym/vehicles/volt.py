@@ -12,7 +12,7 @@ In FER its speed is the wheels' (x the FER ratio): outside its running window
 (below 1000 rpm, e.g. at standstill, or over its top speed) it cannot run there:
 it stalls (off: no fuel, no torque; flagged ``limit_hit``), and the next ER step
 starts it again. A switch from off to on is an engine start (cranking penalty, and the drive unit
-spins the engine up: its inertia term). Requested engine brake power is met on the
+spins the engine up). Requested engine brake power is met on the
 optimal operating line in LER/HER (free engine speed) and at the kinematic speed
 in FER. All fuel, penalties included, is booked as fuel energy (LHV); what is not
 brake work is engine loss (heat to coolant, exhaust and surroundings).
@@ -22,10 +22,20 @@ road-load coefficients of this vehicle are derived from drag and rolling
 coefficients, not a coast-down with the drive unit turning, so nothing of the
 drive unit's loss is in them).
 
+Rotating energy: the drive unit's inertia torques (``inertia_power_w``) book
+I dw/dt within the step's mode. The change of its rotating kinetic energy over the
+step (previous mode and engine speed at the step's start speed -> this mode and
+engine speed at its end speed) also holds what they cannot: the node speeds' jump
+when a mode switch changes the clutch constraints (entering FER spins the engine up
+to the wheels' speed), and the engine speed change of LER/HER, which they book at
+its final speed. The difference (``rotor_sync_w``) is exchanged with the HV bus by
+the machines that synchronise the clutches.
+
 Energy audit (every step): fuel energy + cells (OCV I) + unmet = battery loss +
 road work + change in kinetic and potential energy + friction braking + engine
 loss + machine and inverter losses + final-drive loss + change in the drive unit's
-rotating kinetic energy + accessories + HVAC + auxiliary pump.
+rotating kinetic energy (inertia torques + clutch sync) + accessories + HVAC +
+auxiliary pump.
 """
 
 from __future__ import annotations
@@ -159,6 +169,7 @@ class VoltStepResult(NamedTuple):
     tpim_b_loss_w: np.ndarray
     final_drive_loss_w: np.ndarray
     inertia_power_w: np.ndarray
+    rotor_sync_w: np.ndarray  # rotating energy change the inertia torques did not book
     limit_hit: np.ndarray
     # electrical
     accessory_w: np.ndarray
@@ -189,8 +200,8 @@ VOLT_AUDIT_SOURCES = ("fuel_power_w", "cell_power_w", "unmet_wheel_w", "unmet_ba
 VOLT_AUDIT_SINKS = (
     "batt_loss_w", "rolling_power_w", "aero_power_w", "grade_power_w", "kinetic_power_w",
     "friction_brake_w", "engine_loss_w", "mga_loss_w", "mgb_loss_w", "tpim_a_loss_w",
-    "tpim_b_loss_w", "final_drive_loss_w", "inertia_power_w", "accessory_w", "hvac_w",
-    "aux_pump_w",
+    "tpim_b_loss_w", "final_drive_loss_w", "inertia_power_w", "rotor_sync_w", "accessory_w",
+    "hvac_w", "aux_pump_w",
 )
 
 
@@ -314,8 +325,21 @@ def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
     _, cat_next = catalyst_step(p.catalyst, CatalystState(state.catalyst_c), exhaust, v,
                                 demand.ambient_c, dt)
 
+    # rotating energy: the drive unit's kinetic energy at the end of the step minus at
+    # its start (previous mode and engine speed at the step's start speed). The inertia
+    # torques above book I dw/dt within this step's mode; at a mode switch the node
+    # speeds jump (a new clutch constraint), and in LER/HER they book the engine's
+    # speed change at its final speed. What they leave out the machines exchange
+    # with the bus, as they synchronise the oncoming clutch (an ASSUMPTION: at no
+    # extra machine loss). Without it a DP cycled HER <-> FER for free energy.
+    ke0 = du.rotating_energy_j(p.drive_unit, p.mga, p.mgb, state.mode, demand.v0_mps / r,
+                               state.engine_speed_radps)
+    ke1 = du.rotating_energy_j(p.drive_unit, p.mga, p.mgb, mode, demand.v1_mps / r,
+                               np.where(on, w_e, 0.0))
+    sync = (ke1 - ke0) / dt - res.inertia_power_w
+
     # bus and battery
-    request = pa + pb + loads + pump
+    request = pa + pb + loads + pump + sync
     res_b, next_b = batt.battery_step(p.battery, state.battery, request, demand.ambient_c, dt)
     hvac = hvac_power_w(p.aux, demand.ambient_c)
 
@@ -332,7 +356,7 @@ def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
         mga_torque_nm=res.mga_torque_nm, mgb_speed_radps=res.mgb_speed_radps,
         mgb_torque_nm=res.mgb_torque_nm, mga_loss_w=a_loss, mgb_loss_w=b_loss,
         tpim_a_loss_w=a_inv, tpim_b_loss_w=b_inv, final_drive_loss_w=res.final_drive_loss_w,
-        inertia_power_w=res.inertia_power_w, limit_hit=res.limits.any,
+        inertia_power_w=res.inertia_power_w, rotor_sync_w=sync, limit_hit=res.limits.any,
         accessory_w=loads - hvac, hvac_w=hvac, aux_pump_w=pump,
         batt_power_w=res_b.power_w, batt_current_a=res_b.current_a,
         batt_voltage_v=res_b.voltage_v, batt_loss_w=res_b.loss_w,

@@ -1,0 +1,105 @@
+"""The Volt DP's tables in docs/dp.md: grid convergence and the per-cycle optimum.
+
+    python benchmarks/volt_dp_tables.py [--quick]
+
+Prints, as Markdown:
+
+- UDDS, charge sustaining, warm: value, replayed cost, SOC-corrected cost, final
+  SOC, replay gap and time for 1 and 2 passes over several SOC grids;
+- the 80 s trapezoid and the first UDDS hill (160-320 s) of ``tests/test_dp.py``
+  for 1 and 2 passes, where the end effects dominate;
+- the default DP (61 nodes, 2 passes) on UDDS, HWFET and US06 beside the
+  rule-based supervisor (``simulate_volt``, continuous engine power).
+
+``--quick`` runs the default grid only (the last table), about a minute.
+Everything runs on one core; the times are this machine's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+
+from agents.dp import dp_volt_cs  # noqa: E402
+from evgym.cycles import cycle_from_arrays, load_cycle  # noqa: E402
+from evgym.simulate import simulate_volt  # noqa: E402
+from evgym.vehicles import load_vehicle  # noqa: E402
+
+# the short cycles of tests/test_dp.py
+SHORT = cycle_from_arrays(
+    np.arange(81.0), np.interp(np.arange(81.0), [0, 15, 60, 80], [0, 20, 20, 0]),
+    name="short")
+UDDS_GRIDS = [(1, 31), (1, 61), (2, 21), (2, 41), (2, 61), (2, 121)]
+SHORT_GRIDS = [(1, 21), (1, 41), (1, 81), (1, 161), (2, 41), (2, 161)]
+SEGMENT_GRIDS = [(1, 31), (1, 61), (1, 121), (1, 241), (2, 61), (2, 241)]
+
+
+def _solve(p, cycle, passes, n_soc):
+    t0 = time.perf_counter()
+    r = dp_volt_cs(p, cycle, passes=passes, n_soc=n_soc)
+    return r, time.perf_counter() - t0
+
+
+def convergence(p, cycle, grids, full: bool) -> list[str]:
+    if full:
+        rows = ["| passes | SOC nodes | value g | replay g | SOC-corr. g | final SOC | gap "
+                "| time s |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    else:
+        rows = ["| passes | SOC nodes | value g | replay g | gap |", "|---:|---:|---:|---:|---:|"]
+    for passes, n_soc in grids:
+        r, wall = _solve(p, cycle, passes, n_soc)
+        head = f"| {passes} | {n_soc} | {r.cost_g:.2f} | {r.forward_cost_g:.2f} |"
+        if full:
+            rows.append(f"{head} {r.soc_corrected_fuel_g:.2f} | {r.final_soc:.4f} | "
+                        f"{100 * r.replay_gap:+.2f} % | {wall:.0f} |")
+        else:
+            rows.append(f"{head} {100 * r.replay_gap:+.1f} % |")
+        print(rows[-1], file=sys.stderr)
+    return rows
+
+
+def per_cycle(p) -> list[str]:
+    rows = ["| cycle | value g | fuel g | final SOC | SOC-corr. g | replay gap | engine starts "
+            "| mode switches | cranking / transient / catalyst g | time s | rule-based "
+            "SOC-corr. g |",
+            "|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
+    for name in ("udds", "hwfet", "us06"):
+        r, wall = _solve(p, name, 2, 61)
+        rule = simulate_volt(p, load_cycle(name), cold_start=False).summary(0)
+        pen = r.penalties_g
+        rows.append(f"| {name.upper()} | {r.cost_g:.2f} | {r.fuel_g:.2f} | {r.final_soc:.4f} | "
+                    f"**{r.soc_corrected_fuel_g:.2f}** | {100 * r.replay_gap:+.2f} % | "
+                    f"{r.engine_starts} | {r.mode_switches} | {pen['cranking']:.2f} / "
+                    f"{pen['transient']:.2f} / {pen['catalyst']:.2f} | {wall:.0f} | "
+                    f"{rule['soc_corrected_fuel_g']:.2f} |")
+        print(rows[-1], file=sys.stderr)
+        print(f"{name}: costate {r.costate_g_per_soc:.0f} g per unit SOC", file=sys.stderr)
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the per-cycle table only")
+    args = ap.parse_args(argv)
+    p = load_vehicle("volt")
+    out = []
+    if not args.quick:
+        out += ["### UDDS (1369 steps)", "", *convergence(p, load_cycle("udds"), UDDS_GRIDS, True),
+                "", "80 s trapezoid:", "", *convergence(p, SHORT, SHORT_GRIDS, False), "",
+                "UDDS 160-320 s:", "",
+                *convergence(p, load_cycle("udds").segment(160.0, 320.0), SEGMENT_GRIDS,
+                             False), ""]
+    out += ["## DP costs, Volt charge sustaining, warm (default: 61 nodes, 2 passes)", "",
+            *per_cycle(p)]
+    print("\n".join(out))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -207,9 +207,9 @@ presets:
   # the training throughput we measured (2 cores, another training on the second
   # one, nice 5, torch 1 thread, evaluations included): bolt2-ppo 18000 env steps/s
   # with 64 envs (6M steps in 333 s), volt-ppo-mode 3056 with 16 (3.6M in 1178 s),
-  # volt-ppo-dp 3856 with 16 (2.2M in 572 s, after 412 s of DP and imitation and
-  # ~40 s for the reward's DP costate: about 17 min in all), volt-ppo-route 3620
-  # with 16 (2.2M in 609 s; 997 s in all).
+  # volt-ppo-dp 3349 with 16 (2.2M in 658 s, after DP, imitation and the reward's
+  # DP costate: 1102 s in all), volt-ppo-route 3154 with 16 (2.2M in 699 s; 1150 s
+  # in all; these two ran side by side).
   # max_minutes stops training (and still saves and reports) if a slower machine
   # would run over.
   volt-ppo-route:

@@ -110,9 +110,12 @@ Default SOC window [soc_min, target + 0.04] = [0.15, 0.21] (up to init SOC + 0.0
 refused beyond twice that width, a charge-depleting start: pass ``soc_grid``), the
 target and the initial SOC always nodes. Presets (:func:`dp_settings`):
 ``coarse`` 31 nodes, 1 pass (tests, smoke runs); ``medium`` 61 nodes, 2 passes
-(the default); ``fine`` 121 nodes, 2 passes. Measured on one shared core: UDDS
-(1369 steps) ~15 s per pass of 61 nodes (backward) + ~3.5 s forward, i.e. ~37 s
-for the default; HWFET 18 s, US06 11 s; the BEV DP 1-3 s per cycle. Cost vs grid
+(:func:`dp_volt_cs`'s default: the imitation's expert, the training reward's
+costate); ``fine`` 121 nodes, 2 passes (the ``dp`` agent's default, the reference
+of the harness and ``evgym benchmark``: its replay is within 0.3 % of its value on
+UDDS, HWFET and US06, where 61 nodes left UDDS at +1.1 %). Measured with a
+training on the other core: UDDS (1369 steps) 23 s at 61 nodes, 43 s at 121;
+HWFET 13 / 24 s, US06 10 / 19 s; the BEV DP 1-3 s per cycle. Cost vs grid
 size, replay gaps and the DP costs on UDDS/HWFET/US06 are tabulated in
 ``docs/dp.md``.
 """
@@ -175,8 +178,9 @@ def dp_settings(preset: str = "medium", vehicle: str = "volt") -> dict:
     (``"bev"``) for a grid preset.
 
     Volt: ``coarse`` 31 SOC nodes, one pass (tests and smoke runs: a few % pessimistic
-    value on short cycles); ``medium`` 61 nodes, two passes (the default); ``fine``
-    121 nodes, two passes (convergence checks). BEV: ``coarse`` one pass, else two.
+    value on short cycles); ``medium`` 61 nodes, two passes (``dp_volt_cs``'s
+    default); ``fine`` 121 nodes, two passes (the ``dp`` agent's default). BEV:
+    ``coarse`` one pass, else two.
     """
     presets = {"coarse": {"n_soc": 31, "passes": 1}, "medium": {"n_soc": 61, "passes": 2},
                "fine": {"n_soc": 121, "passes": 2}}
@@ -1084,7 +1088,8 @@ class DPAgent(Agent):
     solves (:func:`dp_volt_cs` / :func:`dp_bev`; solutions are cached by vehicle,
     demands, initial state and settings) and then returns the planned action of
     each step. Extra keyword arguments go to the DP function (e.g.
-    ``n_soc=15``); ``preset`` picks :func:`dp_settings`.
+    ``n_soc=15``) over the settings of ``preset`` (:func:`dp_settings`; default
+    ``"fine"``, the reference optimum; ``None``: the DP function's own defaults).
 
     Action modes: Volt ``"mode+power"`` (exact) or ``"continuous"`` (the level's
     power in float32); Bolt2Speed ``"gear"`` (full regen only) or ``"gear+regen"``
@@ -1095,7 +1100,7 @@ class DPAgent(Agent):
     action_mode = None  # adapts: see PREFERRED_ACTION_MODES (volt: mode+power)
     vehicles = ("bev", "volt")
 
-    def __init__(self, env, preset: str | None = None, **kwargs):
+    def __init__(self, env, preset: str | None = "fine", **kwargs):
         super().__init__(env, preset=preset, **kwargs)
         core = self.core
         self.kind = "volt" if isinstance(core.params, VoltParams) else "bev"

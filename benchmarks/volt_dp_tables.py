@@ -8,7 +8,7 @@ Prints, as Markdown:
   SOC, replay gap and time for 1 and 2 passes over several SOC grids;
 - the 80 s trapezoid and the first UDDS hill (160-320 s) of ``tests/test_dp.py``
   for 1 and 2 passes, where the end effects dominate;
-- the default DP (61 nodes, 2 passes) on UDDS, HWFET and US06 beside the
+- the `dp` agent's DP (121 nodes, 2 passes) on UDDS, HWFET and US06 beside the
   rule-based supervisor (``simulate_volt``, continuous engine power).
 
 ``--quick`` runs the default grid only (the last table), about a minute.
@@ -70,7 +70,7 @@ def per_cycle(p) -> list[str]:
             "SOC-corr. g |",
             "|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
     for name in ("udds", "hwfet", "us06"):
-        r, wall = _solve(p, name, 2, 61)
+        r, wall = _solve(p, name, 2, 121)
         rule = simulate_volt(p, load_cycle(name), cold_start=False).summary(0)
         pen = r.penalties_g
         rows.append(f"| {name.upper()} | {r.cost_g:.2f} | {r.fuel_g:.2f} | {r.final_soc:.4f} | "
@@ -95,7 +95,7 @@ def main(argv=None) -> int:
                 "UDDS 160-320 s:", "",
                 *convergence(p, load_cycle("udds").segment(160.0, 320.0), SEGMENT_GRIDS,
                              False), ""]
-    out += ["## DP costs, Volt charge sustaining, warm (default: 61 nodes, 2 passes)", "",
+    out += ["## DP costs, Volt charge sustaining, warm (the dp agent: 121 nodes, 2 passes)", "",
             *per_cycle(p)]
     print("\n".join(out))
     return 0

@@ -44,7 +44,9 @@ evgym/VoltPHEV-v0:
     # preset: gamma 0.99 (1.8M steps): 363.1 / 520.9 / 577.8 g SOC-corrected on
     # UDDS / HWFET / US06, worse than the rule-based supervisor on UDDS and US06;
     # gamma 0.95 (3.6M steps): 358.1 / 515.5 / 567.9 g, better on all three (357.1 /
-    # 515.5 / 567.3 g since FER below 1000 rpm stalls the engine, session 7).
+    # 515.5 / 567.3 g since FER below 1000 rpm stalls the engine, session 7; these
+    # were before the rotating-energy fix: now 349.4 / 509.2 / 563.8 g, better than
+    # the rule on UDDS and HWFET, not on US06).
     # 64 envs x 128-step rollouts (as the two-speed Bolt's) emptied the battery on
     # UDDS at every evaluation up to 7M steps.
     gamma: 0.95

@@ -30,6 +30,7 @@ evgym/VoltPHEV-v0:
     reward: soc-dense
     bootstrap_on_terminate: true
     terminal_penalty: 2000
+    pretrain: null
     learning_rate: 0.0003
     n_steps: 256
     batch_size: 512

@@ -57,9 +57,9 @@ per candidate, and takes the candidate of least equivalent power
   SOC-corrected fuel by 1-6 %), not per cycle. Those are the cycles the
   benchmark scores; ``python benchmarks/ecms_sweep.py`` repeats the choice on
   WLTC 3b, which it does not: of 18 settings (s0 2.7 / 3.0 / 3.3, k_p 30 / 60 /
-  120, start penalty 0 / 10 kJ) the defaults come third, +3.11 % from DP,
-  against +2.65 % for s0 3.3 / k_p 30, which ends at SOC 0.189 and gains from
-  the J1711 credit for the surplus.
+  120, start penalty 0 / 10 kJ) the defaults come 15th, +2.98 % from DP; the
+  first eight end at SOC 0.176-0.181 and gain from the J1711 credit for the
+  surplus (the best, s0 3.3 / k_p 120 / 10 kJ: +1.03 % at SOC 0.181).
 
 A running engine is not stopped before its catalyst has lit off (as the
 rule-based supervisor, for emissions), which matters for cold starts only.

@@ -609,7 +609,8 @@ def default_grid_problem(p: VoltParams, soc0: float, target: float | None = None
             f"against {(hi_cs - lo) / (int(n_soc) - 1):.2g} from the target, too coarse "
             "for an optimum (a charge-depleting start: the Volt DP is charge "
             "sustaining). Start near the target, or pass soc_grid= with the spacing "
-            "you need (e.g. np.linspace(0.15, 0.92, 800): ~13x the default's time)")
+            f"you need (e.g. np.linspace(0.15, 0.92, 800): ~{800 / int(n_soc):.0f}x the "
+            f"time of {int(n_soc)} nodes)")
 
 
 def _soc_grid(p: VoltParams, soc_grid, n_soc, target, soc0):
@@ -1099,8 +1100,9 @@ class DPAgent(Agent):
     name = "dp"
     action_mode = None  # adapts: see PREFERRED_ACTION_MODES (volt: mode+power)
     vehicles = ("bev", "volt")
+    DEFAULT_PRESET = "fine"
 
-    def __init__(self, env, preset: str | None = "fine", **kwargs):
+    def __init__(self, env, preset: str | None = DEFAULT_PRESET, **kwargs):
         super().__init__(env, preset=preset, **kwargs)
         core = self.core
         self.kind = "volt" if isinstance(core.params, VoltParams) else "bev"

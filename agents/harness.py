@@ -192,11 +192,13 @@ def check_agents(agents: Sequence[str], kind: str, vehicle: str,
             raise ValueError(f"agent '{spec}' does not drive the {vehicle} "
                              f"(it supports: {', '.join(vehicles)})")
         if kind == "volt" and _is_dp(spec):
-            from agents.dp import default_grid_problem
+            from agents.dp import DPAgent, default_grid_problem, dp_settings
 
             if params is None:
                 params = resolve_vehicle(vehicle)[1]
-            problem = default_grid_problem(params, initial_soc(kind, mode, params))
+            # the grid the dp agent would solve on (its default preset's nodes)
+            n_soc = dp_settings(DPAgent.DEFAULT_PRESET, "volt")["n_soc"]
+            problem = default_grid_problem(params, initial_soc(kind, mode, params), n_soc=n_soc)
             if problem is not None:
                 raise ValueError(f"agent '{spec}' is the Volt's charge-sustaining optimum "
                                  f"(agents.dp.dp_volt_cs): in mode {mode!r}, {problem}; run "

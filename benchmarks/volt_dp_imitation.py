@@ -34,8 +34,9 @@ at second k, where the env ends the episode (the rest of the trip's fuel is then
 missing, so no number is given). Also the policy on the whole WLTC 3b, which its
 windows cover (a fit check, not held out).
 
-Measured figures (2-core machine, torch 1 thread, defaults, seed 0; 453 s with --regret)
-are in the README's Volt PPO paragraph. Needs torch (the ``rl`` extra).
+Measured figures (2-core machine, torch 1 thread, defaults, seed 0; 9 min 7 s with
+--regret, another job on the other core) are in the README's Volt PPO paragraph.
+Needs torch (the ``rl`` extra).
 
 With ``--regret``, after the last round each evaluation cycle is driven once more
 and every state the policy reaches is priced by that cycle's own DP

@@ -326,6 +326,11 @@ def speeds(p: DriveUnitParams, mode, output_speed_radps, engine_speed_radps=0.0)
     return NodeSpeeds(mga_radps=w_a, mgb_radps=w_b, engine_radps=w_e)
 
 
+def _mga_inertia_kgm2(p: DriveUnitParams, mga: MachineParams, m) -> np.ndarray:
+    """Inertia on the MGA node: its rotor, plus the PG2 ring that HER couples to it."""
+    return mga.rotor_inertia_kgm2 + np.where(m == HER, p.pg2_ring_inertia_kgm2, 0.0)
+
+
 def rotating_energy_j(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams, mode,
                       output_speed_radps, engine_speed_radps=0.0) -> np.ndarray:
     """Kinetic energy (J) of the drive unit's rotating parts at these speeds.
@@ -340,7 +345,7 @@ def rotating_energy_j(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams
     m = _as_mode(mode)
     w_ax = _as_float("output_speed_radps", output_speed_radps)
     s = speeds(p, m, w_ax, engine_speed_radps)
-    i_a = mga.rotor_inertia_kgm2 + np.where(m == HER, p.pg2_ring_inertia_kgm2, 0.0)
+    i_a = _mga_inertia_kgm2(p, mga, m)
     w_c = p.final_drive_ratio * w_ax
     return 0.5 * (i_a * s.mga_radps**2 + mgb.rotor_inertia_kgm2 * s.mgb_radps**2
                   + p.engine_inertia_kgm2 * s.engine_radps**2
@@ -505,7 +510,7 @@ def solve_torques(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams, mo
     w_b = j.b_c * w_c + j.b_e * w_e_free
 
     # ---- envelopes at those speeds
-    i_a = mga.rotor_inertia_kgm2 + np.where(m == HER, p.pg2_ring_inertia_kgm2, 0.0)
+    i_a = _mga_inertia_kgm2(p, mga, m)
     i_b = np.full(m.shape, mgb.rotor_inertia_kgm2)
     i_e = np.full(m.shape, p.engine_inertia_kgm2)
     i_c = p.carrier_inertia_kgm2

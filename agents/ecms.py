@@ -29,37 +29,40 @@ per candidate, and takes the candidate of least equivalent power
       s = clip(s0 + k_p (SOC_target - SOC) + k_i integral (SOC_target - SOC) dt,
                s_min, s_max)
 
-  ``s0 = 3.0``: one J from the cells is worth the fuel the engine -> generator ->
+  ``s0``: one J from the cells is worth the fuel the engine -> generator ->
   battery path needs to put it back. The harness's SAE J1711 style SOC
-  correction charges 1 / 0.30 = 3.33
+  correction charges 1 / 0.30 = 3.33 per J of nominal energy
   (:data:`evgym.vehicles.volt.ENGINE_TO_BATTERY_EFFICIENCY`: 0.35 brake x 0.90
   generator and inverter x 0.95 battery, an average); the *marginal* efficiency
-  of charging by shifting the engine's load up its optimal line is higher (about
-  0.35 measured on HWFET: constant-s runs that end above the target burn 836 g
-  more fuel for 3.5 kWh more in the battery), so the costate of the
-  charge-sustaining optimum is lower; constant-s runs sustain SOC on UDDS,
-  HWFET and US06 with s between 2.6 and 3.0. ``k_p = 60`` per unit SOC: s moves
-  by 0.6 for 1 % of SOC error, enough to pull a 2 % excursion back within a
-  cycle (the env ends the episode at ``soc_min`` 0.15, 2 % below the 0.17
-  target) without making the engine chase SOC on every step; no integral term
-  by default (``k_i = 0.03`` changes the results by < 1 %);
+  of charging by shifting the engine's load up its optimal line is higher, so the
+  costate of the charge-sustaining optimum is lower: the DP's costate on WLTC 3b,
+  4270 g per unit SOC, is s = 2.89 per J from the cells at the 0.17 target (pack
+  OCV 337 V there, 63.0 MJ per unit SOC). ``k_p`` per unit SOC: s moves by
+  ``k_p / 100`` for 1 % of SOC error. The env ends the episode at ``soc_min``
+  0.15, 2 % below the 0.17 target; no integral term by default;
 - penalties: a mode switch costs ``E_switch`` (1 kJ, the env's own
   ``switch_penalty``); an engine start costs its cranking fuel and the energy
-  to spin the engine up, both in the physics, and ``E_start`` on top (default 0),
-  a stop ``E_stop`` (default 0): extra start/stop penalties of 10-20 kJ make the
-  engine run longer and cost 1-5 % of fuel on HWFET and US06;
+  to spin the engine up, both in the physics, and ``E_start`` on top, a stop
+  ``E_stop`` (default 0). Without ``E_start`` the agent is myopic about a start:
+  it pays the whole cranking cost in one step and the saving of the running
+  engine only over the following ones;
   ``w_unmet = 20`` J per J of demand not met and ``P_limit = 20 kW`` for a
   candidate that hits a component limit (the physics clipped it); ``w_floor``
   (1 MW per 0.1 % of SOC) for a next SOC below ``soc_min + soc_floor_margin``
   (graded, so that where every candidate ends below, the one that ends highest
-  wins). All are ASSUMPTIONS (ours), chosen once on UDDS/HWFET/US06 CS warm
-  (a sweep of s0 2.8-3.33, k_p 25-80 and the start/stop penalties moves the
-  SOC-corrected fuel by 1-6 %), not per cycle. Those are the cycles the
-  benchmark scores; ``python benchmarks/ecms_sweep.py`` repeats the choice on
-  WLTC 3b, which it does not: of 18 settings (s0 2.7 / 3.0 / 3.3, k_p 30 / 60 /
-  120, start penalty 0 / 10 kJ) the defaults come 15th, +2.98 % from DP; the
-  first eight end at SOC 0.176-0.181 and gain from the J1711 credit for the
-  surplus (the best, s0 3.3 / k_p 120 / 10 kJ: +1.03 % at SOC 0.181).
+  wins). All are ASSUMPTIONS (ours).
+
+Choice of the defaults (``s0 = 3.1``, ``k_p = 120``, ``E_start = 10 kJ``): the best
+of 24 settings on WLTC 3b, a cycle the benchmark does not score (``python
+benchmarks/ecms_sweep.py --s0 2.9,3.1,3.3,3.5 --kp 30,60,120 --start-penalty-kj
+0,10``, 225 s), ranked by the gap to the DP with the SOC change priced at the DP's
+costate: +2.40 % there (J1711: +1.22 %, end SOC 0.1795). A ranking by the J1711
+gap would reward settings that end high, since J1711 credits a surplus at 1 /
+0.30 while the DP's costate is about 0.8 of that. The settings of k_p = 120 with
+the 10 kJ start penalty came first for every s0 (+2.40 to +2.56 %); the earlier
+defaults (s0 3.0, k_p 60, no start penalty), chosen by hand on UDDS / HWFET / US06
+before the drive unit's rotating energy was booked across mode switches, come
+16th among them (+3.37 %, J1711 +2.98 %).
 
 A running engine is not stopped before its catalyst has lit off (as the
 rule-based supervisor, for emissions), which matters for cold starts only.
@@ -92,8 +95,8 @@ from evgym.vehicles.volt import (
 class ECMSParams:
     """Weights of the A-ECMS (see the module doc; ASSUMPTIONS, ours)."""
 
-    s0: float = 3.0  # J of fuel per J from the cells (J1711 average: 1 / 0.30 = 3.33)
-    kp: float = 60.0  # per unit of SOC error
+    s0: float = 3.1  # J of fuel per J from the cells (DP costate on WLTC 3b: 2.89)
+    kp: float = 120.0  # per unit of SOC error
     ki: float = 0.0  # per unit of SOC error and second
     s_min: float = 0.5
     s_max: float = 8.0
@@ -101,7 +104,7 @@ class ECMSParams:
     unmet_weight: float = 20.0  # J-equivalent per J of demand not met
     limit_penalty_w: float = 20e3  # for a candidate that hits a component limit
     switch_penalty_j: float = 1e3  # per mode switch (the env's switch_penalty, 1 kJ)
-    start_penalty_j: float = 0.0  # per engine start, beyond its cranking fuel and spin-up
+    start_penalty_j: float = 10e3  # per engine start, beyond its cranking fuel and spin-up
     stop_penalty_j: float = 0.0  # per engine stop
     soc_floor_margin: float = 0.005  # keep the next SOC this far above soc_min ...
     soc_floor_weight_w: float = 1e9  # ... or pay this per unit of SOC below (1 MW per 0.1 %)

@@ -386,7 +386,7 @@ def test_benchmark_agents_against_dp(capsys, tmp_path):
                 assert r["gap_to_dp_at_costate"] >= 0.0, r["agent"]
         # Under the J1711 price the DP is lowest except where a run ends above the
         # target and J1711 credits the surplus above the DP's marginal cost of it:
-        # ECMS on HWFET (SOC 0.178, -0.7 %; +1.1 % at the DP's costate). A known miss
+        # ECMS on HWFET (SOC 0.177, -0.5 %; +1.2 % at the DP's costate). A known miss
         # of issue 4, listed so that any change to it shows here.
         assert below <= KNOWN_BELOW_DP_J1711, below
     assert "ppo" in pretrained_agents("bolt2")[0]  # the bundled two-speed policy runs

@@ -379,6 +379,8 @@ def test_benchmark_agents_against_dp(capsys, tmp_path):
             assert r["cost"] == pytest.approx(dp["cost"] * (1.0 + r["gap_to_dp"]))
             if r["gap_to_dp"] < 0.0:
                 below.add((vehicle, r["agent"]))
+                if vehicle == "volt":  # and it is no charge-sustaining test by J1711's rule
+                    assert r["soc_correction_within_j1711"] is False, r["agent"]
         if vehicle == "volt":  # the DP's marginal value of SOC prices the SOC change too
             assert 1000.0 < dp["dp_costate_g_per_soc"] < 10000.0
             assert dp["gap_to_dp_at_costate"] == 0.0
@@ -386,8 +388,10 @@ def test_benchmark_agents_against_dp(capsys, tmp_path):
                 assert r["gap_to_dp_at_costate"] >= 0.0, r["agent"]
         # Under the J1711 price the DP is lowest except where a run ends above the
         # target and J1711 credits the surplus above the DP's marginal cost of it:
-        # ECMS on HWFET (SOC 0.177, -0.5 %; +1.2 % at the DP's costate). A known miss
-        # of issue 4, listed so that any change to it shows here.
+        # ECMS on HWFET (SOC 0.177, -0.5 %; +1.2 % at the DP's costate; its net energy
+        # change is -2.1 % of its fuel energy, outside J1711's 1 % for a valid
+        # charge-sustaining test). A known miss of issue 4, listed so that any change
+        # to it shows here.
         assert below <= KNOWN_BELOW_DP_J1711, below
     assert "ppo" in pretrained_agents("bolt2")[0]  # the bundled two-speed policy runs
     md = (out_dir / "report.md").read_text()

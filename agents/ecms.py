@@ -62,7 +62,9 @@ gap would reward settings that end high, since J1711 credits a surplus at 1 /
 the 10 kJ start penalty came first for every s0 (+2.40 to +2.56 %); the earlier
 defaults (s0 3.0, k_p 60, no start penalty), chosen by hand on UDDS / HWFET / US06
 before the drive unit's rotating energy was booked across mode switches, come
-16th among them (+3.37 %, J1711 +2.98 %).
+16th among them (+3.37 %, J1711 +2.98 %). An integral term does not earn its
+place: the same grid with ``k_i`` 0.01 / 0.03 / 0.1 is at best +2.36 / +2.34 /
++2.41 % (each at s0 3.1, k_p 120, 10 kJ), within 0.06 points of ``k_i = 0``.
 
 A running engine is not stopped before its catalyst has lit off (as the
 rule-based supervisor, for emissions), which matters for cold starts only.

@@ -1186,7 +1186,8 @@ def _dp_factory(env, arg: str | None = None, **kwargs) -> DPAgent:
     return DPAgent(env, **kwargs)
 
 
-register_agent("dp", _dp_factory, action_mode=None, vehicles=("bev", "volt"))
+register_agent("dp", _dp_factory, action_mode=None, vehicles=("bev", "volt"),
+               argument="PRESET")
 
 try:  # tell the harness which action mode to build the env with (see agents.rule_agents)
     from agents.rule_agents import PREFERRED_ACTION_MODES

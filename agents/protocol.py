@@ -22,7 +22,9 @@ core instead of from the flat observation::
 Agents register themselves by name with :func:`register_agent`, so the evaluation
 harness and the CLI can build any of them from a string ("rule-based", "ecms",
 "dp", "ppo:PATH", ...). A name may carry an argument after a colon (a model
-path); the factory receives it as ``arg``.
+path, a DP grid preset) where its registration names one (``argument``); the
+factory receives it as ``arg``. An argument given to an agent that takes none is
+an error, not ignored.
 """
 
 from __future__ import annotations
@@ -60,20 +62,26 @@ class Agent:
 
 AgentFactory = Callable[..., Agent]
 _REGISTRY: dict[str, tuple[AgentFactory, str | None, tuple[str, ...]]] = {}
+_ARGUMENTS: dict[str, str | None] = {}  # what a spec's argument means, None: no argument
 
 
 def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None = None,
-                   vehicles: tuple[str, ...] = ("bev", "volt")) -> None:
-    """Make ``make_agent(name, env)`` build ``factory(env, arg=..., **kwargs)``.
+                   vehicles: tuple[str, ...] = ("bev", "volt"),
+                   argument: str | None = None) -> None:
+    """Make ``make_agent(name, env)`` build ``factory(env, **kwargs)``, and
+    ``make_agent("name:ARG", env)`` build ``factory(env, arg="ARG", **kwargs)``.
 
     Names are case-insensitive (stored lower-case, as specs are looked up); they may
     not contain ``:`` (it starts a spec's argument) or ``,`` (it separates the specs
-    of a list on the command line).
+    of a list on the command line). ``argument`` says what the argument after the
+    colon is (e.g. ``"PATH"``, for error messages); None (default): the agent
+    takes none, and a spec that gives one is rejected.
     """
     key = str(name).strip().lower()
     if not key or ":" in key or "," in key:
         raise ValueError(f"agent name must be non-empty without ':' or ',', got {name!r}")
     _REGISTRY[key] = (factory, action_mode, vehicles)
+    _ARGUMENTS[key] = argument
 
 
 def _split(spec: str) -> tuple[str, str | None]:
@@ -89,6 +97,10 @@ def agent_info(spec: str) -> tuple[str, str | None, tuple[str, ...]]:
         close = difflib.get_close_matches(name, list(_REGISTRY), n=1)
         hint = f"; did you mean '{close[0]}'?" if close else ""
         raise ValueError(f"unknown agent '{spec}'{hint} (known: {', '.join(sorted(_REGISTRY))})")
+    _, arg = _split(spec)
+    if arg is not None and _ARGUMENTS.get(name) is None:
+        raise ValueError(f"agent '{name}' takes no argument after ':', got '{spec}' "
+                         f"(use '{name}')")
     _, mode, vehicles = _REGISTRY[name]
     return name, mode, vehicles
 

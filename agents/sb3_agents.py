@@ -229,6 +229,6 @@ class DQNAgent(SB3Agent):
     name = "dqn"
 
 
-register_agent("ppo", PPOAgent)
-register_agent("sac", SACAgent)
-register_agent("dqn", DQNAgent)
+register_agent("ppo", PPOAgent, argument="PATH")
+register_agent("sac", SACAgent, argument="PATH")
+register_agent("dqn", DQNAgent, argument="PATH")

@@ -287,6 +287,25 @@ def test_harness_errors():
         harness.evaluate("volt", ["ecms"], ["udds"], mode="xx")
 
 
+@pytest.mark.parametrize(("vehicle", "spec"), [("volt", "ecms:s0=3"), ("volt", "rule-based:x"),
+                                               ("bolt", "max-regen:fast")])
+def test_an_argument_to_an_agent_that_takes_none_is_an_error(vehicle, spec):
+    """Not silently dropped: the spec fails before any run, naming the agent."""
+    name = spec.split(":")[0]
+    with pytest.raises(ValueError, match=f"agent '{name}' takes no argument after ':', "
+                                         f"got '{spec}'"):
+        harness.evaluate(vehicle, ["dp", spec], ["udds"])
+    _, _, env_id, kind = harness.resolve_vehicle(vehicle)
+    env = gym.make(env_id, vehicle=vehicle, cycles=["udds"],
+                   **harness.agent_env_kwargs(name, kind, env_id))
+    try:
+        with pytest.raises(ValueError, match="takes no argument"):
+            make_agent(spec, env)
+        assert make_agent(name, env).env is env  # the plain name builds
+    finally:
+        env.close()
+
+
 def test_register_agent_names_are_case_insensitive_and_checked():
     from agents import protocol
 
@@ -297,6 +316,7 @@ def test_register_agent_names_are_case_insensitive_and_checked():
         assert protocol.agent_info("RULE-COPY[X=1]")[0] == "rule-copy[x=1]"
     finally:
         del protocol._REGISTRY["rule-copy[x=1]"]
+        del protocol._ARGUMENTS["rule-copy[x=1]"]
     for bad in ("", "  ", "ppo:mine", "a,b"):
         with pytest.raises(ValueError, match="agent name must be non-empty"):
             protocol.register_agent(bad, ECMSAgent)
@@ -345,6 +365,7 @@ def test_cli_evaluate_json(short_cycle, capsys):
     (["--vehicle", "bolt", "--agents", "ecms"], "does not drive the bolt"),
     (["--vehicle", "volt", "--agents", "ecms", "--cycles", "udds,nope"], "unknown cycle"),
     (["--vehicle", "volt", "--agents", "dp", "--mode", "cd"], "charge-sustaining optimum"),
+    (["--vehicle", "volt", "--agents", "ecms:kp=60"], "agent 'ecms' takes no argument"),
 ])
 def test_cli_evaluate_errors(argv, message, capsys):
     rc = evaluate_cmd.run(_parser().parse_args(["evaluate", *argv]))

@@ -114,9 +114,10 @@ def _training_report(model_path: Path) -> dict:
     return {}
 
 
-# training env kwargs that shape the policy's observation or action space: an env
-# for the policy is made with the values it was trained with
-POLICY_SPACE_KWARGS = ("n_power_levels", "preview_s", "route_preview_s")
+# training env kwargs that shape the policy's observation or action space, or what
+# its action does: an env for the policy is made with the values it was trained with
+POLICY_SPACE_KWARGS = ("n_power_levels", "preview_s", "route_preview_s",
+                       "mode_engine_min_power_w")
 
 
 def _space_kwargs(report: Mapping) -> dict:

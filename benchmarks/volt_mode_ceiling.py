@@ -1,6 +1,7 @@
 """How close to the DP optimum can a Volt policy get that picks the mode only?
 
     python benchmarks/volt_mode_ceiling.py [--cycles udds,hwfet,us06]
+                                           [--engine-floor-kw 0,10,15,20,25,30]
 
 The ``"mode"`` action of ``evgym/VoltPHEV-v0`` (the bundled ``volt-ppo-mode``
 policy's) picks the drive-unit mode; the engine power comes from the env's
@@ -13,6 +14,13 @@ the DP optimum, all through the evaluation harness on the same warm
 charge-sustaining runs. A greedy controller is not the optimum of its action
 set, so the table bounds nothing; it shows how much of the gap to DP the
 engine-power choice carries.
+
+``--engine-floor-kw`` runs ``mode-ecms`` once per floor of the built-in request
+(the env's ``mode_engine_min_power_w``; default only 0, the env's default) and
+prints a table of each floor's gap to DP under J1711 and at the DP's costate.
+On WLTC 3b, a cycle the evaluation does not score (``--cycles wltc3b
+--engine-floor-kw 0,10,15,20,25,30``, 121 s), the costate gap is +4.43 / +3.46 /
++2.73 / +2.70 / +2.82 / +3.80 %.
 """
 
 from __future__ import annotations
@@ -49,12 +57,38 @@ class ModeOnlyECMS(ECMSAgent):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", default="udds,hwfet,us06")
+    ap.add_argument("--engine-floor-kw", default="0",
+                    help="comma-separated floors of the mode action's engine power, kW")
     args = ap.parse_args()
+    try:
+        floors = [float(x) for x in args.engine_floor_kw.split(",") if x.strip()]
+    except ValueError:
+        ap.error(f"--engine-floor-kw: expected comma-separated numbers, "
+                 f"got {args.engine_floor_kw!r}")
+    if not floors:
+        ap.error("--engine-floor-kw: expected at least one number")
+    cycles = [c for c in args.cycles.split(",") if c]
     register_agent("mode-ecms", ModeOnlyECMS, action_mode="mode", vehicles=("volt",))
     t0 = time.perf_counter()
-    rows = harness.evaluate("volt", ["rule-based", "mode-ecms", "ecms", "dp"],
-                            [c for c in args.cycles.split(",") if c])
-    print(harness.format_table(rows))
+    if floors == [0.0]:
+        rows = harness.evaluate("volt", ["rule-based", "mode-ecms", "ecms", "dp"], cycles)
+        print(harness.format_table(rows))
+        print(f"\n{time.perf_counter() - t0:.0f} s")
+        return 0
+    dp = harness.evaluate("volt", ["dp"], cycles)
+    print(f"{'floor kW':>8} {'cycle':>7} {'SOC-corr. g':>11} {'gap %':>7} {'costate %':>9} "
+          f"{'final SOC':>9}")
+    for kw in floors:
+        runs = []
+        for cyc in cycles:
+            row, _ = harness.run_episode("volt", "mode-ecms", cyc,
+                                         env_kwargs={"mode_engine_min_power_w": kw * 1e3})
+            runs.append(row)
+        harness.add_gap_to_dp(runs + dp)
+        for r in runs:
+            print(f"{kw:>8g} {r['cycle']:>7} {r['soc_corrected_fuel_g']:>11.1f} "
+                  f"{100 * r['gap_to_dp']:>+7.2f} {100 * r['gap_to_dp_at_costate']:>+9.2f} "
+                  f"{r['final_soc']:>9.4f}")
     print(f"\n{time.perf_counter() - t0:.0f} s")
     return 0
 

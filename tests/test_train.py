@@ -288,6 +288,17 @@ def test_train_bolt2_ppo_gear_regen_load_act(tmp_path, short_cycle_csv):
                                           route_preview_s=[20.0]))
 
 
+def test_policy_env_kwargs_carry_what_the_action_means():
+    """The mode action's engine power floor changes what an action does, so a
+    policy's env is made with the floor it was trained with (other kwargs not)."""
+    from agents.sb3_agents import _space_kwargs
+
+    report = {"training": {"env_kwargs": {"mode_engine_min_power_w": 20000.0,
+                                          "cycles": ["wltc3b"], "random_segment": True}}}
+    assert _space_kwargs(report) == {"mode_engine_min_power_w": 20000.0}
+    assert _space_kwargs({"training": {"env_kwargs": {"cycles": ["wltc3b"]}}}) == {}
+
+
 @pytest.mark.parametrize("bootstrap", [False, True])
 def test_adapter_termination_flags_and_penalty(bootstrap):
     """A battery-empty end: done, ``terminated`` in the info, bootstrapped as a time

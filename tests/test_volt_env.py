@@ -266,6 +266,31 @@ def test_mode_action_uses_supervisor_power():
     assert info["engine_power_request_w"] >= 4e3
 
 
+def test_mode_action_engine_power_floor():
+    """``mode_engine_min_power_w`` lifts the built-in request of every ER step to the
+    floor and leaves EV steps without engine power; the vector env matches."""
+    plain = VoltPHEVEnv(action_mode="mode", cycles=["udds"])
+    floored = VoltPHEVEnv(action_mode="mode", cycles=["udds"], mode_engine_min_power_w=20e3)
+    plain.reset(seed=0)
+    floored.reset(seed=0)
+    lifted = 0
+    for k in range(150):
+        action = (LER, FER, HER, EV1)[(k // 30) % 4]
+        before = float(floored.unwrapped.core.rule_engine_power_w(
+            floored.unwrapped.core.state, floored.unwrapped.core.demand_at())[0])
+        _, _, _, _, info = floored.step(action)
+        _, _, _, _, info0 = plain.step(action)
+        if action >= LER:
+            assert info["engine_power_request_w"] == pytest.approx(max(before, 20e3))
+            assert info["engine_power_request_w"] >= 20e3
+            lifted += info0["engine_power_request_w"] < 20e3
+        else:
+            assert info["engine_power_request_w"] == 0.0
+    assert lifted > 0  # the floor changed some requests
+    check_vector_matches_single(ENV_ID, num_envs=3, seed=11, n_steps=120, action_mode="mode",
+                                **{**FAST, "mode_engine_min_power_w": 20e3})
+
+
 @pytest.mark.parametrize("mode", MODES)
 def test_bad_action_raises(mode):
     env = gym.make(ENV_ID, action_mode=mode, **FAST)
@@ -308,6 +333,11 @@ def test_vector_bad_action_names_env():
     ({"cold_start": "yes"}, "cold_start must be True or False"),
     ({"init_soc": 0.1}, "init_soc must lie above"),
     ({"render_mode": "human"}, "render_mode must be one of"),
+    ({"mode_engine_min_power_w": -1.0}, "mode_engine_min_power_w"),
+    ({"mode_engine_min_power_w": 80e3}, "at most the engine's 75000 W"),
+    ({"mode_engine_min_power_w": float("nan")}, "mode_engine_min_power_w"),
+    ({"action_mode": "control", "mode_engine_min_power_w": 20e3},
+     "action_mode 'mode' only; action_mode is 'control'"),
 ])
 def test_bad_constructor_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):

@@ -69,7 +69,8 @@ DEFAULT_CS_EFFICIENCY = ENGINE_TO_BATTERY_EFFICIENCY
 
 ACTION_MODE_DOCS = {
     "mode": "Discrete(5): the mode (0 EV1, 1 EV2, 2 LER, 3 FER, 4 HER); the engine power "
-            "is the built-in supervisor's charge-sustaining request",
+            "is the built-in supervisor's charge-sustaining request (at least "
+            "mode_engine_min_power_w)",
     "mode+power": "MultiDiscrete([5, n_power_levels]): mode, and engine power level j -> "
                   "j / (n_power_levels - 1) x engine max power",
     "continuous": "Box([-1, -1], [1, 1]) float32: a[0] -> mode (5 equal bins of [-1, 1]), "
@@ -121,7 +122,7 @@ class VoltCore(EpisodeCore):
                  n_power_levels: int = DEFAULT_N_POWER_LEVELS, cold_start: bool = False,
                  switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
                  soc_correction: bool = True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
-                 init_soc=None, **core_kwargs):
+                 mode_engine_min_power_w=0.0, init_soc=None, **core_kwargs):
         if isinstance(vehicle, VoltParams):
             params = vehicle
         else:
@@ -146,6 +147,14 @@ class VoltCore(EpisodeCore):
         self.cs_efficiency = eff
         self.target_soc = float(params.charge_sustaining.target_soc)
         self.engine_max_power_w = float(params.drive_unit.engine_max_power_w)
+        floor = _non_negative(mode_engine_min_power_w, "mode_engine_min_power_w")
+        if floor > self.engine_max_power_w:
+            raise ValueError(f"mode_engine_min_power_w must be at most the engine's "
+                             f"{self.engine_max_power_w:g} W, got {mode_engine_min_power_w!r}")
+        if floor > 0.0 and action_mode != "mode":
+            raise ValueError("mode_engine_min_power_w sets the built-in engine power of "
+                             f"action_mode 'mode' only; action_mode is {action_mode!r}")
+        self.mode_engine_min_power_w = floor
         self.batt_nominal_energy_j = float(params.battery.nominal_energy_wh) * 3600.0
         self.fuel_lhv_j_per_g = float(params.engine.fuel_lhv_j_per_kg) * 1e-3
         self.power_levels_w = np.linspace(0.0, self.engine_max_power_w, self.n_power_levels)
@@ -207,14 +216,15 @@ class VoltCore(EpisodeCore):
 
     def rule_engine_power_w(self, state, demand) -> np.ndarray:
         """Engine power of the ``"mode"`` action: the supervisor's CS request, else
-        the power the demand needs (see :class:`VoltPHEVEnv`, Action)."""
+        the power the demand needs, at least ``mode_engine_min_power_w`` (see
+        :class:`VoltPHEVEnv`, Action)."""
         p, s = self.params, self._sup_params
         rule = self._supervisor(p, state, demand, s).engine_power_w
         need = (np.maximum(self.wheel_demand_w(demand), 0.0) / s.powertrain_efficiency
                 + self._bus_loads(p, demand.ambient_c)
                 + s.soc_gain_w * np.maximum(self.target_soc - state.battery.soc, 0.0))
         need = np.clip(need, s.engine_min_power_w, self.engine_max_power_w)
-        return np.where(rule > 0.0, rule, need)
+        return np.maximum(np.where(rule > 0.0, rule, need), self.mode_engine_min_power_w)
 
     def controls_from_actions(self, actions, state, demand):
         n = self.num_envs
@@ -360,14 +370,15 @@ def build_volt_core(num_envs: int, *, vehicle="volt", action_mode="mode",
                     max_segment_s=None, dt_s=None, preview_s=5.0, route_preview_s=(),
                     switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
                     soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
-                    render_mode=None) -> VoltCore:
+                    mode_engine_min_power_w=0.0, render_mode=None) -> VoltCore:
     """The :class:`VoltCore` of the Volt envs for ``num_envs`` envs."""
     _check_choice(render_mode, "render_mode", RENDER_MODES)
     return VoltCore(
         num_envs, vehicle=vehicle, action_mode=action_mode, n_power_levels=n_power_levels,
         cold_start=cold_start, switch_penalty=switch_penalty, unmet_penalty=unmet_penalty,
-        soc_correction=soc_correction, cs_efficiency=cs_efficiency, cycles=cycles,
-        init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
+        soc_correction=soc_correction, cs_efficiency=cs_efficiency,
+        mode_engine_min_power_w=mode_engine_min_power_w, cycles=cycles, init_soc=init_soc,
+        ambient_c=ambient_c, batt_temp_c=batt_temp_c,
         random_segment=random_segment, min_segment_s=min_segment_s,
         max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
         route_preview_s=route_preview_s,
@@ -401,7 +412,11 @@ class VoltPHEVEnv(CoreEnv):
           engine off (rule power 0, e.g. charge depleting), the engine is asked for
           the power the demand needs: ``max(wheel power, 0) / 0.88 + accessories
           + HVAC + 400 kW x max(0.17 - SOC, 0)``, clipped to the rule's
-          ``engine_min_power_w`` (4 kW) .. engine max power (75 kW).
+          ``engine_min_power_w`` (4 kW) .. engine max power (75 kW). With
+          ``mode_engine_min_power_w`` > 0 the request is at least that: a running
+          engine is held at an efficient load and the surplus charges the battery
+          (a thermostat on the optimal line; ``benchmarks/volt_mode_ceiling.py
+          --engine-floor-kw`` measures what it does).
         - ``"mode+power"``: ``MultiDiscrete([5, n_power_levels])``: ``a[0]`` the
           mode, ``a[1] = j`` the engine power ``j / (n_power_levels - 1) x 75 kW``
           (default 11 levels: 0, 7.5, ..., 75 kW).
@@ -503,7 +518,9 @@ class VoltPHEVEnv(CoreEnv):
         ``route_preview_s`` (horizons in s of a navigation-style route preview,
         default none; see :class:`evgym.envs.core.EpisodeCore`), ``switch_penalty``,
         ``unmet_penalty``, ``soc_correction`` (True),
-        ``cs_efficiency`` (0.3), ``render_mode`` (``None`` or ``"rgb_array"``: a
+        ``cs_efficiency`` (0.3), ``mode_engine_min_power_w`` (0: the least
+        engine power of the ``"mode"`` action's built-in request; any other action
+        mode rejects a value > 0), ``render_mode`` (``None`` or ``"rgb_array"``: a
         480x640x3 uint8 dashboard of speed, SOC, mode and engine power).
         ``reset(options=...)`` takes ``cycle`` (name or index in the set),
         ``init_soc``, ``ambient_c``, ``batt_temp_c`` and ``random_segment`` for
@@ -519,7 +536,8 @@ class VoltPHEVEnv(CoreEnv):
                  random_segment=False, min_segment_s=DEFAULT_MIN_SEGMENT_S,
                  max_segment_s=None, dt_s=None, preview_s=5.0, route_preview_s=(),
                  switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
-                 soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY, render_mode=None):
+                 soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
+                 mode_engine_min_power_w=0.0, render_mode=None):
         self.core = build_volt_core(
             1, vehicle=vehicle, action_mode=action_mode, n_power_levels=n_power_levels,
             cycles=cycles, init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
@@ -528,5 +546,5 @@ class VoltPHEVEnv(CoreEnv):
             route_preview_s=route_preview_s,
             switch_penalty=switch_penalty, unmet_penalty=unmet_penalty,
             soc_correction=soc_correction, cs_efficiency=cs_efficiency,
-            render_mode=render_mode)
+            mode_engine_min_power_w=mode_engine_min_power_w, render_mode=render_mode)
         self._adopt_core(render_mode)

@@ -54,7 +54,8 @@ class VoltPHEVVectorEnv(CoreVectorEnv):
                  random_segment=False, min_segment_s=DEFAULT_MIN_SEGMENT_S,
                  max_segment_s=None, dt_s=None, preview_s=5.0, route_preview_s=(),
                  switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
-                 soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY, render_mode=None):
+                 soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
+                 mode_engine_min_power_w=0.0, render_mode=None):
         self.core = build_volt_core(
             num_envs, vehicle=vehicle, action_mode=action_mode, n_power_levels=n_power_levels,
             cycles=cycles, init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
@@ -63,5 +64,5 @@ class VoltPHEVVectorEnv(CoreVectorEnv):
             route_preview_s=route_preview_s,
             switch_penalty=switch_penalty, unmet_penalty=unmet_penalty,
             soc_correction=soc_correction, cs_efficiency=cs_efficiency,
-            render_mode=render_mode)
+            mode_engine_min_power_w=mode_engine_min_power_w, render_mode=render_mode)
         self._setup_from_core(render_mode)

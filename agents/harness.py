@@ -196,8 +196,9 @@ def check_agents(agents: Sequence[str], kind: str, vehicle: str,
 
             if params is None:
                 params = resolve_vehicle(vehicle)[1]
-            # the grid the dp agent would solve on (its default preset's nodes)
-            n_soc = dp_settings(DPAgent.DEFAULT_PRESET, "volt")["n_soc"]
+            # the grid the dp agent would solve on (the spec's preset, else its default)
+            preset = spec.partition(":")[2].strip() or DPAgent.DEFAULT_PRESET
+            n_soc = dp_settings(preset, "volt")["n_soc"]
             problem = default_grid_problem(params, initial_soc(kind, mode, params), n_soc=n_soc)
             if problem is not None:
                 raise ValueError(f"agent '{spec}' is the Volt's charge-sustaining optimum "

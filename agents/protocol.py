@@ -61,8 +61,8 @@ class Agent:
 
 
 AgentFactory = Callable[..., Agent]
-_REGISTRY: dict[str, tuple[AgentFactory, str | None, tuple[str, ...]]] = {}
-_ARGUMENTS: dict[str, str | None] = {}  # what a spec's argument means, None: no argument
+# name -> (factory, action mode, vehicle kinds, what a spec's argument is: None for none)
+_REGISTRY: dict[str, tuple[AgentFactory, str | None, tuple[str, ...], str | None]] = {}
 
 
 def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None = None,
@@ -80,8 +80,7 @@ def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None 
     key = str(name).strip().lower()
     if not key or ":" in key or "," in key:
         raise ValueError(f"agent name must be non-empty without ':' or ',', got {name!r}")
-    _REGISTRY[key] = (factory, action_mode, vehicles)
-    _ARGUMENTS[key] = argument
+    _REGISTRY[key] = (factory, action_mode, vehicles, argument)
 
 
 def _split(spec: str) -> tuple[str, str | None]:
@@ -97,11 +96,10 @@ def agent_info(spec: str) -> tuple[str, str | None, tuple[str, ...]]:
         close = difflib.get_close_matches(name, list(_REGISTRY), n=1)
         hint = f"; did you mean '{close[0]}'?" if close else ""
         raise ValueError(f"unknown agent '{spec}'{hint} (known: {', '.join(sorted(_REGISTRY))})")
-    _, arg = _split(spec)
-    if arg is not None and _ARGUMENTS.get(name) is None:
+    _, mode, vehicles, argument = _REGISTRY[name]
+    if _split(spec)[1] is not None and argument is None:
         raise ValueError(f"agent '{name}' takes no argument after ':', got '{spec}' "
                          f"(use '{name}')")
-    _, mode, vehicles = _REGISTRY[name]
     return name, mode, vehicles
 
 

@@ -316,7 +316,6 @@ def test_register_agent_names_are_case_insensitive_and_checked():
         assert protocol.agent_info("RULE-COPY[X=1]")[0] == "rule-copy[x=1]"
     finally:
         del protocol._REGISTRY["rule-copy[x=1]"]
-        del protocol._ARGUMENTS["rule-copy[x=1]"]
     for bad in ("", "  ", "ppo:mine", "a,b"):
         with pytest.raises(ValueError, match="agent name must be non-empty"):
             protocol.register_agent(bad, ECMSAgent)

@@ -129,8 +129,8 @@ def test_audit_closes(name, mode):
     bd = s["breakdown"]
     sources = bd["fuel_energy"] + bd["cells_net"] + bd["unmet"]
     sinks = sum(bd[k] for k in ("engine_loss", "mga_loss", "mgb_loss", "inverter_loss",
-                                "final_drive_loss", "drive_unit_inertia_net", "drive_unit_sync_net",
-                                "aux_pump",
+                                "final_drive_loss", "drive_unit_inertia_net",
+                                "drive_unit_sync_net", "aux_pump",
                                 "accessories", "hvac", "battery_loss", "road_rolling",
                                 "road_aero", "grade_net", "kinetic_net", "friction_braking"))
     assert sinks == pytest.approx(sources, rel=AUDIT_TOLERANCE)

@@ -88,16 +88,30 @@ def test_bad_actions_raise():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="no action"):
         env.step({"follower_1": np.zeros(1, np.float32)})
-    with pytest.raises(ValueError, match="outside the bounds"):
-        env.step({"follower_1": np.array([2.0], np.float32),
-                  "follower_2": np.zeros(1, np.float32)})
-    with pytest.raises(ValueError, match="NaN"):
+    # the message names the follower whose action is wrong
+    with pytest.raises(ValueError, match="agent 'follower_2'.*outside the bounds"):
+        env.step({"follower_1": np.zeros(1, np.float32),
+                  "follower_2": np.array([2.0], np.float32)})
+    with pytest.raises(ValueError, match="agent 'follower_1'.*NaN"):
         env.step({"follower_1": np.array([np.nan], np.float32),
                   "follower_2": np.zeros(1, np.float32)})
     with pytest.raises(KeyError, match="did you mean"):
         env.action_space("follower_9")
     with pytest.raises(ValueError, match="powertrain must be one of"):
         platoon_v0.parallel_env(powertrain="gear")
+
+
+def test_vehicle_string_and_init_soc_checks():
+    # a comma-separated vehicles string drops empty entries, as the CLI does
+    env = platoon_v0.parallel_env(vehicles="bolt,,bolt2,", cycles=[short_cycle()])
+    assert env.possible_agents == ["follower_1", "follower_2"]
+    for empty in ("", " , "):
+        with pytest.raises(ValueError, match="at least one follower"):
+            platoon_v0.parallel_env(vehicles=empty, cycles=[short_cycle()])
+    for bad in (True, "0.5", [0.5]):
+        with pytest.raises(ValueError, match="init_soc must be a number or one value per"):
+            platoon_v0.parallel_env(vehicles="bolt,bolt", cycles=[short_cycle()],
+                                    init_soc=bad)
 
 
 # --------------------------------------------------------------------------- car following
@@ -290,6 +304,27 @@ def test_shared_policy_vecenv_resets_copy_on_collision():
     assert infos[0]["TimeLimit.truncated"] is False  # hit from behind: terminated too
     assert "terminal_observation" in infos[0]
     assert venv.envs[0].agents == ["follower_1", "follower_2"]  # copy 0 was reset
+
+
+def test_shared_policy_vecenv_options_and_env_method():
+    pytest.importorskip("stable_baselines3")
+    from evgym.multiagent.sb3_vec import SharedPolicyVecEnv
+
+    cycles = [short_cycle(name="a"), short_cycle(50, name="b")]
+    venv = SharedPolicyVecEnv(lambda: platoon_v0.parallel_env(vehicles=("bolt", "bolt"),
+                                                               cycles=cycles), n_envs=2)
+    for name in ("a", "b"):
+        venv.seed(0)
+        venv.set_options({"cycle": name})  # reaches every copy at the next reset
+        venv.reset()
+        assert [e._cycle.name for e in venv.envs] == [name, name]
+    calls = []
+    for c, env in enumerate(venv.envs):
+        env.count_call = lambda c=c: calls.append(c) or c
+    # once per copy, the copy's result given to each of its slots
+    assert venv.env_method("count_call") == [0, 0, 1, 1]
+    assert calls == [0, 1]
+    assert venv.env_method("count_call", indices=[3]) == [1]
 
 
 @pytest.fixture(scope="module")

@@ -391,7 +391,9 @@ class PlatoonParallelEnv(ParallelEnv):
                  fleet_weight: float = 0.0, gap_cost_j_per_m: float = 0.0, drafting=True,
                  render_mode: str | None = None):
         if isinstance(vehicles, (str, BEVParams, VoltParams)):
-            vehicles = [v.strip() for v in vehicles.split(",")] if isinstance(
+            # a comma-separated string: empty entries ("bolt,", "bolt,,bolt") are dropped,
+            # as the CLI's --vehicles does
+            vehicles = [v.strip() for v in vehicles.split(",") if v.strip()] if isinstance(
                 vehicles, str) else [vehicles]
         vehicles = list(vehicles)
         if not vehicles:
@@ -511,8 +513,11 @@ class PlatoonParallelEnv(ParallelEnv):
                 init_soc, bool):
             values = [float(init_soc)] * n
         else:
-            values = list(init_soc)
-            if len(values) != n:
+            try:
+                values = list(init_soc)
+            except TypeError:
+                values = None
+            if isinstance(init_soc, (bool, np.bool_, str)) or values is None or len(values) != n:
                 raise ValueError(f"init_soc must be a number or one value per follower ({n}), "
                                  f"got {init_soc!r}")
         out = []
@@ -660,9 +665,13 @@ class PlatoonParallelEnv(ParallelEnv):
             raise ValueError(f"no action for live agent(s) {missing}")
         dt = self.dt_s
         live = [self._index[a] + 1 for a in self.agents]  # vehicle indices
-        act = {i: check_action(self.action_space(self.possible_agents[i - 1]),
-                               actions[self.possible_agents[i - 1]]).reshape(-1)
-               for i in live}
+        act = {}
+        for i in live:
+            agent = self.possible_agents[i - 1]
+            try:
+                act[i] = check_action(self.action_space(agent), actions[agent]).reshape(-1)
+            except ValueError as e:
+                raise ValueError(f"agent {agent!r}: {e}") from None
 
         # kinematics: speeds linear over the step, positions exact
         k, k1 = self._k, min(self._k + 1, self._end)

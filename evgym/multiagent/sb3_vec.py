@@ -30,7 +30,11 @@ Requirements and choices:
   ``black_death`` wrapper for the same case instead;
 - seeding: :meth:`seed` (SB3 calls it with the model's seed) gives copy ``c`` the
   seed of its first slot at the next reset; later resets continue each copy's own
-  generator, so a run is reproducible;
+  generator, so a run is reproducible; :meth:`set_options` likewise reaches each
+  copy (its first slot's options) at the next :meth:`reset` only, as in SB3's
+  ``DummyVecEnv``; the automatic reset after an episode end takes none;
+- ``get_attr`` / ``env_method`` answer per slot, but ``set_attr`` and
+  ``env_method`` act once per copy (a copy's slots share one env);
 - ``action_fn(env, infos, actions) -> actions``, optional, maps the policy's
   actions of one copy (dict by agent, with the latest ``infos`` of that copy)
   before they reach the env: e.g. a residual policy added to a rule-based one.
@@ -89,8 +93,8 @@ class SharedPolicyVecEnv(VecEnv):
     def _slot(self, c: int, j: int) -> int:
         return c * self.n_agents + j
 
-    def _reset_copy(self, c: int, seed: int | None) -> None:
-        obs, infos = self.envs[c].reset(seed=seed)
+    def _reset_copy(self, c: int, seed: int | None, options: dict | None = None) -> None:
+        obs, infos = self.envs[c].reset(seed=seed, options=options or None)
         self._infos[c] = infos
         for j, a in enumerate(self.agent_names):
             self._buf_obs[self._slot(c, j)] = obs[a]
@@ -98,8 +102,11 @@ class SharedPolicyVecEnv(VecEnv):
     # ------------------------------------------------------------------ VecEnv
 
     def reset(self):
+        # seeds and options (VecEnv.seed / set_options) are per slot; a copy takes those
+        # of its first agent's slot
         for c in range(len(self.envs)):
-            self._reset_copy(c, self._seeds[self._slot(c, 0)])
+            s = self._slot(c, 0)
+            self._reset_copy(c, self._seeds[s], self._options[s])
         self._reset_seeds()
         self._reset_options()
         return self._buf_obs.copy()
@@ -151,8 +158,11 @@ class SharedPolicyVecEnv(VecEnv):
             setattr(self.envs[c], attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        return [getattr(self.envs[c], method_name)(*method_args, **method_kwargs)
-                for c in self._copies(indices)]
+        # once per env copy (as set_attr), the result repeated for each of its slots
+        copies = self._copies(indices)
+        results = {c: getattr(self.envs[c], method_name)(*method_args, **method_kwargs)
+                   for c in dict.fromkeys(copies)}
+        return [results[c] for c in copies]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

@@ -31,7 +31,9 @@ Result fields (one dict per agent x cycle)
 ------------------------------------------
 ``agent, vehicle, kind`` (``"volt"`` or ``"bev"``), ``cycle, mode, warm, ambient_c,
 action_mode, seeds`` (number of seeds), ``seed_list``, ``completed`` (False if the
-battery emptied before the cycle's end), ``distance_km, duration_s``,
+battery emptied before the cycle's end: the row then covers only the part driven,
+``cycle_duration_s`` is the whole cycle's, and the gaps to DP are None),
+``distance_km, duration_s``,
 
 - ``fuel_g``: all fuel burnt, penalties included (BEV: 0);
 - ``soc_corrected_fuel_g`` (Volt; None for BEVs): SAE J1711 style,
@@ -278,6 +280,7 @@ def run_episode(vehicle: str, agent: str, cycle, *, mode: str = "cs", seed: int 
     wall = time.perf_counter() - t0
     trace = {k: np.stack([np.asarray(getattr(r, k)) for r in rows]) for k in rows[0]._fields}
     cyc: DriveCycle = core.cycles[0]
+    full_s = float(cyc.time_s[-1] - cyc.time_s[0])
     n = len(rows)
     completed = not terminated
     if n < cyc.time_s.size - 1:  # the battery emptied first: summarise what was driven
@@ -297,7 +300,7 @@ def run_episode(vehicle: str, agent: str, cycle, *, mode: str = "cs", seed: int 
     out = _row(s, kind, params)
     out.update(agent=agent, vehicle=name, kind=kind, cycle=core.cycle_names[0], mode=mode,
                warm=bool(warm), ambient_c=amb0, action_mode=core.action_mode,
-               completed=completed, wall_s=wall)
+               completed=completed, cycle_duration_s=full_s, wall_s=wall)
     if kind == "volt" and _is_dp(agent):
         out["dp_costate_g_per_soc"] = getattr(getattr(ag, "plan", None),
                                               "costate_g_per_soc", None)
@@ -466,8 +469,10 @@ def add_gap_to_dp(results: list[dict], dp_costs: dict | None = None) -> None:
     for r in results:
         c = ref.get((r["vehicle"], r["cycle"], r["mode"]), ref.get(r["cycle"]))
         cost = r.get("cost")
+        # a run that emptied the battery drove only part of the cycle: its cost is not
+        # comparable (it would look far below DP), so it gets no gap
         r["gap_to_dp"] = (None if c is None or cost is None or abs(c) < 1e-12
-                          else float((cost - c) / abs(c)))
+                          or r.get("completed") is False else float((cost - c) / abs(c)))
     # Volt: the gap with the SOC change priced at the DP's own marginal value of SOC
     dp_rows = {(r["vehicle"], r["cycle"], r["mode"]): r for r in results
                if _is_dp(r["agent"]) and r.get("dp_costate_g_per_soc") is not None}
@@ -476,7 +481,7 @@ def add_gap_to_dp(results: list[dict], dp_costs: dict | None = None) -> None:
             continue
         dp = dp_rows.get((r["vehicle"], r["cycle"], r["mode"]))
         r["gap_to_dp_at_costate"] = None
-        if dp is not None:
+        if dp is not None and r.get("completed") is not False:
             lam = float(dp["dp_costate_g_per_soc"])
             ref_c = dp["fuel_g"] + lam * (dp["initial_soc"] - dp["final_soc"])
             own = r["fuel_g"] + lam * (r["initial_soc"] - r["final_soc"])
@@ -528,6 +533,8 @@ def _cell(r: dict, key, fmt: str) -> str:
     if fmt == "soc":
         return f"{r['initial_soc']:.3f}->{r['final_soc']:.3f}"
     v = r.get(key)
+    if fmt == "pct" and r.get("completed") is False:
+        return "incomplete"  # the battery emptied before the cycle's end (see the notes)
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
     if fmt == "s":
@@ -746,6 +753,16 @@ NOTES = (
 def caveats(results: Sequence[dict]) -> list[str]:
     """Warnings that the numbers of ``results`` need beside them (Markdown bullets)."""
     notes = []
+    short = [r for r in results if r.get("completed") is False]
+    if short:
+        runs = "; ".join(
+            f"{r['agent']} on {r['cycle']} after {r['duration_s']:.0f} s of "
+            + (f"{r['cycle_duration_s']:.0f} s" if r.get("cycle_duration_s") else "the cycle")
+            for r in short)
+        notes.append(
+            f"- **Battery empty before the end of the cycle** ({runs}): the episode ended "
+            "at the battery's floor, so the row's figures cover only the part driven and "
+            "are not comparable with complete runs; it has no gap to DP (\"incomplete\").")
     cold_dp = sorted({r["cycle"] for r in results
                       if _is_dp(r["agent"]) and r.get("kind") == "volt"
                       and not r.get("warm", True)})

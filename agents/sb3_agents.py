@@ -97,7 +97,20 @@ def resolve_model_path(algo: str, path: str | None, env_id: str | None) -> Path:
         p = p.with_suffix(".zip")
     if not p.is_file():
         raise ValueError(f"model file not found: {path} (spec '{algo}:{path}')")
+    if p.suffix.lower() != ".zip":
+        raise ValueError(f"{p} is not a saved SB3 model (a .zip); pass the model .zip or a "
+                         f"training output folder ('{algo}:DIR')")
     return p
+
+
+def check_trained_algo(report: Mapping, algo: str, path: Path) -> None:
+    """A model trained with one algorithm cannot be loaded as another: say so before
+    any run, from the training report beside it (nothing is checked without one)."""
+    trained = report.get("algo")
+    if trained and str(trained).lower() != algo:
+        raise ValueError(f"{path} was trained with {str(trained).upper()} (its "
+                         f"report.json); use '{str(trained).lower()}:{path}', not "
+                         f"'{algo}:...'")
 
 
 def _training_report(model_path: Path) -> dict:
@@ -135,6 +148,7 @@ def policy_env_kwargs(spec: str, env_id: str) -> dict:
     algo, _, arg = spec.partition(":")
     path = resolve_model_path(algo.strip().lower(), arg or None, env_id)
     report = _training_report(path)
+    check_trained_algo(report, algo.strip().lower(), path)
     trained_env = report.get("env_id")
     if trained_env and env_id and trained_env != env_id:
         raise ValueError(f"{path} (spec '{spec}') was trained on {trained_env}; it cannot "
@@ -164,6 +178,7 @@ class SB3Agent(Agent):
         self.env_id = env_id_of(env)
         self.model_path = resolve_model_path(self.algo, arg, self.env_id)
         self.report = _training_report(self.model_path)
+        check_trained_algo(self.report, self.algo, self.model_path)
         try:
             self.model = _algo_class(self.algo).load(str(self.model_path), device="cpu")
         except Exception as exc:  # a zip of another algorithm, a corrupt file, ...

@@ -491,6 +491,105 @@ def _check_int(value, where: str, lo: int) -> int:
     return int(value)
 
 
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _hp_int(lo: int):
+    def check(v):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or v < lo:
+            return f"an integer >= {lo}"
+        return None
+    return check
+
+
+def _hp_float(lo: float, hi: float = math.inf, lo_open: bool = False, none_ok: bool = False):
+    def check(v):
+        if v is None and none_ok:
+            return None
+        ok = _is_number(v) and (v > lo if lo_open else v >= lo) and v <= hi
+        if ok:
+            return None
+        span = (f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]" if math.isfinite(hi)
+                else f"{'>' if lo_open else '>='} {lo:g}")
+        return f"a number {span}" + (" or null" if none_ok else "")
+    return check
+
+
+def _hp_bool(v):
+    return None if isinstance(v, bool) else "true or false"
+
+
+def _hp_mapping(v):
+    return None if v is None or isinstance(v, Mapping) else "a mapping or null"
+
+
+def _hp_ent_coef(v):
+    if _is_number(v) and v >= 0:
+        return None
+    if isinstance(v, str) and (v == "auto" or (v.startswith("auto_")
+                                               and _hp_float(0, lo_open=True)(
+                                                   _float_or_none(v[5:])) is None)):
+        return None
+    return "a number >= 0, or 'auto' / 'auto_<initial value>' (SAC)"
+
+
+def _hp_target_entropy(v):
+    return None if v == "auto" or _is_number(v) else "a number or 'auto'"
+
+
+def _hp_train_freq(v):
+    if _hp_int(1)(v) is None:
+        return None
+    if (isinstance(v, (list, tuple)) and len(v) == 2 and _hp_int(1)(v[0]) is None
+            and v[1] in ("step", "episode")):
+        return None
+    return "an integer >= 1 or [n, 'step' | 'episode']"
+
+
+def _hp_schedule(v):
+    try:
+        _schedule(v)
+    except ConfigError:
+        return "a positive number or 'lin_<number>'"
+    return None
+
+
+def _hp_not_from_yaml(v):
+    return "a Python class; it cannot be set from a config file"
+
+
+def _float_or_none(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return None
+
+
+# Types and ranges of the SB3 constructor arguments a config section may set
+# (SB3's documented meanings; checked here so that a wrong value is a ConfigError
+# naming the key, not a TypeError from inside SB3 after training has started).
+HYPERPARAMETER_CHECKS: dict[str, Callable[[Any], str | None]] = {
+    "n_steps": _hp_int(1), "batch_size": _hp_int(1), "n_epochs": _hp_int(1),
+    "buffer_size": _hp_int(1), "learning_starts": _hp_int(0),
+    "target_update_interval": _hp_int(1), "gradient_steps": _hp_int(-1),
+    "sde_sample_freq": _hp_int(-1), "stats_window_size": _hp_int(1),
+    "gamma": _hp_float(0.0, 1.0), "gae_lambda": _hp_float(0.0, 1.0),
+    "tau": _hp_float(0.0, 1.0), "exploration_fraction": _hp_float(0.0, 1.0),
+    "exploration_initial_eps": _hp_float(0.0, 1.0),
+    "exploration_final_eps": _hp_float(0.0, 1.0),
+    "clip_range": _hp_schedule, "clip_range_vf": _hp_float(0.0, lo_open=True, none_ok=True),
+    "target_kl": _hp_float(0.0, lo_open=True, none_ok=True),
+    "vf_coef": _hp_float(0.0), "max_grad_norm": _hp_float(0.0, lo_open=True),
+    "ent_coef": _hp_ent_coef, "target_entropy": _hp_target_entropy,
+    "train_freq": _hp_train_freq, "normalize_advantage": _hp_bool, "use_sde": _hp_bool,
+    "use_sde_at_warmup": _hp_bool, "optimize_memory_usage": _hp_bool,
+    "rollout_buffer_kwargs": _hp_mapping, "replay_buffer_kwargs": _hp_mapping,
+    "rollout_buffer_class": _hp_not_from_yaml, "replay_buffer_class": _hp_not_from_yaml,
+    "action_noise": _hp_not_from_yaml,
+}
+
+
 def validate_section(section: Any, env_id: str, algo: str, where: str) -> dict:
     """Check an algorithm section's keys and simple values; returns a copy."""
     if not isinstance(section, Mapping):
@@ -555,6 +654,13 @@ def validate_section(section: Any, env_id: str, algo: str, where: str) -> dict:
     lr = out.get("learning_rate")
     if lr is not None:
         _schedule(lr, f"{where}.learning_rate")
+    for key, check in HYPERPARAMETER_CHECKS.items():
+        if key in out:
+            if key == "ent_coef" and algo != "sac":  # 'auto' is SAC's only
+                check = _hp_float(0.0)
+            expected = check(out[key])
+            if expected is not None:
+                raise ConfigError(f"{where}.{key} must be {expected}, got {out[key]!r}")
     return out
 
 
@@ -644,6 +750,9 @@ class TrainConfig:
     description: str = ""
     source: str = ""
     section: dict = dataclasses.field(default_factory=dict)
+    #: the command-line options besides env/algo/preset/seed that shaped it
+    #: (``--config``, ``--steps``, ``--num-envs``, ``--max-minutes``), for the report
+    cli_options: dict = dataclasses.field(default_factory=dict)
 
     def get(self, key: str):
         value = self.section.get(key, SECTION_DEFAULTS.get(key))
@@ -741,10 +850,13 @@ def resolve_config(env_id: str | None = None, algo: str | None = None, *,
         if not max_minutes > 0:
             raise ConfigError(f"--max-minutes must be positive, got {max_minutes!r}")
         section["max_minutes"] = float(max_minutes)
+    cli = {"--config": None if config is None else str(config), "--steps": steps,
+           "--num-envs": num_envs, "--max-minutes": max_minutes}
     return TrainConfig(env_id=env_id, algo=algo,
                        seed=int(seed if seed is not None else meta.get("seed", 0)),
                        preset=preset, description=str(meta.get("description", "")),
-                       source=cfg["source"], section=section)
+                       source=cfg["source"], section=section,
+                       cli_options={k: v for k, v in cli.items() if v is not None})
 
 
 def presets(config: str | Path | None = None) -> dict[str, dict]:
@@ -948,7 +1060,7 @@ def evaluate_cycles(model, eval_env: VecEnv) -> dict[str, dict]:
 
 
 def _make_callbacks(cfg: TrainConfig, eval_env, eval_cycles, out: Path, n_envs: int,
-                    progress_bar: bool, log: Callable[[str], None]):
+                    progress_bar: bool, log: Callable[[str], None], planned: int):
     from stable_baselines3.common.callbacks import (
         BaseCallback,
         CheckpointCallback,
@@ -1045,7 +1157,7 @@ def _make_callbacks(cfg: TrainConfig, eval_env, eval_cycles, out: Path, n_envs: 
         wall = WallClockLimit(60.0 * float(cfg.get("max_minutes")))
         callbacks.append(wall)
     if not progress_bar:
-        callbacks.append(TextProgress(int(cfg.get("n_timesteps"))))
+        callbacks.append(TextProgress(planned))
     return callbacks, eval_cb, wall
 
 
@@ -1087,6 +1199,44 @@ def optional_features() -> dict[str, bool]:
     return {"progress_bar": has("tqdm") and has("rich"), "tensorboard": has("tensorboard")}
 
 
+# What a training run writes into its folder (module doc); --overwrite removes these
+# and nothing else, so a new run never inherits an old one's normalizer or best model.
+RUN_FILES = (MODEL_FILE, VECNORMALIZE_FILE, REPORT_FILE, "report.md", "config.yaml",
+             "best_model.zip")
+RUN_FOLDERS = ("checkpoints", "eval", "logs")
+
+
+def clear_run_folder(out: Path) -> list[str]:
+    """Remove an earlier run's files (:data:`RUN_FILES`, :data:`RUN_FOLDERS`) from
+    ``out``; returns their names. Other files in the folder are left alone."""
+    import shutil
+
+    removed = []
+    for name in RUN_FILES:
+        if (out / name).is_file():
+            (out / name).unlink()
+            removed.append(name)
+    for name in RUN_FOLDERS:
+        if (out / name).is_dir():
+            shutil.rmtree(out / name)
+            removed.append(name + "/")
+    return removed
+
+
+def planned_timesteps(model, total: int) -> int:
+    """Env steps ``model.learn(total)`` will run: SB3 stops only after a whole rollout
+    (on-policy: n_steps x n_envs; off-policy: train_freq vector steps of n_envs, or
+    one vector step where train_freq counts episodes)."""
+    if hasattr(model, "rollout_buffer"):
+        per = int(model.n_steps)
+    else:
+        tf = getattr(model, "train_freq", None)
+        per = int(tf.frequency) if getattr(getattr(tf, "unit", None), "value", "") == "step" \
+            else 1
+    chunk = int(model.n_envs) * per
+    return -(-int(total) // chunk) * chunk
+
+
 def default_out_dir(cfg: TrainConfig) -> Path:
     name = cfg.preset or f"{cfg.env_id.split('/')[-1]}-{cfg.algo}"
     return Path("runs") / f"{name}-s{cfg.seed}"
@@ -1098,7 +1248,10 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
     """Train ``cfg`` into folder ``out``; returns the report (also written as JSON/MD).
 
     A folder that already holds a run (a model or a report) is refused unless
-    ``overwrite``: a second training would replace the first one's files.
+    ``overwrite``: a second training would replace the first one's files. With it,
+    the earlier run's files (:func:`clear_run_folder`) are removed once the config
+    has been checked and the model built, so a refused start leaves the folder as it
+    was and a new run inherits no old normalizer, best model or checkpoint.
     """
     import torch
     from stable_baselines3.common.logger import configure
@@ -1112,8 +1265,8 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
     held = [f for f in (MODEL_FILE, REPORT_FILE) if (out / f).exists()]
     if held and not overwrite:
         raise ConfigError(f"{out} already holds a training run ({', '.join(held)}); pass "
-                          "another output folder, or overwrite=True (--overwrite) to replace it")
-    out.mkdir(parents=True, exist_ok=True)
+                          "another output folder, or --overwrite (train(..., overwrite=True))"
+                          " to replace it")
     feats = optional_features()
     use_bar = progress and feats["progress_bar"]
     if progress and not feats["progress_bar"]:
@@ -1134,9 +1287,6 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
         pre = imitation.check_pretrain(cfg.get("pretrain"), cfg.env_id, cfg.algo,
                                        cfg.env_kwargs, "pretrain",
                                        norm_obs=bool(norm and norm.get("norm_obs")))
-    with open(out / "config.yaml", "w", encoding="utf-8") as fh:
-        yaml.safe_dump(cfg.as_yaml_mapping(), fh, sort_keys=False)
-
     train_env, eval_env, eval_cycles = build_envs(cfg)
     n_envs = train_env.num_envs
     adapter = train_env.unwrapped
@@ -1145,24 +1295,38 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
         log(f"train: reward soc-costate prices SOC at the DP's costate on the training cycles, "
             f"{costate:.0f} g per unit SOC")
     hp = cfg.hyperparams
-    if "learning_rate" in hp:
-        hp["learning_rate"] = _schedule(hp["learning_rate"])
+    for key in ("learning_rate", "clip_range"):  # a number or 'lin_<number>'
+        if key in hp:
+            hp[key] = _schedule(hp[key], key)
     algo_cls = _algo_class(cfg.algo)
     pk = _policy_kwargs(cfg.get("policy_kwargs") or {})
     if pre:
         pk["features_extractor_class"] = imitation.Standardize
     model = algo_cls(cfg.get("policy"), train_env, seed=cfg.seed, verbose=verbose,
                      device="cpu", policy_kwargs=pk, **hp)
+    # everything is checked and built: only now the output folder is touched
+    if overwrite:
+        removed = clear_run_folder(out)
+        if removed:
+            log(f"train: --overwrite: removed the earlier run's {', '.join(removed)} from {out}")
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "config.yaml", "w", encoding="utf-8") as fh:
+        yaml.safe_dump(cfg.as_yaml_mapping(), fh, sort_keys=False)
     model.set_logger(configure(str(out / "logs"), formats))
     eval_env.seed(cfg.seed + 10_000)
+    total = int(cfg.get("n_timesteps"))
+    planned = planned_timesteps(model, total)
+    if planned != total:
+        log(f"train: {cfg.algo} collects whole rollouts of "
+            f"{planned_timesteps(model, 1)} steps, so it runs {planned} steps for the "
+            f"{total} asked")
     callbacks, eval_cb, wall = _make_callbacks(cfg, eval_env, eval_cycles, out, n_envs,
-                                               use_bar, log)
+                                               use_bar, log, planned)
     pre_report = None
     if pre:
         pre_report = imitation.pretrain_ppo(model, adapter.venv.core, cfg.env_kwargs, pre,
                                             cfg.seed, log)
         callbacks.append(imitation.CriticWarmup(int(pre["critic_steps"]), log))
-    total = int(cfg.get("n_timesteps"))
     train_cycles = cfg.env_kwargs.get("cycles")
     log(f"train: {cfg.algo} on {cfg.env_id} for {total} steps ({n_envs} envs, seed "
         f"{cfg.seed}); training cycles {train_cycles}, evaluation cycles {eval_cycles}; "
@@ -1267,9 +1431,13 @@ def _cpu_count() -> int | None:
 
 
 def _command(cfg: TrainConfig) -> str:
-    if cfg.preset:
-        return f"evgym train --preset {cfg.preset} --seed {cfg.seed}"
-    return f"evgym train --env {cfg.env_id} --algo {cfg.algo} --seed {cfg.seed}"
+    import shlex
+
+    head = (f"evgym train --preset {cfg.preset}" if cfg.preset
+            else f"evgym train --env {cfg.env_id} --algo {cfg.algo}")
+    rest = "".join(f" {k} {shlex.quote(f'{v:g}' if isinstance(v, float) else str(v))}"
+                   for k, v in cfg.cli_options.items())
+    return f"{head} --seed {cfg.seed}{rest}"
 
 
 def report_markdown(report: Mapping) -> str:

@@ -321,6 +321,38 @@ def test_register_agent_names_are_case_insensitive_and_checked():
             protocol.register_agent(bad, ECMSAgent)
 
 
+def test_a_run_that_empties_the_battery_gets_no_gap_and_is_flagged(tmp_path):
+    from agents import protocol
+    from agents.protocol import Agent
+
+    class ElectricOnly(Agent):
+        """EV1 all the way: charge sustaining from SOC 0.17 it reaches soc_min."""
+
+        name = "ev-only"
+        action_mode = "mode"
+        vehicles = ("volt",)
+
+        def act(self, obs, info):
+            return 0  # EV1
+
+    protocol.register_agent("ev-only", ElectricOnly, action_mode="mode", vehicles=("volt",))
+    try:
+        rows = harness.evaluate("volt", ["ev-only", "rule-based"], ["udds"], mode="cs")
+    finally:
+        del protocol._REGISTRY["ev-only"]
+    ev, rule = rows
+    assert ev["completed"] is False and rule["completed"] is True
+    assert ev["duration_s"] < ev["cycle_duration_s"] == rule["duration_s"]
+    # no DP row here: give the gap a reference cost; the short run still gets none
+    harness.add_gap_to_dp(rows, {"udds": 300.0})
+    assert ev["gap_to_dp"] is None and rule["gap_to_dp"] is not None
+    assert "incomplete" in harness.table_rows([ev])[1][0]
+    notes = harness.caveats(rows)
+    assert len(notes) == 1 and "Battery empty before the end" in notes[0]
+    assert f"ev-only on udds after {ev['duration_s']:.0f} s of 1369 s" in notes[0]
+    assert "Battery empty before the end" in harness.write_report(rows, tmp_path).read_text()
+
+
 def test_report_writes_table_and_plots(short_cycle, tmp_path):
     rows = harness.evaluate("volt", ["rule-based", "ecms"], [short_cycle])
     rows += harness.evaluate("bolt2", ["best-gear"], [short_cycle])
@@ -431,17 +463,34 @@ def test_cold_start_dp_rows_carry_a_caveat(short_cycle, tmp_path):
     assert "DP from a cold start" in md
 
 
-def test_policy_of_another_env_is_refused_before_any_run(capsys):
+@pytest.mark.parametrize("policy, spec, message", [
+    ("volt-ppo-mode", "ppo", "was trained on evgym/VoltPHEV-v0; it cannot drive "
+                             "evgym/Bolt2Speed-v0"),
+    ("bolt2-ppo", "sac", "was trained with PPO (its report.json); use 'ppo:"),
+])
+def test_policy_of_another_env_or_algorithm_is_refused_before_any_run(capsys, policy, spec,
+                                                                       message):
     pytest.importorskip("stable_baselines3")
     from pathlib import Path
 
     import agents
 
-    volt_policy = Path(agents.__file__).parent / "pretrained" / "volt-ppo-mode"
+    folder = Path(agents.__file__).parent / "pretrained" / policy
     rc = evaluate_cmd.run(_parser().parse_args(
-        ["evaluate", "--vehicle", "bolt2", "--agents", f"best-gear,ppo:{volt_policy}",
+        ["evaluate", "--vehicle", "bolt2", "--agents", f"best-gear,{spec}:{folder}",
          "--cycles", "udds"]))
     _, err = capsys.readouterr()
     assert rc == 2
-    assert "was trained on evgym/VoltPHEV-v0; it cannot drive evgym/Bolt2Speed-v0" in err
+    assert message in err
     assert "best-gear on udds" not in err  # refused before the first run
+
+
+def test_a_file_that_is_not_a_model_is_refused(capsys, tmp_path):
+    # a file that is not a saved model, beside a training report
+    notes = tmp_path / "README.txt"
+    notes.write_text("notes")
+    (tmp_path / "report.json").write_text('{"algo": "ppo", "env_id": "evgym/BoltBEV-v0"}')
+    rc = evaluate_cmd.run(_parser().parse_args(
+        ["evaluate", "--vehicle", "bolt2", "--agents", f"ppo:{notes}", "--cycles", "udds"]))
+    _, err = capsys.readouterr()
+    assert rc == 2 and "is not a saved SB3 model (a .zip)" in err

@@ -142,10 +142,78 @@ def test_config_unknown_key_has_hint(tmp_path):
     ("presets:\n  p:\n    env: evgym/Bolt2Speed-v0\n    algo: sac\n    lerning_rate: 1\n",
      r"presets\.p.*lerning_rate.*did you mean 'learning_rate'"),
     ("presets:\n  p:\n    algo: sac\n", r"presets\.p.*missing required key 'env'"),
+    # SB3 hyperparameters of the wrong type or range: named, before any training
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    n_steps: sixty-four\n",
+     r"ppo\.n_steps must be an integer >= 1, got 'sixty-four'"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    gamma: high\n",
+     r"ppo\.gamma must be a number in \[0, 1\], got 'high'"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    gae_lambda: 1.5\n", r"gae_lambda must be a number in"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    ent_coef: auto\n",
+     r"ppo\.ent_coef must be a number >= 0, got 'auto'"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    clip_range: -0.2\n",
+     r"clip_range must be a positive number or 'lin_<number>'"),
+    ("evgym/Bolt2Speed-v0:\n  sac:\n    ent_coef: automatic\n",
+     r"sac\.ent_coef must be a number >= 0, or 'auto'"),
+    ("evgym/Bolt2Speed-v0:\n  sac:\n    train_freq: [4, steps]\n",
+     r"train_freq must be an integer >= 1 or \[n, 'step' \| 'episode'\]"),
+    ("evgym/Bolt2Speed-v0:\n  sac:\n    replay_buffer_class: HerReplayBuffer\n",
+     r"replay_buffer_class must be a Python class; it cannot be set from a config file"),
 ])
 def test_config_errors(tmp_path, text, pattern):
     with pytest.raises(ConfigError, match=pattern):
         tr.load_config(_write(tmp_path, text))
+
+
+def test_valid_hyperparameter_forms_pass(tmp_path):
+    text = ("evgym/Bolt2Speed-v0:\n  sac:\n    ent_coef: auto_0.1\n    target_entropy: auto\n"
+            "    train_freq: [1, episode]\n    gradient_steps: -1\n"
+            "  ppo:\n    clip_range: lin_0.2\n    target_kl: null\n    gamma: 1\n")
+    cfg = tr.load_config(_write(tmp_path, text))
+    assert cfg["sections"][("evgym/Bolt2Speed-v0", "sac")]["ent_coef"] == "auto_0.1"
+
+
+def test_command_in_the_report_reproduces_the_options(tmp_path):
+    path = _write(tmp_path, "evgym/Bolt2Speed-v0:\n  ppo:\n    n_steps: 64\n")
+    cfg = tr.resolve_config("evgym/Bolt2Speed-v0", "ppo", config=path, steps=512, seed=3,
+                            num_envs=2, max_minutes=1.5)
+    assert tr._command(cfg) == (f"evgym train --env evgym/Bolt2Speed-v0 --algo ppo --seed 3 "
+                                f"--config {path} --steps 512 --num-envs 2 --max-minutes 1.5")
+    assert tr._command(tr.resolve_config(preset="bolt2-ppo")) == (
+        "evgym train --preset bolt2-ppo --seed 0")
+
+
+def test_planned_timesteps_counts_whole_rollouts():
+    from stable_baselines3 import DQN, PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env("CartPole-v1", n_envs=2)
+    ppo = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, device="cpu")
+    assert tr.planned_timesteps(ppo, 256) == 256 and tr.planned_timesteps(ppo, 257) == 384
+    dqn = DQN("MlpPolicy", venv, train_freq=4, learning_starts=0, device="cpu")
+    assert tr.planned_timesteps(dqn, 10) == 16
+    dqn.learn(10)
+    assert dqn.num_timesteps == 16  # what SB3 actually runs
+
+
+def test_overwrite_clears_only_the_earlier_runs_files(tmp_path):
+    out = tmp_path / "run"
+    (out / "checkpoints").mkdir(parents=True)
+    (out / "checkpoints" / "ppo_100_steps.zip").write_text("x")
+    for name in ("model.zip", "vecnormalize.pkl", "best_model.zip", "report.json",
+                 "notes.txt"):
+        (out / name).write_text("x")
+    removed = tr.clear_run_folder(out)
+    assert set(removed) == {"model.zip", "vecnormalize.pkl", "best_model.zip", "report.json",
+                            "checkpoints/"}
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]  # the user's file stays
+
+
+def test_a_refused_start_writes_no_output_folder(tmp_path):
+    cfg = tr.resolve_config("evgym/BoltBEV-v0", "dqn")
+    out = tmp_path / "never"
+    with pytest.raises(ConfigError, match="DQN needs a Discrete"):
+        tr.train(cfg, out, progress=False, log=lambda m: None)
+    assert not out.exists()
 
 
 def test_bundled_config_and_presets():
@@ -340,3 +408,19 @@ def test_train_bolt2_off_policy_smoke(tmp_path, short_cycle_csv, algo, mode):
     obs, info = env.reset(seed=0)
     assert env.action_space.contains(np.asarray(agent.act(obs, info)).astype(
         env.action_space.dtype))
+
+
+def test_cli_summary_flags_a_battery_that_emptied(monkeypatch, capsys):
+    from evgym.cli import main
+
+    report = {"final_evaluation": {
+        "udds": {"fuel_g": 24.2, "soc_corrected_fuel_g": 128.1, "final_soc": 0.15,
+                 "terminated": True, "steps": 228},
+        "hwfet": {"fuel_g": 500.0, "soc_corrected_fuel_g": 505.0, "final_soc": 0.17,
+                  "terminated": False, "steps": 765}}}
+    monkeypatch.setattr(tr, "train", lambda *a, **k: report)
+    assert main(["train", "--preset", "volt-ppo-mode", "--out", "somewhere"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    udds = next(line for line in out if "udds" in line)
+    hwfet = next(line for line in out if "hwfet" in line)
+    assert "BATTERY EMPTY at step 228" in udds and "EMPTY" not in hwfet

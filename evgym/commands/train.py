@@ -69,7 +69,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR",
                    help="output folder (default runs/<preset or env-algo>-s<seed>)")
     p.add_argument("--overwrite", action="store_true",
-                   help="train into an --out folder that already holds a run, replacing it")
+                   help="train into an --out folder that already holds a run: the earlier "
+                        "run's files (model, normalizer, best model, checkpoints, logs, "
+                        "report, config) are removed first, other files are kept")
     p.add_argument("--verbose", action="store_true", help="print SB3's training tables")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--list-presets", action="store_true", help="list the presets and exit")
@@ -105,12 +107,15 @@ def run(args) -> int:
         print(f"model: {out}/{tr.MODEL_FILE}")
         print(f"report: {out}/report.md")
         for cycle, row in report["final_evaluation"].items():
+            empty = (f" (BATTERY EMPTY at step {row['steps']}: only part of the cycle was "
+                     "driven)" if row.get("terminated") else "")
             if "soc_corrected_fuel_g" in row:
                 print(f"  {cycle}: fuel {row['fuel_g']:.1f} g, SOC-corrected "
-                      f"{row['soc_corrected_fuel_g']:.1f} g, final SOC {row['final_soc']:.4f}")
+                      f"{row['soc_corrected_fuel_g']:.1f} g, final SOC {row['final_soc']:.4f}"
+                      + empty)
             else:
                 wh = row.get("wh_per_km")
                 print(f"  {cycle}: {row['battery_kwh']:.3f} kWh"
                       + (f", {wh:.1f} Wh/km" if wh is not None else "")
-                      + f", final SOC {row['final_soc']:.4f}")
+                      + f", final SOC {row['final_soc']:.4f}" + empty)
     return 0

@@ -113,18 +113,6 @@ def _soc_arg(text: str) -> float:
     return value
 
 
-def _ambient_arg(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number in degC, got {text!r}") from None
-    # Same plausibility guard as cycle files (evgym.cycles.cycle.AMBIENT_RANGE_C).
-    if not (math.isfinite(value) and -90.0 <= value <= 70.0):
-        raise argparse.ArgumentTypeError(
-            f"ambient temperature is in degC and must lie in [-90, 70], got {text!r}")
-    return value
-
-
 def _json_ready(obj):
     """Plain JSON types; NumPy scalars converted, non-finite floats -> null."""
     if isinstance(obj, dict):
@@ -789,6 +777,8 @@ def cmd_benchmark(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from evgym.commands import ambient_arg
+
     parser = _Parser(prog=PROG, description="evgym: vehicle energy simulation and benchmarks")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -812,7 +802,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init-soc", type=_soc_arg, default=None, metavar="X",
                    help="initial state of charge, fraction 0..1 (default 0.9; volt: the "
                         "charge-sustaining target in --mode cs, 0.9 in --mode cd)")
-    p.add_argument("--ambient-c", type=_ambient_arg, default=None, metavar="T",
+    p.add_argument("--ambient-c", type=ambient_arg(), default=None, metavar="T",
                    help="ambient temperature in degC (default: the cycle's, else 20; "
                         f"volt: {VOLT_DEFAULT_AMBIENT_C:g})")
     p.add_argument("--mode", choices=("cs", "cd"), default=None,

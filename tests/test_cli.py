@@ -257,6 +257,11 @@ def test_bad_config_key_names_file_and_key(capsys, tmp_path):
 @pytest.mark.parametrize("argv", [
     ["simulate", "--vehicle", "bolt", "--cycle", "udds", "--init-soc", "90"],
     ["simulate", "--vehicle", "bolt", "--cycle", "udds", "--ambient-c", "300"],
+    # one ambient range (the envs' -40..55 degC) for every command
+    ["simulate", "--vehicle", "bolt", "--cycle", "udds", "--ambient-c=-50"],
+    ["evaluate", "--vehicle", "bolt", "--agents", "max-regen", "--cycles", "udds",
+     "--ambient-c=-50"],
+    ["platoon", "--vehicles", "bolt", "--cycle", "udds", "--ambient-c=-50"],
     ["simulate", "--vehicle", "bolt", "--cycle", "udds", "--agent", "greedy"],
     ["simulate", "--vehicle", "bolt", "--config", "x.yaml", "--cycle", "udds"],
     ["simulate", "--cycle", "udds"],

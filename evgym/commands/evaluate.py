@@ -23,7 +23,7 @@ import argparse
 import json
 import sys
 
-from evgym.commands import float_arg, int_arg
+from evgym.commands import ambient_arg, int_arg
 
 VEHICLES = ("volt", "bolt", "bolt2")
 DEFAULT_CYCLES = "udds,hwfet,us06"
@@ -64,7 +64,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="episodes per agent and cycle, seeds 0..N-1 (mean and std)")
     p.add_argument("--cold-start", action="store_true",
                    help="volt: coolant and catalyst at ambient (default: warm engine)")
-    p.add_argument("--ambient-c", type=float_arg(-40.0, 55.0, "an ambient temperature in degC"),
+    p.add_argument("--ambient-c", type=ambient_arg(),
                    default=None, metavar="T",
                    help="ambient temperature in degC (default: the env's, volt 22)")
     p.add_argument("--json", action="store_true",

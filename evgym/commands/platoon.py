@@ -28,7 +28,7 @@ from __future__ import annotations
 import json
 import sys
 
-from evgym.commands import json_safe
+from evgym.commands import ambient_arg, json_safe
 
 DEFAULT_VEHICLES = "volt,bolt2,bolt"
 
@@ -43,7 +43,7 @@ def add_parser(subparsers):
                    help="bundled cycle (udds, hwfet, us06, wltc3b) or a CSV (default udds)")
     p.add_argument("--agents", default="idm", metavar="idm|PATH",
                    help="idm, or a trained platoon policy (.zip) (default idm)")
-    p.add_argument("--ambient-c", type=float, default=None, metavar="T",
+    p.add_argument("--ambient-c", type=ambient_arg(), default=None, metavar="T",
                    help="ambient temperature in degC (default: the cycle's, else 20)")
     p.add_argument("--no-drafting", dest="drafting", action="store_false",
                    help="followers' aero drag as if alone on the road")

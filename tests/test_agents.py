@@ -168,9 +168,9 @@ def udds_cs_warm():
 
 
 def test_ecms_beats_rule_based_on_udds_cs_warm(udds_cs_warm):
-    """Measured (this commit): rule-based 359.7 g, ECMS 333.7 g SOC-corrected (DP
-    315.7 g); both end within 1 % SOC of the target, so the comparison is fuel, not
-    mostly SOC correction."""
+    """Measured (`evgym benchmark`, 2026-12-13): rule-based 363.8 g, ECMS 338.4 g
+    SOC-corrected (DP 320.3 g); both end within 1.5 % SOC of the target, so the
+    comparison is fuel, not mostly SOC correction."""
     rule, ecms = udds_cs_warm["rule-based"], udds_cs_warm["ecms"]
     for r in (rule, ecms):
         assert r["completed"]

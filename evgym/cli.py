@@ -411,7 +411,7 @@ def cmd_simulate(args) -> int:
         verb = "applies" if len(volt_only) == 1 else "apply"
         raise UserError(f"{' and '.join(volt_only)} only {verb} to the volt (a plug-in hybrid); "
                         f"vehicle '{params.name}' is battery-electric")
-    cycle = load_cycle(args.cycle)
+    cycle = load_cycle(args.cycle, dt_s=args.dt)
     agent = args.agent or default_agent(params)
     controller = _controller(agent)
     init_soc = 0.9 if args.init_soc is None else args.init_soc
@@ -426,12 +426,13 @@ def _simulate_volt(args, params) -> int:
 
     agent = args.agent or default_agent(params)
     controller = _volt_controller(agent)
-    cycle = load_cycle(args.cycle)
+    cycle = load_cycle(args.cycle, dt_s=args.dt)
+    # no --ambient-c: the cycle's ambient_c column, else the thesis's 22 degC
+    ambient = args.ambient_c if args.ambient_c is not None else (
+        None if cycle.ambient_c is not None else VOLT_DEFAULT_AMBIENT_C)
     sim = simulate_volt(params, cycle, controller, mode=args.mode or "cs",
                         cold_start=True if args.cold_start is None else args.cold_start,
-                        init_soc=args.init_soc,
-                        ambient_c=(VOLT_DEFAULT_AMBIENT_C if args.ambient_c is None
-                                   else args.ambient_c))
+                        init_soc=args.init_soc, ambient_c=ambient)
     return _emit_run(args, sim, agent, params, "plot_volt_run", format_volt_summary)
 
 
@@ -777,7 +778,7 @@ def cmd_benchmark(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from evgym.commands import ambient_arg
+    from evgym.commands import ambient_arg, float_arg
 
     parser = _Parser(prog=PROG, description="evgym: vehicle energy simulation and benchmarks")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -803,8 +804,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="initial state of charge, fraction 0..1 (default 0.9; volt: the "
                         "charge-sustaining target in --mode cs, 0.9 in --mode cd)")
     p.add_argument("--ambient-c", type=ambient_arg(), default=None, metavar="T",
-                   help="ambient temperature in degC (default: the cycle's, else 20; "
-                        f"volt: {VOLT_DEFAULT_AMBIENT_C:g})")
+                   help="ambient temperature in degC (default: the cycle's ambient_c "
+                        f"column, else 20; volt: else {VOLT_DEFAULT_AMBIENT_C:g})")
+    p.add_argument("--dt", type=float_arg(0.0, 10.0, "a time step in s", open_lo=True),
+                   default=None, metavar="S",
+                   help="resample the cycle to a uniform step of S seconds (linear "
+                        "interpolation; needed for an unevenly sampled trace)")
     p.add_argument("--mode", choices=("cs", "cd"), default=None,
                    help="volt only: charge sustaining (default) or charge depleting")
     start = p.add_mutually_exclusive_group()

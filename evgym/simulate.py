@@ -174,7 +174,13 @@ def cycle_demands(cycle: DriveCycle, batch: int, ambient_c: float | None):
     steps = cycle.step_arrays()
     dt = float(np.median(steps["dt_s"]))
     if not np.allclose(steps["dt_s"], dt):
-        raise ValueError(f"cycle '{cycle.name}' is not uniformly sampled; resample it first")
+        d = np.asarray(steps["dt_s"])
+        k = int(np.argmax(~np.isclose(d, dt)))
+        raise ValueError(
+            f"cycle '{cycle.name}' ({cycle.source}) is not uniformly sampled: steps from "
+            f"{d.min():g} to {d.max():g} s, the first uneven one of {d[k]:g} s at "
+            f"t = {float(cycle.time_s[k]):g} s; resample it (cycle.resample(dt_s), "
+            "`evgym simulate --dt`)")
     amb = steps.get("ambient_c")
     if ambient_c is not None or amb is None:
         amb = np.full(len(steps["v0_mps"]), 20.0 if ambient_c is None else float(ambient_c))
@@ -187,8 +193,15 @@ def cycle_demands(cycle: DriveCycle, batch: int, ambient_c: float | None):
 def simulate_bev(params: BEVParams, cycle: DriveCycle, controller: Controller, *,
                  init_soc: float = 0.9, ambient_c: float | None = None,
                  batt_temp_c: float | None = None, batch: int = 1) -> SimResult:
-    """Drive ``cycle`` with ``controller(params, state, demand) -> BEVControls``."""
-    t0 = 20.0 if ambient_c is None else float(ambient_c)
+    """Drive ``cycle`` with ``controller(params, state, demand) -> BEVControls``.
+
+    ambient_c: degC (None: the cycle's ``ambient_c`` column, else 20); the battery
+    starts at the first step's ambient temperature unless ``batt_temp_c`` is given
+    (a vehicle soaked at ambient, as :func:`simulate_volt`)."""
+    if ambient_c is not None:
+        t0 = float(ambient_c)
+    else:
+        t0 = 20.0 if cycle.ambient_c is None else float(cycle.ambient_c[0])
     state = initial_state(params, batch, soc=init_soc,
                           temp_c=t0 if batt_temp_c is None else batt_temp_c)
     rows = []

@@ -193,6 +193,30 @@ def test_simulate_volt_cd_warm_options(capsys, short_cycle):
     assert s["mode_time_s"]["LER"] == 0.0
 
 
+def test_simulate_takes_the_cycles_ambient_and_resamples_with_dt(capsys, tmp_path):
+    from agents.bev_rules import max_regen
+    from evgym.cycles import load_cycle
+    from evgym.simulate import simulate_bev
+    from evgym.vehicles.loader import load_vehicle
+
+    path = tmp_path / "cold_trace.csv"
+    # unevenly sampled (0.5 s, then 1 s steps), with an ambient_c column of -10 degC
+    rows = [(0.0, 0.0), (0.5, 4.0), (1.0, 8.0)] + [(float(t), min(8.0 + 4 * (t - 1), 40.0))
+                                                   for t in range(2, 40)] + [(40.0, 0.0)]
+    path.write_text("time_s,speed_kph,ambient_c\n" + "".join(f"{t},{v},-10\n" for t, v in rows))
+    rc, _, err = run(capsys, "simulate", "--vehicle", "volt", "--cycle", str(path))
+    assert rc == 2 and "cold_trace.csv" in err and "not uniformly sampled" in err
+    assert "--dt" in err
+    s, _ = run_json(capsys, "simulate", "--vehicle", "volt", "--cycle", str(path), "--dt", "0.5")
+    assert s["ambient_c"] == -10.0 and s["duration_s"] == pytest.approx(40.0)
+    s, _ = run_json(capsys, "simulate", "--vehicle", "volt", "--cycle", str(path), "--dt", "1",
+                    "--ambient-c", "5")
+    assert s["ambient_c"] == 5.0  # the flag overrides the column
+    # a BEV's battery starts soaked at the cycle's ambient, as the Volt's does
+    sim = simulate_bev(load_vehicle("bolt"), load_cycle(path, dt_s=1.0), max_regen)
+    assert sim.trace["batt_temp_c"][0, 0] == pytest.approx(-10.0, abs=0.05)
+
+
 def test_simulate_volt_init_soc_and_cold_start(capsys, short_cycle):
     s, _ = run_json(capsys, "simulate", "--vehicle", "volt", "--cycle", str(short_cycle),
                     "--init-soc", "0.3", "--cold-start", "--agent", "rule-based")

@@ -445,6 +445,14 @@ BAD_CSVS = [
     ("time_s,cycSecs,cycMps\n0,0,0\n1,1,1\n", 1, None, "both 'time_s'"),
     ("cycSecs,cycMps,cycGrade\n0,0,0\n1,1,3\n", 3, "cycGrade", "rise/run"),
     ("time_s,speed_mps,ambient_c\n0,0,20\n1,1,293.15\n", 3, "ambient_c", "degC"),
+    # beyond the models' ambient range (-40..55 degC), not only beyond plausibility
+    ("time_s,speed_mps,ambient_c\n0,0,20\n1,1,60\n", 3, "ambient_c", "outside [-40, 55]"),
+    # a percent column is reported in percent
+    ("time_s,speed_mps,grade_pct\n0,0,0\n1,1,150\n", 3, "grade_pct",
+     "value 150 % is outside +/-100 %"),
+    # other names of grade / altitude, FASTSim's grade beside time_s: not dropped
+    ("time_s,speed_mps,elevation_m\n0,0,0\n1,1,1\n", 1, "elevation_m", "looks like altitude"),
+    ("time_s,speed_mps,cycGrade\n0,0,0\n1,1,0\n", 1, "cycGrade", "FASTSim column"),
 ]
 
 

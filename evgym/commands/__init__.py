@@ -54,9 +54,9 @@ def float_arg(lo: float | None, hi: float | None, what: str, *, open_lo: bool = 
 
 def ambient_arg():
     """argparse ``type=`` of every command's ``--ambient-c``: degC within the envs'
-    operating range (:data:`evgym.envs.core.AMBIENT_RANGE_C`, -40..55 degC, the range
-    the models are stated for), so that simulate, evaluate and platoon accept the same
-    temperatures."""
-    from evgym.envs.core import AMBIENT_RANGE_C
+    operating range (:data:`evgym.cycles.cycle.AMBIENT_RANGE_C`, -40..55 degC, the
+    range the models are offered for, as in cycle files), so that simulate, evaluate
+    and platoon accept the same temperatures."""
+    from evgym.cycles.cycle import AMBIENT_RANGE_C
 
     return float_arg(*AMBIENT_RANGE_C, "an ambient temperature in degC")

@@ -17,8 +17,9 @@ evgym format
     optionally ``grade_pct`` (percent, positive uphill) *or* ``altitude_m``;
     optionally ``ambient_c``. Other columns are ignored, except names that look
     like one of these quantities with an unknown unit (``speed``, ``speed_kmh``,
-    ``grade``, ``grade_deg``, ``altitude_ft``, ``ambient_f``, ...), which are an
-    error rather than being silently dropped.
+    ``grade``, ``grade_deg``, ``altitude_ft``, ``ambient_f``, ...) or by another
+    name (``elevation_m``, ``slope``, ``velocity``; FASTSim's ``cycGrade`` beside
+    ``time_s``), which are an error rather than being silently dropped.
 FASTSim format
     ``cycSecs`` (s), ``cycMps`` (m/s), optional ``cycGrade`` (rise/run, *not*
     percent); ``cycRoadType`` and any other column are ignored.
@@ -63,9 +64,13 @@ ARRAYS_LABEL = "<arrays>"
 # streets are about 35-37 %. A larger |grade| almost certainly means percent
 # was passed where rise/run was expected.
 MAX_ABS_GRADE = 1.0
-# Assumption (ours): the recorded extremes of air temperature are about -89 degC
-# and +57 degC, so values outside [-90, 70] degC are kelvin or fahrenheit.
-AMBIENT_RANGE_C = (-90.0, 70.0)
+# Ambient temperature: the range the vehicle models are offered for, shared by the
+# cycle files, the envs' options and every command's --ambient-c. ASSUMPTION (ours):
+# the usual automotive operating range, -40..55 degC (the papers validate their
+# models over less: about -8..32 degC for the Bolt, -5..22 degC for the Volt).
+# Recorded air temperatures lie within about -89..57 degC, so values far outside
+# are kelvin or fahrenheit.
+AMBIENT_RANGE_C = (-40.0, 55.0)
 
 # Altitude -> grade defaults. The Bolt paper (bolt_bev_model_validated) resamples
 # altitude to 1 Hz and applies "a low pass Butterworth filter" without giving its
@@ -223,11 +228,18 @@ def _check_cycle_arrays(time_s, speed_mps, grade, ambient_c, where: _Where) -> N
     i = _first(speed_mps < 0.0)
     if i is not None:
         raise where.error(f"speed must be >= 0, got {speed_mps[i]:g}", "speed_mps", i)
+    if where.column("grade") == "grade_pct":  # a file's percent column: speak percent
+        i = _first(np.abs(grade) > MAX_ABS_GRADE)
+        if i is not None:
+            raise where.error(f"value {100.0 * grade[i]:g} % is outside +/-"
+                              f"{100.0 * MAX_ABS_GRADE:g} %; no public road is that steep",
+                              "grade", i)
     grade_hint = "grade is rise/run (0.03 = 3 %), was percent passed?"
     _check_range(grade, "grade", where, -MAX_ABS_GRADE, MAX_ABS_GRADE, grade_hint)
     if ambient_c is not None:
         low, high = AMBIENT_RANGE_C
-        _check_range(ambient_c, "ambient_c", where, low, high, "ambient_c is in degC")
+        _check_range(ambient_c, "ambient_c", where, low, high,
+                     "ambient_c is in degC, within the range the models are offered for")
 
 
 # --------------------------------------------------------------------------- DriveCycle
@@ -582,6 +594,10 @@ _KNOWN_UNITS = {
     "ambient": ("ambient_c",),
 }
 
+# Other names of those quantities: an error too, rather than a silently flat road.
+_SYNONYMS = {"elevation": "altitude", "slope": "grade", "velocity": "speed"}
+_FASTSIM_ONLY = ("cycgrade", "cycmps", "cycroadtype")
+
 
 def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> DriveCycle:
     """Read a drive cycle CSV (evgym or FASTSim format, see the module docstring).
@@ -701,6 +717,17 @@ def _reject_unknown_units(header: list[str], label: str, header_row: int) -> Non
     """Raise for columns like speed_kmh or grade_deg instead of silently ignoring them."""
     for col in header:
         key = col.lower()
+        if key in _FASTSIM_ONLY:
+            raise CycleFormatError(
+                f"FASTSim column {col!r} in an evgym-format file (it has 'time_s'); use the "
+                "evgym columns (grade_pct, speed_mps, ...) or the FASTSim ones throughout",
+                file=label, row=header_row, column=col)
+        for synonym, quantity in _SYNONYMS.items():
+            if key == synonym or key.startswith(synonym + "_"):
+                raise CycleFormatError(
+                    f"column {col!r} looks like {quantity}, which is read only as "
+                    + ", ".join(_KNOWN_UNITS[quantity]) + "; rename it",
+                    file=label, row=header_row, column=col)
         for quantity, allowed in _KNOWN_UNITS.items():
             if (key == quantity or key.startswith(quantity + "_")) and key not in allowed:
                 raise CycleFormatError(

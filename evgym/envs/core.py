@@ -47,6 +47,7 @@ import numpy as np
 from gymnasium import spaces
 
 from evgym.cycles import DriveCycle, load_cycle
+from evgym.cycles.cycle import AMBIENT_RANGE_C
 from evgym.vehicles.rows import scatter_rows
 
 # Scales of the cycle features (DESIGN.md "Envs": documented, scaled features).
@@ -68,8 +69,7 @@ DEFAULT_MIN_SEGMENT_S = 300.0
 
 RESET_OPTION_KEYS = ("cycle", "init_soc", "ambient_c", "batt_temp_c", "random_segment")
 
-# Ranges in which the episode options must lie.
-AMBIENT_RANGE_C = (-40.0, 55.0)
+# Ranges in which the episode options must lie (ambient: the cycles' range).
 BATT_TEMP_RANGE_C = (-40.0, 60.0)
 
 

@@ -497,7 +497,8 @@ class _VoltStageModel:
                                 engine_power_w=np.broadcast_to(self.ctrl.power_w[ci],
                                                                (k_n, b)).reshape(-1),
                                 regen_fraction=np.ones(k_n * b))
-        res, nxt = volt_step(self.p, state, self.d.at(ks, b), controls)
+        res, nxt = volt_step(self.p, state, self.d.at(ks, b), controls,
+                             limit_surplus=False)
         cost, bad, socn = self.stage_cost(res)
         return cost.reshape(k_n, b), bad.reshape(k_n, b), socn.reshape(k_n, b), nxt
 
@@ -526,7 +527,8 @@ class _VoltStageModel:
             mode=np.broadcast_to(self.ctrl.mode[cur], (k_n, c * c)).reshape(-1),
             engine_power_w=np.broadcast_to(self.ctrl.power_w[cur], (k_n, c * c)).reshape(-1),
             regen_fraction=np.ones(k_n * c * c))
-        res, _ = volt_step(self.p, state, self.d.at(ks, c * c), controls)
+        res, _ = volt_step(self.p, state, self.d.at(ks, c * c), controls,
+                           limit_surplus=False)
         cost_p, bad_p, socn_p = self.stage_cost(res)
         dcost = cost_p.reshape(k_n, c, c) - self.ref_cost[ks][:, None, :]
         dsoc = socn_p.reshape(k_n, c, c) - self.ref_socn[ks][:, None, :]
@@ -650,7 +652,7 @@ def _price_controls(p: VoltParams, ctrl: VoltControlSet, state: VoltState,
     d = map_rows(demand, lambda a: np.repeat(np.broadcast_to(a.astype(float), (b,)), c))
     controls = VoltControls(mode=np.tile(ctrl.mode, b), engine_power_w=np.tile(ctrl.power_w, b),
                             regen_fraction=np.ones(b * c))
-    res, nxt = volt_step(p, repeat_rows(state, c), d, controls)
+    res, nxt = volt_step(p, repeat_rows(state, c), d, controls, limit_surplus=False)
     cost, bad, socn = _volt_stage_cost(res, demand.dt_s, unmet_g_per_j, soc_floor,
                                        switch_cost_g)
     q = socn.reshape(b, c)

@@ -262,8 +262,11 @@ def format_summary(summary: dict) -> str:
     lines = [title, *(f"  {k.ljust(width)}  {v}" for k, v in kv), ""]
     rows = [(label, f"{wh:.1f}", _fmt(pct, ".1f")) for label, wh, pct in breakdown_rows(s)]
     lines.append(text_table(["energy breakdown", "Wh", "% of battery"], rows, indent="  "))
-    lines.append("  (% of net battery energy; the sinks above 'regenerated' add up to it, "
-                 "battery loss is dissipated in the cells on top)")
+    unmet = _clean(s["unmet_energy_wh"])
+    total = (f"it plus the {unmet:.1f} Wh of unmet demand" if abs(unmet) >= 0.05
+             else "it")
+    lines.append(f"  (% of net battery energy; the sinks above 'regenerated' add up to "
+                 f"{total}, battery loss is dissipated in the cells on top)")
     return "\n".join(lines)
 
 

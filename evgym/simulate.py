@@ -10,7 +10,8 @@ The energy audit (DESIGN.md "Energy audit") is per vehicle type: a result carrie
 the trace names of its energy *sources* (what enters: fuel, the cells' OCV x I,
 demand the powertrain could not meet) and *sinks* (losses, road work, storage
 changes), and the residual sum(sources) - sum(sinks) is reported relative to the
-energy released (positive part of the ``audit_scale`` signals).
+energy entering (positive part of the ``audit_scale`` signals: fuel, the cells'
+release, unmet demand).
 """
 
 from __future__ import annotations
@@ -43,8 +44,10 @@ AUDIT_SINKS = (
 )
 # Sources of the BEV energy audit: the cells, and what the powertrain could not deliver.
 BEV_AUDIT_SOURCES = ("cell_power_w", "unmet_wheel_w", "unmet_batt_w")
-# Energy released, the audit's normaliser: positive part of these signals.
-BEV_AUDIT_SCALE = ("cell_power_w",)
+# Energy entering, the audit's normaliser: positive part of these signals (the
+# cells' release, and demand the powertrain could not meet: without the latter a
+# run that meets little of its demand would divide by almost nothing).
+BEV_AUDIT_SCALE = ("cell_power_w", "unmet_wheel_w", "unmet_batt_w")
 
 # SOC correction of charge-sustaining fuel (SAE J1711 style). The battery energy
 # change (nominal pack energy x delta SOC) is converted to the fuel the engine would
@@ -97,7 +100,7 @@ class SimResult:
         return src - snk
 
     def audit_scale_wh(self) -> np.ndarray:
-        """Energy released over the run (positive part of ``audit_scale``), Wh."""
+        """Energy entering over the run (positive part of ``audit_scale``), Wh."""
         return np.maximum(sum(self.positive_wh(k) for k in self.audit_scale), 1e-9)
 
     def audit_error(self) -> np.ndarray:
@@ -190,6 +193,24 @@ def cycle_demands(cycle: DriveCycle, batch: int, ambient_c: float | None):
                          steps["grade"][k] * ones, amb[k] * ones, dt)
 
 
+def _check_init_soc(init_soc, params) -> float:
+    """A starting SOC the battery can drive from: a fraction above the vehicle's
+    ``soc_min`` (as the envs require; at or below it the battery cannot discharge and
+    every traction demand would go unmet)."""
+    try:
+        x = float(init_soc)
+    except (TypeError, ValueError):
+        raise ValueError(f"init_soc is a fraction in [0, 1], got {init_soc!r}") from None
+    if isinstance(init_soc, bool) or not (np.isfinite(x) and 0.0 <= x <= 1.0):
+        raise ValueError(f"init_soc is a fraction in [0, 1], got {init_soc!r}")
+    soc_min = params.battery.soc_min
+    if x <= soc_min:
+        raise ValueError(f"init_soc {x:g} is at or below {params.name}'s soc_min "
+                         f"({soc_min:g}): the battery could not discharge, so every traction "
+                         "demand would go unmet; start above it")
+    return x
+
+
 def simulate_bev(params: BEVParams, cycle: DriveCycle, controller: Controller, *,
                  init_soc: float = 0.9, ambient_c: float | None = None,
                  batt_temp_c: float | None = None, batch: int = 1) -> SimResult:
@@ -198,6 +219,7 @@ def simulate_bev(params: BEVParams, cycle: DriveCycle, controller: Controller, *
     ambient_c: degC (None: the cycle's ``ambient_c`` column, else 20); the battery
     starts at the first step's ambient temperature unless ``batt_temp_c`` is given
     (a vehicle soaked at ambient, as :func:`simulate_volt`)."""
+    init_soc = _check_init_soc(init_soc, params)
     if ambient_c is not None:
         t0 = float(ambient_c)
     else:
@@ -259,8 +281,9 @@ def soc_corrected_fuel_g(fuel_g, initial_soc, final_soc, nominal_energy_wh: floa
         delta, nominal_energy_wh, lhv_j_per_kg, efficiency)
 
 
-# Volt energy released, the audit's normaliser: fuel energy + cells while discharging.
-VOLT_AUDIT_SCALE = ("fuel_power_w", "cell_power_w")
+# Volt energy entering, the audit's normaliser: fuel energy + cells while discharging
+# + unmet demand.
+VOLT_AUDIT_SCALE = ("fuel_power_w", "cell_power_w", "unmet_wheel_w", "unmet_batt_w")
 PENALTY_TRACES = {"catalyst": "pen_catalyst_g", "cold_start": "pen_cold_start_g",
                   "cranking": "pen_cranking_g", "transient": "pen_transient_g"}
 VOLT_RUN_MODES = ("cs", "cd")
@@ -454,9 +477,7 @@ def simulate_volt(params, cycle: DriveCycle, controller=None, *, mode: str = "cs
         from agents.volt_rules import volt_supervisor as controller
     if init_soc is None:
         init_soc = params.charge_sustaining.target_soc if mode == "cs" else CD_INITIAL_SOC
-    init_soc = float(init_soc)
-    if not (np.isfinite(init_soc) and 0.0 <= init_soc <= 1.0):
-        raise ValueError(f"init_soc is a fraction in [0, 1], got {init_soc!r}")
+    init_soc = _check_init_soc(init_soc, params)
     if ambient_c is None:
         amb_col = cycle.ambient_c
         ambient_c = 22.0 if amb_col is None else None

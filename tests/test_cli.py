@@ -217,6 +217,17 @@ def test_simulate_takes_the_cycles_ambient_and_resamples_with_dt(capsys, tmp_pat
     assert sim.trace["batt_temp_c"][0, 0] == pytest.approx(-10.0, abs=0.05)
 
 
+def test_simulate_bev_caption_counts_unmet_demand(capsys):
+    # a cold start at low SOC: the battery's power limit leaves demand unmet
+    rc, out, _ = run(capsys, "simulate", "--vehicle", "bolt", "--cycle", "us06", "--init-soc",
+                     "0.07", "--ambient-c=-30")
+    s, _ = run_json(capsys, "simulate", "--vehicle", "bolt", "--cycle", "us06", "--init-soc",
+                    "0.07", "--ambient-c=-30")
+    assert rc == 0 and s["unmet_energy_wh"] > 1.0
+    assert f"add up to it plus the {s['unmet_energy_wh']:.1f} Wh of unmet demand" in out
+    assert abs(s["energy_audit_error"]) < 1e-9
+
+
 def test_simulate_volt_init_soc_and_cold_start(capsys, short_cycle):
     s, _ = run_json(capsys, "simulate", "--vehicle", "volt", "--cycle", str(short_cycle),
                     "--init-soc", "0.3", "--cold-start", "--agent", "rule-based")
@@ -226,7 +237,7 @@ def test_simulate_volt_init_soc_and_cold_start(capsys, short_cycle):
 
 def test_simulate_volt_table(capsys, short_cycle):
     rc, out, _ = run(capsys, "simulate", "--vehicle", "volt", "--cycle", str(short_cycle),
-                     "--init-soc", "0.15")
+                     "--init-soc", "0.155")
     assert rc == 0
     for label in ("fuel", "SOC-corrected fuel", "engine", "catalyst light-off",
                   "mode switches", "mode time", "fuel penalties", "energy audit error",
@@ -237,7 +248,7 @@ def test_simulate_volt_table(capsys, short_cycle):
 def test_simulate_volt_plot_writes_png(capsys, tmp_path, short_cycle):
     png = tmp_path / "volt.png"
     rc, out, err = run(capsys, "simulate", "--vehicle", "volt", "--cycle", str(short_cycle),
-                       "--init-soc", "0.15", "--plot", str(png), "--json")
+                       "--init-soc", "0.155", "--plot", str(png), "--json")
     assert rc == 0
     json.loads(out)
     assert str(png) in err
@@ -280,6 +291,9 @@ def test_bad_config_key_names_file_and_key(capsys, tmp_path):
 
 @pytest.mark.parametrize("argv", [
     ["simulate", "--vehicle", "bolt", "--cycle", "udds", "--init-soc", "90"],
+    # at or below soc_min the battery cannot discharge (the envs refuse it too)
+    ["simulate", "--vehicle", "bolt", "--cycle", "udds", "--init-soc", "0"],
+    ["simulate", "--vehicle", "volt", "--cycle", "udds", "--init-soc", "0.1"],
     ["simulate", "--vehicle", "bolt", "--cycle", "udds", "--ambient-c", "300"],
     # one ambient range (the envs' -40..55 degC) for every command
     ["simulate", "--vehicle", "bolt", "--cycle", "udds", "--ambient-c=-50"],

@@ -602,3 +602,33 @@ def test_record_udds_cs_cold_fuel(record_property):
           f"without the thermal ones ({off['soc_corrected_fuel_g']:.1f} g)")
     assert all(off["penalties_g"][k] == 0.0 for k in THERMAL)
     assert on["fuel_g"] > off["fuel_g"] > 0.0
+
+
+def test_engine_surplus_is_limited_not_lost():
+    """Engine power that neither the wheels nor the battery can take (a large request
+    at light load, beyond the charge limit or what the machines absorb) is not burnt
+    for nothing: the request is lowered and the step solved again."""
+    from evgym.vehicles.bev import StepDemand
+    from evgym.vehicles.volt import VoltControls, engine_surplus_w, volt_step, warm_state
+
+    rng = np.random.default_rng(3)
+    n = 600
+    st = warm_state(volt(), n, soc=rng.uniform(0.155, 0.2, n))
+    st = st._replace(mode=rng.integers(0, 5, n), engine_on=rng.random(n) < 0.5)
+    v0 = rng.uniform(0.0, 30.0, n)
+    d = StepDemand(v0, np.clip(v0 + rng.uniform(-3.0, 2.0, n), 0.0, None), np.zeros(n),
+                   np.full(n, 22.0), 1.0)
+    c = VoltControls(mode=rng.integers(2, 5, n), engine_power_w=rng.uniform(0.0, 75e3, n),
+                     regen_fraction=np.ones(n))
+    raw, _ = volt_step(volt(), st, d, c, limit_surplus=False)
+    lim, _ = volt_step(volt(), st, d, c)
+    before, after = engine_surplus_w(raw), engine_surplus_w(lim)
+    hit = before > 1.0
+    assert hit.sum() > 20  # the batch has such requests, refused charge and overdrive
+    assert np.any(raw.unmet_batt_w < -1.0) and np.any(raw.axle_power_w > raw.wheel_power_w + 1)
+    assert np.all(after < 0.02 * before + 5.0)  # what remains after the passes is small
+    assert np.all(lim.fuel_g[hit] < raw.fuel_g[hit])  # no fuel for power no one takes
+    # rows without a surplus are solved once, as given
+    for f in ("fuel_g", "soc", "engine_torque_nm", "axle_power_w"):
+        np.testing.assert_array_equal(getattr(lim, f)[~hit], getattr(raw, f)[~hit])
+    assert np.all(lim.unmet_wheel_w >= -5.0)  # no axle overdrive left

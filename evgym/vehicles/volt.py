@@ -17,6 +17,14 @@ optimal operating line in LER/HER (free engine speed) and at the kinematic speed
 in FER. All fuel, penalties included, is booked as fuel energy (LHV); what is not
 brake work is engine loss (heat to coolant, exhaust and surroundings).
 
+Engine power the vehicle cannot take: where the engine would give more power than
+the wheels, the machines and the battery's charge limit can absorb (a large request
+at light load, or a battery that refuses charge), the surplus would either overdrive
+the axle or vanish as refused charge. The request is lowered by that surplus and
+the step solved again for those rows (at most :data:`SURPLUS_PASSES` times), as the
+hybrid controller limits engine torque to what the battery and machines accept; a
+remainder is reported (negative ``unmet_batt_w``).
+
 Machines: their loss maps are booked whenever they spin or carry torque (the
 road-load coefficients of this vehicle are derived from drag and rolling
 coefficients, not a coast-down with the drive unit turning, so nothing of the
@@ -250,9 +258,69 @@ def engine_request(p: VoltParams, mode, axle_speed_radps, power_w):
     return np.where(er, w_req, 0.0), np.where(er, np.maximum(t_req, 0.0), 0.0)
 
 
+# Engine-surplus limiter (module doc): re-solves at most this many times, and leaves a
+# step whose surplus is below the tolerance. Each pass lowers the brake power by the
+# surplus / SURPLUS_PATH_EFFICIENCY: ASSUMPTION, a little below the generating path's
+# efficiency (engine brake -> DC bus through a machine and its inverter, ~0.85-0.9),
+# so that a pass rather takes off slightly too much (the battery then takes a little
+# less than its limit) than too little.
+SURPLUS_PASSES = 4
+SURPLUS_TOL_W = 1.0
+SURPLUS_PATH_EFFICIENCY = 0.8
+
+
+def engine_surplus_w(res: VoltStepResult) -> np.ndarray:
+    """Engine power no one takes in a step (W, >= 0): charge the battery refused, and
+    axle power above the wheels' demand in traction; zero with the engine off."""
+    refused = np.maximum(-res.unmet_batt_w, 0.0)
+    overdrive = np.where(res.wheel_power_w >= 0.0,
+                         np.maximum(res.axle_power_w - res.wheel_power_w, 0.0), 0.0)
+    return np.where(res.engine_on, refused + overdrive, 0.0)
+
+
 def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
-              controls: VoltControls) -> tuple[VoltStepResult, VoltState]:
-    """Advance every vehicle of the batch by one step of ``demand.dt_s``."""
+              controls: VoltControls, *, limit_surplus: bool = True
+              ) -> tuple[VoltStepResult, VoltState]:
+    """Advance every vehicle of the batch by one step of ``demand.dt_s``.
+
+    Rows whose engine would give more than the vehicle can take are solved again
+    with the request lowered by the surplus (module doc, "Engine power the vehicle
+    cannot take"). ``limit_surplus=False`` leaves every request as given (the
+    surplus is then reported as refused charge or axle overdrive): the DP prices
+    each of its controls as one fixed engine operating point, so it uses that."""
+    from evgym.vehicles.rows import scatter_rows, take_rows
+
+    res, nxt = _volt_step_once(p, state, demand, controls)
+    if not limit_surplus:
+        return res, nxt
+    n = res.engine_power_w.shape[0]
+    mode = np.broadcast_to(controls.mode, (n,))
+    regen = np.broadcast_to(controls.regen_fraction, (n,))
+    prev_p = prev_s = None
+    for _ in range(SURPLUS_PASSES):
+        surplus = engine_surplus_w(res)
+        idx = np.flatnonzero(surplus > SURPLUS_TOL_W)
+        if idx.size == 0:
+            break
+        power, s_now = res.engine_power_w[idx], surplus[idx]
+        # first pass: surplus / path efficiency; then a secant step on each row's own
+        # surplus-vs-power slope (overdrive through a split mode changes less than
+        # one for one with the engine power)
+        step = s_now / SURPLUS_PATH_EFFICIENCY
+        if prev_p is not None:
+            slope = (prev_s[idx] - s_now) / np.maximum(prev_p[idx] - power, 1e-9)
+            step = np.where(slope > 0.05, s_now / np.maximum(slope, 0.05), step)
+        prev_p, prev_s = res.engine_power_w.copy(), surplus
+        sub = VoltControls(mode=mode[idx], engine_power_w=np.maximum(power - step, 0.0),
+                           regen_fraction=regen[idx])
+        r2, n2 = _volt_step_once(p, take_rows(state, idx), take_rows(demand, idx), sub)
+        res, nxt = scatter_rows(res, idx, r2), scatter_rows(nxt, idx, n2)
+    return res, nxt
+
+
+def _volt_step_once(p: VoltParams, state: VoltState, demand: StepDemand,
+                    controls: VoltControls) -> tuple[VoltStepResult, VoltState]:
+    """One solve of :func:`volt_step` at the controls as given."""
     dt = demand.dt_s
     v = demand.v_mean_mps
     mode = np.clip(np.asarray(controls.mode, dtype=np.int64), 0, N_MODES - 1)

@@ -9,7 +9,9 @@ PATHS (``--logs``, repeatable or comma separated) are log files or folders of
 logs. Writes ``OUT/report.md`` with its PNGs and ``OUT/vehicle_fitted.yaml``
 (the model with the fitted effects: ``evgym simulate --config
 OUT/vehicle_fitted.yaml``). JSON keys: ``gap_before`` and ``gap_after``
-(held-out RMS of the per-log relative cumulative energy error, fractions),
+(RMS of the per-log relative cumulative energy error, fractions: battery energy
+for a BEV, fuel + battery energy for the Volt; over the held-out logs, or in
+sample over the fitting logs when none is held out),
 ``gap_reduction``, ``effects`` (ranked: ``name``, ``score`` (dBIC), ``params``,
 ``std``, ``explained``, ``ambiguous_with``), ``selected``, ``logs`` (per log
 errors before/after), ``threshold``, ``holdout``, ``report``, ``config``.
@@ -20,7 +22,7 @@ from __future__ import annotations
 import json
 import sys
 
-from evgym.commands import json_safe
+from evgym.commands import int_arg, json_safe
 
 
 def add_parser(subparsers):
@@ -38,7 +40,8 @@ def add_parser(subparsers):
                    help="candidate effects, comma list (default: all that apply)")
     p.add_argument("--threshold", type=float, default=10.0,
                    help="dBIC an effect must exceed to be named (default 10)")
-    p.add_argument("--max-effects", type=int, default=3, help="at most this many (default 3)")
+    p.add_argument("--max-effects", type=int_arg(1), default=3,
+                   help="at most this many (default 3)")
     p.add_argument("--holdout", default="every-third", metavar="every-third|none|NAMES",
                    help="which logs measure the gap (default every-third)")
     p.add_argument("--controls", choices=("auto", "log", "model"), default="auto",
@@ -57,7 +60,7 @@ def run(args) -> int:
     import yaml
 
     from evgym.commands.synth_logs import vehicle_mapping
-    from evgym.discrepancy.diagnose import diagnose
+    from evgym.discrepancy.diagnose import ENERGY_LABEL, diagnose
     from evgym.discrepancy.logs import load_logs
     from evgym.discrepancy.report import write_report
 
@@ -70,6 +73,9 @@ def run(args) -> int:
         mapping = remove_effects(mapping, vehicle_from_mapping(mapping), removed)
         name = f"{name} without {', '.join(removed)}"
     paths = [s.strip() for item in args.logs for s in item.split(",") if s.strip()]
+    for p in paths:
+        if not Path(p).exists():
+            raise FileNotFoundError(f"--logs {p}: no such log file or folder")
     logs = load_logs(paths)
     effects = None
     if args.effects:
@@ -97,8 +103,11 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(json_safe(result)))
         return 0
-    print(f"vehicle {name}: {len(logs)} logs, held-out gap "
-          f"{100 * diag.gap_before:.2f} % -> {100 * diag.gap_after:.2f} %")
+    n_held = sum(1 for d in diag.per_log if d["held_out"])
+    where = (f"held-out gap ({n_held} of {len(logs)} held out)" if n_held
+             else "in-sample gap (nothing held out: on the fitting logs)")
+    print(f"vehicle {name}: {len(logs)} logs, {where} of the {ENERGY_LABEL[diag.kind]} "
+          f"error {100 * diag.gap_before:.2f} % -> {100 * diag.gap_after:.2f} %")
     if diag.selected:
         for e in diag.selected:
             vals = ", ".join(f"{k}={v:.4g}" for k, v in e.params.items())

@@ -9,10 +9,15 @@ Usage::
 
 One log per (cycle, ambient) combination, with the sensor traits of a CAN
 logger (evgym/discrepancy/sensors.py). An effect named without values takes its
-typical magnitude (``evgym effects``). What was hidden goes to ``OUT/truth.json``.
+typical magnitude (``evgym effects``). What was hidden (``--effect``) and removed
+(``--remove``) goes to ``OUT/truth.json``. A folder that already holds logs is
+refused; ``--overwrite`` replaces what an earlier synth-logs run wrote there (the
+logs its truth.json lists, and truth.json), and nothing else.
 """
 
 from __future__ import annotations
+
+from evgym.commands import int_arg
 
 
 def add_parser(subparsers):
@@ -27,30 +32,41 @@ def add_parser(subparsers):
                    help="switch this effect off in the truth model (e.g. a penalty the "
                         "vehicle config has), repeatable")
     p.add_argument("--cycles", default="udds", metavar="LIST",
-                   help="comma list of bundled cycles or CSV paths (default udds)")
+                   help="comma list of distinct bundled cycles or CSV paths (default udds)")
     p.add_argument("--ambient-c", default="20", metavar="LIST",
-                   help="comma list of ambient temperatures, degC (default 20); write "
+                   help="comma list of distinct ambient temperatures, degC, within "
+                        "[-60, 70] as the log loader accepts (default 20); write "
                         "--ambient-c=-8,5 when it starts with a minus sign")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    p.add_argument("--seed", type=int_arg(0), default=0, help="noise seed (default 0)")
     p.add_argument("--format", choices=("csv", "parquet"), default="csv",
                    help="log file format (default csv)")
     p.add_argument("--exact", action="store_true",
                    help="no noise, quantisation or delays (pipeline checks)")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for the logs")
+    p.add_argument("--overwrite", action="store_true",
+                   help="OUT may hold an earlier synth-logs run: delete its logs (those its "
+                        "truth.json lists) and truth.json first; other files are kept, and "
+                        "other logs there are an error")
     p.set_defaults(func=run)
     return p
 
 
-def _floats(text: str, flag: str) -> list[float]:
+def _floats(text: str, flag: str, lo: float, hi: float, unit: str) -> list[float]:
+    """Comma list of distinct numbers in [lo, hi]."""
     out = []
     for item in text.split(","):
         item = item.strip()
         if not item:
             continue
         try:
-            out.append(float(item))
+            value = float(item)
         except ValueError:
             raise ValueError(f"{flag}: {item!r} is not a number") from None
+        if not lo <= value <= hi:  # NaN fails too
+            raise ValueError(f"{flag}: {item} is not a number in [{lo:g}, {hi:g}] {unit}")
+        if value in out:
+            raise ValueError(f"{flag}: {item} is given twice")
+        out.append(value)
     if not out:
         raise ValueError(f"{flag} needs at least one value")
     return out
@@ -69,22 +85,44 @@ def vehicle_mapping(vehicle: str | None, config: str | None):
 def run(args) -> int:
     import sys
 
-    from evgym.discrepancy.effects import remove_effects
+    from evgym.discrepancy.effects import get_effect
+    from evgym.discrepancy.logs import AMBIENT_RANGE_C
     from evgym.discrepancy.synth import parse_effect_spec, synth_logs
-    from evgym.vehicles.loader import vehicle_from_mapping
 
-    mapping, name = vehicle_mapping(args.vehicle, args.config)
-    if args.remove:
-        mapping = remove_effects(mapping, vehicle_from_mapping(mapping), args.remove)
-    hidden = dict(parse_effect_spec(s) for s in args.effect)
-    cycles = [c.strip() for c in args.cycles.split(",") if c.strip()]
+    hidden: dict[str, dict[str, float]] = {}
+    for spec in args.effect:
+        effect, values = parse_effect_spec(spec)
+        if effect in hidden:
+            raise ValueError(f"--effect: {effect} is given twice; give each effect once, "
+                             "with all its values")
+        hidden[effect] = values
+    removed: list[str] = []
+    for item in args.remove:
+        effect = get_effect(item.strip()).name
+        if effect in hidden:
+            raise ValueError(f"--effect {effect} and --remove {effect}: an effect is either "
+                             "hidden or removed; give one of them")
+        if effect in removed:
+            raise ValueError(f"--remove: {effect} is given twice")
+        removed.append(effect)
+    cycles = []
+    for c in args.cycles.split(","):
+        c = c.strip()
+        if c in cycles:
+            raise ValueError(f"--cycles: {c!r} is given twice")
+        if c:
+            cycles.append(c)
     if not cycles:
         raise ValueError("--cycles needs at least one cycle")
-    ambients = _floats(args.ambient_c, "--ambient-c")
-    logs = synth_logs(mapping, hidden=hidden, cycles=cycles, ambients_c=ambients,
-                      seed=args.seed, out=args.out, exact=args.exact, fmt=args.format,
-                      vehicle_name=name)
+    # the range the log loader accepts, so that every log written can be read back
+    ambients = _floats(args.ambient_c, "--ambient-c", *AMBIENT_RANGE_C, "degC")
+    mapping, name = vehicle_mapping(args.vehicle, args.config)
+    logs = synth_logs(mapping, hidden=hidden, removed=removed, cycles=cycles,
+                      ambients_c=ambients, seed=args.seed, out=args.out, exact=args.exact,
+                      fmt=args.format, vehicle_name=name, overwrite=args.overwrite)
     print(f"wrote {len(logs)} logs to {args.out} (hidden: "
-          f"{', '.join(hidden) or 'nothing'}; truth in {args.out}/truth.json)",
+          f"{', '.join(hidden) or 'nothing'}"
+          + (f"; removed: {', '.join(removed)}" if removed else "")
+          + f"; truth in {args.out}/truth.json)",
           file=sys.stderr)
     return 0

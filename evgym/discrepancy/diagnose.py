@@ -26,8 +26,9 @@ reported as an ambiguous alternative.
 
 Logs are split into fitting and held-out sets; the gap before and after is the
 RMS over held-out logs of the relative cumulative error (bev_calibration_from_can
-eq. 17) of the energy signal: battery terminal energy for a BEV, fuel for the
-Volt.
+eq. 17) of the energy signal: battery terminal energy for a BEV, fuel + battery
+energy for the Volt. When no log is held out (``holdout="none"``, or fewer than
+three logs), the gap is in sample: measured on the fitting logs.
 """
 
 from __future__ import annotations
@@ -58,6 +59,13 @@ DIAGNOSIS_SIGNALS = {
 }
 # the gap's energy: battery terminal energy for a BEV; fuel + battery for the Volt
 ENERGY_SIGNAL = {"bev": "energy", "volt": "energy"}
+ENERGY_LABEL = {"bev": "battery energy", "volt": "fuel + battery energy"}
+# the signals that energy is computed from (energy_errors): every log needs them
+ENERGY_INPUTS = {"bev": ("batt_current_a", "batt_voltage_v"),
+                 "volt": ("fuel_rate_gps", "batt_current_a", "batt_voltage_v")}
+# shortest log, in steps: each signal's noise level comes from the step-to-step
+# differences of its residual (_noise_sigma), which one step does not have
+MIN_STEPS = 2
 
 
 @dataclass
@@ -145,9 +153,42 @@ def prepare_logs(logs, vehicle, *, dt_s: float = 1.0, controls: str = "auto",
     """Grid each log, build its replay inputs, mark the held-out ones.
 
     holdout: ``"every-third"`` (logs sorted by mean ambient temperature and name,
-    every third one held out, so the held-out set spans the temperatures),
-    ``"none"`` (gap measured on the fitting logs) or a comma list of log names.
+    every third one held out, so the held-out set spans the temperatures; fewer
+    than three logs: none), ``"none"`` (gap measured on the fitting logs, in
+    sample) or a comma list of log names. Every log needs the signals of the
+    gap's energy (:data:`ENERGY_INPUTS`), at least :data:`MIN_STEPS` steps and a
+    name of its own; errors name its file.
     """
+    logs = list(logs)
+    try:
+        dt = float(dt_s)
+    except (TypeError, ValueError):
+        dt = math.nan
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt_s must be a number > 0, got {dt_s!r}")
+    kind = vehicle_kind(vehicle)
+    need = ENERGY_INPUTS[kind]
+    seen: dict[str, str] = {}
+    for log in logs:
+        where = f"{log.source}: log {log.name!r}"
+        missing = [s for s in need if not log.has(s)]
+        if missing:
+            raise ValueError(
+                f"{where} has no {' or '.join(missing)} column: a {kind} diagnosis needs "
+                f"{', '.join(need)} in every log (its gap is the {ENERGY_LABEL[kind]} error)"
+                + ("; is this a log of another vehicle?" if kind == "volt" else ""))
+        steps = math.floor((log.end_s - log.start_s) / dt + 1e-9)  # as on_grid
+        if steps < MIN_STEPS:
+            raise ValueError(
+                f"{where} is too short: its speed trace spans {log.end_s - log.start_s:g} s, "
+                f"{steps} step(s) of dt_s={dt:g} s; the diagnosis needs at least "
+                f"{MIN_STEPS} steps ({MIN_STEPS * dt:g} s), as it takes each signal's "
+                "noise level from step-to-step differences")
+        if log.name in seen:
+            raise ValueError(f"logs must have distinct names: {seen[log.name]} and "
+                             f"{log.source} are both named {log.name!r} (metadata 'name', "
+                             "else the file name); rename one")
+        seen[log.name] = log.source
     out = []
     for log in logs:
         g = log.on_grid(dt_s)
@@ -162,9 +203,6 @@ def prepare_logs(logs, vehicle, *, dt_s: float = 1.0, controls: str = "auto",
         measured = {k: np.asarray(val, dtype=float) for k, val in g.signals.items()}
         out.append(PreparedLog(g.name, g.source, inp, measured, regimes))
     names = [p.name for p in out]
-    if len(set(names)) != len(names):
-        dup = sorted({n for n in names if names.count(n) > 1})
-        raise ValueError(f"logs must have distinct names; repeated: {', '.join(dup)}")
     if holdout == "every-third":
         if len(out) >= 3:
             order = sorted(range(len(out)), key=lambda i: (float(np.mean(
@@ -459,6 +497,9 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
     from evgym.vehicles.loader import vehicle_from_mapping
 
     say = progress or (lambda msg: None)
+    if isinstance(max_effects, bool) or not isinstance(max_effects, (int, np.integer)) \
+            or max_effects < 1:
+        raise ValueError(f"max_effects must be an integer >= 1, got {max_effects!r}")
     base = vehicle_from_mapping(mapping, "<model>")
     kind = vehicle_kind(base)
     names = list(effects) if effects is not None else effect_names(base)
@@ -473,7 +514,6 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
     fit_idx = [i for i, p in enumerate(prepared) if not p.held_out] or list(
         range(len(prepared)))
     fit_logs = [prepared[i] for i in fit_idx]
-    test_logs = [p for p in prepared if p.held_out] or prepared
     signals = tuple(s for s in DIAGNOSIS_SIGNALS[kind]
                     if any(s in p.measured for p in fit_logs))
     if not signals:
@@ -565,7 +605,6 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
     say("replaying every log with the fitted model")
     per_log, res_before, res_after, regimes = [], {}, {}, {}
     both = stack_params([base, after])
-    test_names = {p.name for p in test_logs}
     sims, _ = run_logs(both, [p.inputs for p in prepared], 2, record=signals)
     for p, sig in zip(prepared, sims, strict=True):
         m0 = {s: sig[s][0] for s in signals}
@@ -577,7 +616,7 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
         res_after[p.name] = {s: p.measured[s] - m1[s] for s in signals if s in p.measured}
         regimes[p.name] = p.regimes
         per_log.append({
-            "name": p.name, "source": p.source, "held_out": p.name in test_names,
+            "name": p.name, "source": p.source, "held_out": p.held_out,
             "ambient_c": float(np.mean(p.inputs.ambient_c)),
             "energy_error_before": e0, "energy_error_after": e1,
             "rms_before": {s: float(np.sqrt(np.mean(v ** 2))) for s, v in
@@ -618,7 +657,8 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
         gap_before=gap("energy_error_before"), gap_after=gap("energy_error_after"),
         per_log=per_log, signals=signals, threshold=threshold, mapping_after=mapping_after,
         residuals_before=res_before, residuals_after=res_after, regimes=regimes,
-        holdout="held-out logs" if any(p.held_out for p in prepared) else "none (fit logs)")
+        holdout=("held-out logs" if any(p.held_out for p in prepared)
+                 else "none: in-sample gap, on the fitting logs"))
 
 
 # regime -> (label, lower, upper) bins, in the regime's SI unit (speed m/s, accel m/s^2)

@@ -87,11 +87,15 @@ PARQUET_META_KEY = b"evgym"
 LOG_SUFFIXES = (".csv", ".csv.gz", ".parquet")
 
 # Plausibility limits (SI, after unit conversion). They catch unit mistakes, not physics.
-# Coolant and catalyst: [-60, 1200] degC, the range the brief sets for temperatures
-# (a catalyst runs at up to about 1000 degC). Ambient is narrower (assumption, ours:
-# recorded air-temperature extremes are about -89 and +57 degC; a vehicle log below
-# -60 or above 70 degC is almost certainly kelvin or fahrenheit).
+# Catalyst: [-60, 1200] degC, the range the brief sets for temperatures (a catalyst
+# runs at up to about 1000 degC). Coolant is narrower (ASSUMPTION, ours: a pressurised
+# 50/50 glycol coolant boils at about 125-130 degC, so an engine coolant above 150 degC
+# is not plausible; kelvin, 213 K and up for -60 degC, always lands above it). Ambient
+# is narrower too (assumption, ours: recorded air-temperature extremes are about -89
+# and +57 degC; a vehicle log below -60 or above 70 degC is almost certainly kelvin or
+# fahrenheit).
 TEMPERATURE_RANGE_C = (-60.0, 1200.0)
+COOLANT_RANGE_C = (-60.0, 150.0)
 AMBIENT_RANGE_C = (-60.0, 70.0)
 MODE_RANGE = (0, 4)  # EV1, EV2, LER, FER, HER (schema.py)
 # As drive cycles (evgym.cycles): no public road is steeper than 100 % (assumption).
@@ -548,14 +552,16 @@ def load_logs(paths: Iterable[str | os.PathLike] | str | os.PathLike,
               **kw) -> list[MeasuredLog]:
     """Read several logs; a folder stands for its ``*.csv``, ``*.csv.gz``, ``*.parquet``.
 
-    Files of a folder are read in name order; a folder with no log is an
-    error. Keyword arguments go to :func:`load_log`.
+    Files of a folder are read in name order; a folder with no log, or a path
+    that does not exist, is an error. Keyword arguments go to :func:`load_log`.
     """
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
     files: list[Path] = []
     for p in paths:
         p = Path(p)
+        if not p.exists():
+            raise FileNotFoundError(f"{p}: no such log file or folder")
         if p.is_dir():
             found = sorted((f for f in p.iterdir() if f.is_file() and _log_suffix(f)),
                            key=lambda f: f.name)
@@ -990,7 +996,11 @@ def _check_range(canon: str, sig: _Signal, where: _Where) -> None:
         bad, rule = v < 0.0, "speed must be >= 0"
     elif canon == "soc":
         bad, rule = (v < 0.0) | (v > 1.0), "soc must be in [0, 1] (soc_pct in [0, 100])"
-    elif canon in ("coolant_c", "catalyst_c"):
+    elif canon == "coolant_c":
+        lo, hi = COOLANT_RANGE_C
+        bad = (v < lo) | (v > hi)
+        rule = f"coolant temperature must be in [{lo:g}, {hi:g}] degC (kelvin or fahrenheit?)"
+    elif canon == "catalyst_c":
         lo, hi = TEMPERATURE_RANGE_C
         bad, rule = (v < lo) | (v > hi), f"temperature must be in [{lo:g}, {hi:g}] degC"
     elif canon == "ambient_c":

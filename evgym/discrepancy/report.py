@@ -36,8 +36,9 @@ from evgym.discrepancy.schema import COLUMNS
 
 __all__ = ["write_report", "trend_slope", "main_signals", "driver_of"]
 
-# Energy signal whose relative error is the gap, by vehicle kind (the keys of
-# Diagnosis.per_log[i]["energy_error_*"]).
+# Energy error shown first in the per-log table and plots, by vehicle kind (the keys
+# of Diagnosis.per_log[i]["energy_error_*"]). Not the gap's for the Volt: its gap is
+# the fuel + battery energy error (diagnose.ENERGY_SIGNAL, ENERGY_LABEL).
 _ENERGY_KEY = {"bev": "battery energy", "volt": "fuel"}
 
 # Residuals plotted, by vehicle kind, in this order (those not compared are skipped).
@@ -519,19 +520,26 @@ def write_report(diag, out_dir: str | os.PathLike, *, title: str | None = None) 
     driver_info = plot_residual_driver(diag, out / "residual_driver.png")
     plot_energy_error(diag, out / "energy_error.png")
 
-    key = _ENERGY_KEY.get(diag.kind, "energy")
+    from evgym.discrepancy.diagnose import ENERGY_LABEL
+
+    label = ENERGY_LABEL.get(diag.kind, "energy")
     gb, ga = 100.0 * diag.gap_before, 100.0 * diag.gap_after
     if math.isfinite(gb) and math.isfinite(ga) and gb > 0:
         reduction = f"{100.0 * (1.0 - ga / gb):.1f} % reduction"
     else:
         reduction = "reduction n/a"
     n_held = sum(1 for d in diag.per_log if d.get("held_out"))
+    n_logs = len(diag.per_log)
+    if n_held:
+        gap = (f"- Held-out gap (RMS over the {n_held} held-out logs of the relative "
+               f"cumulative {label} error)")
+    else:
+        gap = (f"- In-sample gap, nothing held out (RMS over the {n_logs} fitting logs of "
+               f"the relative cumulative {label} error)")
     lines = [f"# {title or f'Discrepancy diagnosis: {diag.vehicle}'}", "",
              f"- Vehicle: `{diag.vehicle}` ({diag.kind})",
-             f"- Gap (RMS over the {'held-out' if n_held else 'fitting (none held out)'} logs "
-             f"of the relative cumulative {key} error): "
-             f"**{_fmt(gb)} % -> {_fmt(ga)} %** ({reduction})",
-             f"- Holdout: {diag.holdout} ({n_held} of {len(diag.per_log)} logs held out)",
+             f"{gap}: **{_fmt(gb)} % -> {_fmt(ga)} %** ({reduction})",
+             f"- Holdout: {diag.holdout} ({n_held} of {n_logs} logs held out)",
              f"- Signals compared: {', '.join(diag.signals)}",
              f"- Named effects: {', '.join(diag.selected_names) or 'none'} "
              f"(threshold dBIC > {diag.threshold:g})", ""]

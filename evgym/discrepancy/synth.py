@@ -9,8 +9,13 @@ updates, per-signal logging delays, a log clock that does not start at 0).
 
 The delays are written into each log's metadata (``offsets_s``), as a logger
 configuration would state them, and the loader takes them out. What was hidden
-is written to ``truth.json`` beside the logs, never into the logs, so a
-diagnosis cannot read it.
+(and what was removed from the truth model) is written to ``truth.json`` beside
+the logs, never into the logs, so a diagnosis cannot read it.
+
+A folder that already holds logs or a ``truth.json`` is refused unless
+``overwrite``; then only the files a previous run wrote (the logs its
+``truth.json`` lists, and ``truth.json``) are deleted, and any other log there is
+an error, so old logs never mix with new ones and nothing else is touched.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evgym.discrepancy.effects import apply_effects, get_effect, vehicle_kind
+from evgym.discrepancy.effects import apply_effects, get_effect, remove_effects, vehicle_kind
 from evgym.discrepancy.replay import ReplayInputs, run_model
 from evgym.discrepancy.sensors import DEFAULT_KINDS, DEFAULT_SENSORS, apply_overrides, measure
 
@@ -118,21 +123,145 @@ def initial_soc(vehicle) -> float:
     return 0.9
 
 
+def _log_name(cycle_name: str, ambient_c: float) -> str:
+    return f"{cycle_name}_{ambient_c:+.0f}C".replace("+", "p").replace("-", "m")
+
+
+def _check_request(cycles, ambients_c, seed, hidden, removed):
+    """Validate a synth_logs request before anything is simulated or written.
+
+    Returns the cycles (loaded, on a 1 s grid) and the ambient temperatures.
+    """
+    from evgym.discrepancy.logs import AMBIENT_RANGE_C
+
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    lo, hi = AMBIENT_RANGE_C
+    ambients = []
+    for amb in ambients_c:
+        try:
+            a = float(amb)
+        except (TypeError, ValueError):
+            raise ValueError(f"ambient temperature {amb!r} is not a number") from None
+        if not lo <= a <= hi:  # what the log loader accepts (NaN fails too)
+            raise ValueError(f"ambient temperature {a:g} degC is outside [{lo:g}, {hi:g}] "
+                             "degC, the range the log loader accepts")
+        if a in ambients:
+            raise ValueError(f"ambient temperature {a:g} degC is given twice")
+        ambients.append(a)
+    if not ambients or not cycles:
+        raise ValueError("synth_logs needs at least one cycle and one ambient temperature")
+    overlap = sorted(set(hidden) & set(removed))
+    if overlap:
+        raise ValueError(f"effect {', '.join(overlap)} is both hidden and removed; give "
+                         "each effect once")
+    twice = sorted({n for n in removed if removed.count(n) > 1})
+    if twice:
+        raise ValueError(f"effect {', '.join(twice)} is removed twice")
+    loaded, names = [], {}
+    for cname in cycles:
+        cyc = cycle_from_spec(cname) if isinstance(cname, str) else cname
+        if abs(cyc.dt_s - 1.0) > 1e-9:
+            cyc = cyc.resample(1.0)
+        label = cname if isinstance(cname, str) else cyc.name
+        for a in ambients:
+            name = _log_name(cyc.name, a)
+            if name in names:
+                other, b = names[name]
+                if other != label:
+                    why = f"cycles {other!r} and {label!r} are both named {cyc.name!r}"
+                elif a == b:
+                    why = f"cycle {label!r} is given twice"
+                else:
+                    why = (f"ambient temperatures {b:g} and {a:g} degC round to one whole "
+                           "degC in the name")
+                raise ValueError(f"two logs would be named {name!r}: {why}")
+            names[name] = (label, a)
+        loaded.append(cyc)
+    return loaded, ambients
+
+
+def _prepare_out(out_dir: Path, overwrite: bool) -> None:
+    """Refuse a folder with logs or a truth.json; with ``overwrite``, delete what an
+    earlier synth_logs run wrote there (the logs its truth.json lists, and truth.json)
+    and refuse if any other log is left."""
+    from evgym.discrepancy.logs import _log_suffix
+
+    if not out_dir.exists():
+        return
+    if not out_dir.is_dir():
+        raise NotADirectoryError(f"{out_dir}: not a folder")
+    truth = out_dir / "truth.json"
+    present = sorted(f.name for f in out_dir.iterdir() if f.is_file() and _log_suffix(f))
+    if not present and not truth.exists():
+        return
+    if not overwrite:
+        shown = ", ".join(present[:5]) + (", ..." if len(present) > 5 else "")
+        what = f"{len(present)} logs ({shown})" if present else "a truth.json"
+        raise ValueError(f"{out_dir}: the folder already holds {what}; new logs would mix "
+                         "with them (pass --overwrite to replace what an earlier synth-logs "
+                         "run wrote there, or give another folder)")
+    ours: list[str] = []
+    if truth.exists():
+        try:
+            listed = json.loads(truth.read_text(encoding="utf-8"))["logs"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{truth}: not a truth.json that synth-logs wrote ({exc!s}); "
+                             "nothing was deleted") from None
+        if not isinstance(listed, list):
+            raise ValueError(f"{truth}: 'logs' must be a list of file names; nothing was "
+                             "deleted")
+        for entry in listed:
+            if not isinstance(entry, str) or Path(entry).name != entry \
+                    or _log_suffix(Path(entry)) is None:
+                raise ValueError(f"{truth}: 'logs' entry {entry!r} is not a log file name "
+                                 "in this folder; nothing was deleted")
+            ours.append(entry)
+    foreign = [n for n in present if n not in ours]
+    if foreign:
+        raise ValueError(f"{out_dir}: holds logs that truth.json does not list, so "
+                         f"synth-logs did not write them: {', '.join(foreign)}; move them or "
+                         "give another folder (nothing was deleted)")
+    for entry in ours:
+        path = out_dir / entry
+        if path.is_file():
+            path.unlink()
+    if truth.exists():
+        truth.unlink()
+
+
 def synth_logs(mapping: Mapping, *, hidden: Mapping[str, Mapping[str, float]] | None = None,
                cycles: Sequence[str] = ("udds",), ambients_c: Sequence[float] = (20.0,),
                seed: int = 0, out: str | Path | None = None, exact: bool = False,
-               sensors=None, fmt: str = "csv", vehicle_name: str = "") -> list:
+               sensors=None, fmt: str = "csv", vehicle_name: str = "",
+               removed: Sequence[str] = (), overwrite: bool = False) -> list:
     """Make one log per (cycle, ambient) pair; write them to ``out`` if given.
 
     mapping: the vehicle's YAML content (``read_vehicle_mapping``); hidden:
-    effect name -> parameter values written into the truth model; exact: no
-    sensor noise, quantisation or delays (for tests of the pipeline).
+    effect name -> parameter values written into the truth model; removed:
+    effects switched off in the truth model (e.g. a penalty the vehicle config
+    has; recorded in truth.json with their neutral values); exact: no sensor
+    noise, quantisation or delays (for tests of the pipeline); overwrite: replace
+    an earlier run's files in ``out`` (module docstring). Everything is checked
+    before anything is written: repeated cycles or ambient temperatures (or two
+    that give one log name), ambient temperatures the loader would refuse.
     Returns the list of :class:`~evgym.discrepancy.logs.MeasuredLog` (read back
     from disk when ``out`` is given, so what is returned is what a user loads).
     """
     from evgym.discrepancy.logs import load_log, log_from_arrays, write_log
+    from evgym.vehicles.loader import vehicle_from_mapping
 
     hidden = dict(hidden or {})
+    removed = [get_effect(n).name for n in removed]
+    cycles = list(cycles)
+    if fmt not in ("csv", "parquet"):
+        raise ValueError(f"fmt must be 'csv' or 'parquet', got {fmt!r}")
+    loaded, ambients = _check_request(cycles, ambients_c, seed, hidden, removed)
+    removed_values = {}
+    if removed:
+        nominal = vehicle_from_mapping(mapping, "<config>")
+        removed_values = {n: get_effect(n).neutral(nominal) for n in removed}
+        mapping = remove_effects(mapping, nominal, removed)
     truth = _hidden_vehicle(mapping, hidden)
     kind = vehicle_kind(truth)
     logged = list(LOGGED[kind])
@@ -140,20 +269,15 @@ def synth_logs(mapping: Mapping, *, hidden: Mapping[str, Mapping[str, float]] | 
         logged.append("gear")
     rng = np.random.default_rng(seed)
     sens = dict(DEFAULT_SENSORS if sensors is None else sensors)
-    if fmt not in ("csv", "parquet"):
-        raise ValueError(f"fmt must be 'csv' or 'parquet', got {fmt!r}")
     out_dir = None if out is None else Path(out)
     if out_dir is not None:
+        _prepare_out(out_dir, overwrite)
         out_dir.mkdir(parents=True, exist_ok=True)
     logs, index = [], []
-    for cname in cycles:
-        cyc = cycle_from_spec(cname) if isinstance(cname, str) else cname
-        if abs(cyc.dt_s - 1.0) > 1e-9:
-            cyc = cyc.resample(1.0)
+    for cyc in loaded:
         steps = cyc.step_arrays()
         v = np.concatenate([steps["v0_mps"][:1], steps["v1_mps"]])
-        for amb in ambients_c:
-            amb = float(amb)
+        for amb in ambients:
             n = len(steps["v0_mps"])
             soc0 = initial_soc(truth)
             inputs = ReplayInputs(speed_mps=v, grade=np.asarray(steps["grade"], dtype=float),
@@ -188,7 +312,7 @@ def synth_logs(mapping: Mapping, *, hidden: Mapping[str, Mapping[str, float]] | 
                               sensors=use, rng=rng, exact=exact)
             col = use["speed_mps"].column  # a speed sensor reports a magnitude
             samples[col] = (samples[col][0], np.maximum(samples[col][1], 0.0))
-            name = f"{cyc.name}_{amb:+.0f}C".replace("+", "p").replace("-", "m")
+            name = _log_name(cyc.name, amb)
             meta = {"name": name, "vehicle": vehicle_name or truth.name, "cycle": cyc.name,
                     "synthetic": True, "seed": int(seed),
                     "offsets_s": {use[s].column: d for s, d in delays.items()}}
@@ -200,9 +324,10 @@ def synth_logs(mapping: Mapping, *, hidden: Mapping[str, Mapping[str, float]] | 
                 logs.append(_in_memory(log_from_arrays, name, samples, meta))
     if out_dir is not None:
         (out_dir / "truth.json").write_text(json.dumps(
-            {"vehicle": vehicle_name or truth.name, "hidden": hidden, "seed": int(seed),
-             "cycles": list(cycles), "ambients_c": [float(a) for a in ambients_c],
-             "logs": index}, indent=2) + "\n")
+            {"vehicle": vehicle_name or truth.name, "hidden": hidden,
+             "removed": removed_values, "seed": int(seed),
+             "cycles": list(cycles), "ambients_c": ambients, "logs": index},
+            indent=2) + "\n")
     return logs
 
 

@@ -186,3 +186,13 @@ def test_binned_residuals_by_regime(bev_report):
     assert abs(cold["mean_after"]) < 0.5
     assert sum(r["steps"] for r in bins["speed_mps"]) == len(AMBIENTS) * N
     assert "## Residuals by regime" in bev_report[2].read_text()
+
+
+def test_volt_headline_names_the_gap_it_reports(tmp_path):
+    """The Volt's gap is the fuel + battery energy error (diagnose.ENERGY_SIGNAL),
+    not the fuel error shown first in the per-log table."""
+    text = write_report(_fake_diagnosis(kind="volt"), tmp_path).read_text()
+    headline = next(line for line in text.splitlines() if "gap" in line)
+    assert "relative cumulative fuel + battery energy error" in headline
+    assert "cumulative fuel error" not in text
+    assert headline.startswith("- Held-out gap (RMS over the 1 held-out logs")

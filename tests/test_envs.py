@@ -223,6 +223,13 @@ def test_gear_mode_needs_gears():
     ({"route_preview_s": [0.2]}, "shorter than one step"),
     ({"shift_penalty": -1.0}, "shift_penalty"),
     ({"min_segment_s": 100.0, "max_segment_s": 50.0}, "max_segment_s must be >="),
+    # booleans are not numbers; a sub-step preview is an error, not silently none
+    ({"init_soc": True}, "init_soc must be a number or a"),
+    ({"ambient_c": True}, "ambient_c must be a number or a"),
+    ({"dt_s": True}, "dt_s must be a positive"),
+    ({"route_preview_s": [True]}, "route_preview_s entry must be a positive"),
+    ({"shift_penalty": True}, "shift_penalty must be a non-negative"),
+    ({"preview_s": 0.4}, "preview_s 0.4 is shorter than one step"),
 ])
 def test_bad_constructor_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -399,6 +406,35 @@ def test_vector_autoreset_next_step_and_info_masks():
     assert info["_soc"].all() and np.all(info["episode_step"] == 0)
     np.testing.assert_array_equal(info["soc"], 0.9)
     np.testing.assert_array_equal(obs[:, 0], 0.0)
+
+
+def test_zero_d_arrays_are_numbers():
+    env = Bolt2SpeedEnv(init_soc=np.array(0.5), ambient_c=np.array(-5.0), **FAST)
+    _, info = env.reset(seed=0, options={"init_soc": np.array(0.6)})
+    assert info["soc"] == 0.6 and info["ambient_c"] == -5.0
+
+
+@pytest.mark.parametrize(("seed", "options"), [
+    (1.5, None), ("abc", None), ([1, 2, -3], None), ([1, True, 3], None),
+    (7, {"foo": 1}), (7, {"init_soc": True}),
+])
+def test_vector_reset_refuses_bad_seeds_and_options_changing_nothing(seed, options):
+    venv = Bolt2SpeedVectorEnv(num_envs=3, **FAST)
+    venv.reset(seed=5)
+    draws = [rng.bit_generator.state["state"] for rng in venv.core.rngs]
+    with pytest.raises(ValueError, match="seed must be a non-negative int|reset option|"
+                                         "init_soc"):
+        venv.reset(seed=seed, options=options)
+    assert [rng.bit_generator.state["state"] for rng in venv.core.rngs] == draws
+
+
+def test_single_env_bad_option_keeps_the_seed_state():
+    env = Bolt2SpeedEnv(**FAST)
+    env.reset(seed=5)
+    state = env.np_random.bit_generator.state["state"]
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(seed=9, options={"foo": 1})
+    assert env.np_random.bit_generator.state["state"] == state
 
 
 def test_vector_reset_mask_and_seed_list():

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore
+from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, _positive
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import (
@@ -103,13 +103,7 @@ class BEVCore(EpisodeCore):
 
     @staticmethod
     def _penalty(value, name: str) -> float:
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{name} must be a non-negative number, got {value!r}") from None
-        if not np.isfinite(x) or x < 0.0:
-            raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
-        return x
+        return _positive(value, name, allow_zero=True)
 
     # ---- hooks
 

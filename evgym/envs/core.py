@@ -78,9 +78,13 @@ BATT_TEMP_RANGE_C = (-40.0, 60.0)
 
 def as_range(value, name: str, lo: float, hi: float) -> tuple[float, float]:
     """``value`` (a number, or a ``(low, high)`` pair) as a validated (low, high)."""
-    if isinstance(value, (str, bytes)):
+    if isinstance(value, (str, bytes)) or _is_bool(value):
         raise ValueError(f"{name} must be a number or a (low, high) pair, got {value!r}")
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()  # a 0-d array is a number
     if isinstance(value, Sequence) or isinstance(value, np.ndarray):
+        if any(_is_bool(v) for v in np.ravel(np.asarray(value, dtype=object))):
+            raise ValueError(f"{name} must be a number or a (low, high) pair, got {value!r}")
         if len(value) != 2:
             raise ValueError(f"{name} must be a number or a (low, high) pair, got {value!r}")
         pair = value
@@ -99,6 +103,12 @@ def as_range(value, name: str, lo: float, hi: float) -> tuple[float, float]:
     return low, high
 
 
+def _is_bool(value) -> bool:
+    """True for Python / NumPy booleans (also as 0-d arrays): not numbers here."""
+    return isinstance(value, (bool, np.bool_)) or (
+        isinstance(value, np.ndarray) and value.dtype == bool)
+
+
 def _draw(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
     """A fixed value, or a uniform draw from the env's generator for a range."""
     low, high = bounds
@@ -108,6 +118,9 @@ def _draw(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
 def _positive(value, name: str, allow_none: bool = False, allow_zero: bool = False):
     if value is None and allow_none:
         return None
+    if _is_bool(value):
+        raise ValueError(f"{name} must be a {'non-negative' if allow_zero else 'positive'} "
+                         f"finite number, got {value!r}")
     try:
         x = float(value)
     except (TypeError, ValueError):
@@ -335,6 +348,9 @@ class EpisodeCore(ABC):
         self.batt_temp_c = None if batt_temp_c is None else as_range(
             batt_temp_c, "batt_temp_c", *BATT_TEMP_RANGE_C)
         preview = _positive(preview_s, "preview_s", allow_zero=True)
+        if 0.0 < preview and round(preview / self.dt_s) < 1:
+            raise ValueError(f"preview_s {preview:g} is shorter than one step ({self.dt_s:g} "
+                             "s); give 0 for no preview")
         self.preview_s = preview
         self.preview_steps = int(round(preview / self.dt_s))
         self.route_preview_s = _horizons(route_preview_s, self.dt_s)

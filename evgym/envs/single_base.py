@@ -35,6 +35,7 @@ class CoreEnv(gym.Env):
         self._started = False
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self.core._parse_options(options)  # a bad option changes nothing, not even the seed
         super().reset(seed=seed)
         self.core.rngs[0] = self.np_random  # the env's generator drives the episode draws
         self.core.reset_envs([0], options)

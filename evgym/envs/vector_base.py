@@ -48,14 +48,22 @@ class CoreVectorEnv(VectorEnv):
 
     def _seeds(self, seed) -> list:
         n = self.num_envs
+        def ok(s) -> bool:
+            return s is None or (isinstance(s, (int, np.integer)) and not isinstance(s, bool)
+                                 and s >= 0)
+
         if seed is None:
             return [None] * n
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            if seed < 0:
+                raise ValueError(f"seed must be a non-negative int, got {seed!r}")
             return [int(seed) + i for i in range(n)]
-        seeds = list(seed)
-        if len(seeds) != n:
-            raise ValueError(f"seed must be an int, None or a list of {n} seeds, got {seed!r}")
-        return seeds
+        bad = (isinstance(seed, (str, bytes, float, np.floating)) or not hasattr(seed, "__len__")
+               or len(seed) != n or not all(ok(s) for s in seed))
+        if bad:
+            raise ValueError(f"seed must be a non-negative int, None or a list of {n} such "
+                             f"seeds (or None), got {seed!r}")
+        return [None if s is None else int(s) for s in seed]
 
     def reset(self, *, seed=None, options: dict | None = None):
         options = dict(options or {})
@@ -69,9 +77,13 @@ class CoreVectorEnv(VectorEnv):
                                  f"({self.num_envs},), got {mask!r}")
             if not self._started and not mask.all():
                 raise ValueError("the first reset must reset every env (no reset_mask)")
+        # everything is checked before any env is reseeded or reset (an error changes
+        # nothing)
+        seeds = self._seeds(seed)
+        self.core._parse_options(options)
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             super().reset(seed=int(seed))
-        for i, s in enumerate(self._seeds(seed)):
+        for i, s in enumerate(seeds):
             if s is not None and mask[i]:
                 self.core.seed(i, s)
         idx = np.flatnonzero(mask)

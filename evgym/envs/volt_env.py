@@ -25,7 +25,7 @@ from evgym.envs.bev_env import (
     RENDER_MODES,
     _check_choice,
 )
-from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore
+from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, _positive
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import StepDemand
@@ -92,13 +92,7 @@ def control_mode_level(index, n_power_levels: int) -> tuple[np.ndarray, np.ndarr
 
 
 def _non_negative(value, name: str) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a non-negative number, got {value!r}") from None
-    if not np.isfinite(x) or x < 0.0:
-        raise ValueError(f"{name} must be a non-negative finite number, got {value!r}")
-    return x
+    return _positive(value, name, allow_zero=True)
 
 
 def _flag(value, name: str) -> bool:

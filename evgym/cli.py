@@ -883,6 +883,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.code if isinstance(exc.code, int) else 2
     try:
         return args.func(args)
+    except BrokenPipeError:  # the reader stopped early (`evgym ... | head`): not an error
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)  # no second error at interpreter exit
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except (ValueError, OSError) as exc:  # ConfigError, CycleFormatError are ValueErrors
         msg = str(exc) or type(exc).__name__
         print(f"{PROG}: error: {msg}", file=sys.stderr)

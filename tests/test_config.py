@@ -51,6 +51,15 @@ def test_every_bundled_vehicle_loads(name):
     assert params.name
 
 
+def test_a_variant_without_a_name_is_named_after_its_file(tmp_path):
+    path = tmp_path / "heavy_bolt.yaml"
+    path.write_text("extends: bolt\nroad:\n  mass_kg: 1800\n")
+    heavy = load_vehicle(path)
+    assert heavy.name == "heavy_bolt" and heavy.road.mass_kg == 1800.0
+    path.write_text("extends: bolt\nname: mine\n")
+    assert load_vehicle(path).name == "mine"  # a name given is kept
+
+
 def test_bundled_bolts():
     assert {"bolt", "bolt_2speed"} <= set(bundled_vehicle_names())
     bolt = load_vehicle("bolt")

@@ -74,12 +74,15 @@ def _deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict:
 def read_vehicle_mapping(path: Path, _seen: tuple = ()) -> dict:
     """Read a vehicle YAML, resolving ``extends:`` (a bundled name or a relative path).
 
-    The file's keys override those of the file it extends, section by section.
+    The file's keys override those of the file it extends, section by section. A
+    file that extends another without a ``name`` of its own is named after itself
+    (its file stem), so a variant is never reported under its parent's name.
     """
     data = read_yaml(path)
     parent = data.pop("extends", None)
     if parent is None:
         return data
+    data.setdefault("name", path.stem)
     candidate = path.parent / str(parent)
     try:
         target = candidate if candidate.is_file() else resolve_vehicle_path(parent)

@@ -59,7 +59,10 @@ def _check_number(value: Any, f: dataclasses.Field, source: str, key: str) -> fl
         raise ConfigError(
             f"{_where(source, key)} must be a number, got {type(value).__name__} {value!r}"
         )
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # an int too large for a float
+        raise ConfigError(f"{_where(source, key)} must be finite, got {value!r}") from None
     if not math.isfinite(value):
         raise ConfigError(f"{_where(source, key)} must be finite, got {value!r}")
     lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
@@ -167,6 +170,9 @@ def read_yaml(path: str | os.PathLike) -> dict:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read config ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: not a UTF-8 text file (byte {exc.start}: "
+                          f"{exc.reason})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

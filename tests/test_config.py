@@ -327,3 +327,27 @@ def test_from_mapping_component_level():
         from_mapping(RoadLoadParams, {"masss_kg": 1.0})
     with pytest.raises(ConfigError, match="must be a mapping"):
         from_mapping(BatteryParams, [1, 2])  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("base", "change", "expect"), [
+    ("bolt", {"type": ["bev"]}, "key 'type' = ['bev'] is not a vehicle type"),
+    ("bolt", {"road": {"mass_kg": 10 ** 400}}, "key 'road.mass_kg' must be finite"),
+    ("bolt", {"battery": {"rc_soc": [0.0, 0.5, 0.2, 0.1, 0.8, 1.0]}},
+     "rc_soc must be strictly increasing"),
+    ("volt_gen2", {"engine": {"wot_torque_nm": [10.0] * 14}},
+     "the transient penalty map has no cells"),
+    ("volt_gen2", {"charge_sustaining": {"target_soc": 0.99}},
+     "target_soc (0.99) must lie inside the battery's usable window"),
+    ("volt_gen2", {"charge_sustaining": {"target_soc": 0.1}},
+     "target_soc (0.1) must lie inside"),
+])
+def test_inconsistent_values_are_refused_at_load(tmp_path, base, change, expect):
+    data = {"extends": base, **change}
+    assert expect in load_error(tmp_path, data)
+
+
+def test_a_file_that_is_not_utf8_names_itself(tmp_path):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes(b"extends: bolt\nname: \xff\n")
+    with pytest.raises(ConfigError, match=r"latin1\.yaml: not a UTF-8 text file"):
+        load_vehicle(path)

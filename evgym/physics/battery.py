@@ -24,7 +24,12 @@ Thermal balance (generic_ev_energy_model eq. 4):
 
 integrated with explicit sub-steps. I (OCV - V_t) is also the internal loss the
 energy audit books: energy released by the cells (OCV I dt) = terminal energy +
-internal loss, exactly.
+internal loss, exactly. It holds the RC branches' stored energy as well as their
+dissipation, so just after a current reversal it can be briefly negative (the
+capacitors give back what they stored); the paper's equation is kept as it is
+(the dissipation alone, R_0 I^2 + V_1^2/R_1 + V_2^2/R_2, differs from it by
+d/dt of sum C_k V_k^2 / 2: the Bolt pack's long RC branch stores ~30 kJ at 100 A and
+gives it back over its ~300 s time constant, about 0.1 K of its 300 kJ/K).
 
 Limits: terminal voltage window, discharge/charge current limits, a power cap and
 the usable SOC window [soc_min, soc_max] that the BMS keeps (no step may leave it);
@@ -103,6 +108,8 @@ class BatteryParams:
         n = len(self.rc_soc)
         if n < 1 or len(self.r_soc_factor) != n or len(self.c_soc_factor) != n:
             raise ValueError("rc_soc, r_soc_factor and c_soc_factor must have the same length")
+        if np.any(np.diff(self.rc_soc) <= 0):
+            raise ValueError("rc_soc must be strictly increasing")
         if self.cell_v_min >= self.cell_v_max:
             raise ValueError("cell_v_min must be below cell_v_max")
         if self.soc_min >= self.soc_max:

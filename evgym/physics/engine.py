@@ -307,6 +307,12 @@ class EngineParams:
             raise ValueError("idle_speed_radps must be below max_speed_radps")
         if self.max_speed_radps > w[-1] + 1e-9:
             raise ValueError("wot_speed_radps must reach max_speed_radps")
+        d = self.dynamics
+        if d.map_wot_fraction * float(t.max()) <= d.map_min_torque_nm:
+            raise ValueError(
+                f"wot_torque_nm peaks at {float(t.max()):g} N*m: x dynamics.map_wot_fraction "
+                f"({d.map_wot_fraction:g}) it must exceed dynamics.map_min_torque_nm "
+                f"({d.map_min_torque_nm:g} N*m), or the transient penalty map has no cells")
 
     @property
     def torque_per_mep_m3(self) -> float:

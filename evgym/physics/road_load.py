@@ -119,6 +119,10 @@ def road_forces(
     theta = np.arctan(np.asarray(grade, dtype=float) + params.grade_offset)
     grade_n = np.where(moving, mass * GRAVITY_MPS2 * np.sin(theta), 0.0)
     inertia = mass * (1.0 + params.rotating_mass_fraction) * np.asarray(accel_mps2, dtype=float)
+    # every force on the broadcast batch shape, whichever input carried it
+    shape = np.broadcast_shapes(rolling.shape, aero.shape, grade_n.shape, inertia.shape)
+    rolling, aero, grade_n, inertia = (x if x.shape == shape else np.broadcast_to(x, shape).copy()
+                                       for x in (rolling, aero, grade_n, inertia))
     return RoadForces(rolling_n=rolling, aero_n=aero, grade_n=grade_n, inertia_n=inertia)
 
 

@@ -52,7 +52,7 @@ def vehicle_from_mapping(data: Mapping[str, Any], source: str = "<mapping>"):
         raise ConfigError(f"{source}: missing required key 'type' "
                           f"(one of: {', '.join(sorted(_TYPES))})")
     kind = data["type"]
-    if kind not in _TYPES:
+    if not isinstance(kind, str) or kind not in _TYPES:
         close = difflib.get_close_matches(str(kind), list(_TYPES), n=1)
         hint = f"; did you mean '{close[0]}'?" if close else ""
         raise ConfigError(f"{source}: key 'type' = {kind!r} is not a vehicle type{hint} "

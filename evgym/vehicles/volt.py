@@ -115,6 +115,11 @@ class VoltParams:
     source: str = param("", doc="where the parameters came from")
 
     def __post_init__(self):
+        cs, b = self.charge_sustaining, self.battery
+        if not b.soc_min < cs.target_soc < b.soc_max:
+            raise ValueError(f"charge_sustaining.target_soc ({cs.target_soc:g}) must lie inside "
+                             f"the battery's usable window (soc_min {b.soc_min:g}, soc_max "
+                             f"{b.soc_max:g})")
         if abs(self.engine.inertia_kgm2 - self.drive_unit.engine_inertia_kgm2) > 1e-12:
             raise ValueError(
                 "engine.inertia_kgm2 and drive_unit.engine_inertia_kgm2 must agree (one "

@@ -180,3 +180,13 @@ def test_kinetic_energy_exactness_of_step_scheme(road):
     fv = road_forces(road, 0.5 * (v[1:] + v[:-1]), np.diff(v), np.zeros(v.size - 1),
                      np.full(v.size - 1, 20.0))
     assert abs(np.sum(fv.inertia_n * 0.5 * (v[1:] + v[:-1]))) < 1e-6
+
+
+def test_forces_share_the_batch_shape_whichever_input_carries_it(road):
+    v = np.array([0.0, 10.0, 20.0])
+    f = road_forces(road, v, 0.5, 0.0, 20.0)  # scalar acceleration, grade, ambient
+    forces = ("rolling_n", "aero_n", "grade_n", "inertia_n")
+    assert {getattr(f, k).shape for k in forces} == {(3,)}
+    g = road_forces(road, 10.0, np.array([0.0, 1.0]), 0.0, 20.0)  # only accel is batched
+    assert {getattr(g, k).shape for k in forces} == {(2,)}
+    np.testing.assert_allclose(g.aero_n, road_forces(road, 10.0, 0.0, 0.0, 20.0).aero_n)

@@ -77,15 +77,19 @@ the thermostat and catalyst at the warm-start value (a long EV stretch that cool
 the catalyst below light-off is paid in the replay: ~1-3 g on UDDS), time since
 the last switch long (the pump spike's tail, ~0.004 g per switch, is not seen).
 Pass 2 (``passes=2``, the default) fills all of them per step from pass 1's
-forward trajectory; on UDDS (61 nodes) this takes the replay gap from +2.3 % to
-+0.5 % and finds a 1.4 % better policy.
+forward trajectory. Its effect on UDDS is mixed (docs/dp.md, grid table): at 61
+nodes the replayed SOC-corrected cost goes from 321.7 g (one pass) to 324.1 g (two,
+where the costate terminal of the second pass ends the run at SOC 0.165); the `dp`
+agent's 121 nodes with two passes give 320.35 g, the replay 0.26 % below the value.
 
 Terminal cost (``terminal``): ``"costate"`` (default): pass 1 charges the deficit
 below the target at 2 x the SAE J1711 fuel equivalent (``"constraint"``), pass 2
 uses the marginal value of SOC the first pass found, lambda = -dJ0/dSOC at the
 initial SOC (0.74-0.82 x the J1711 rate on UDDS/HWFET/US06), with slopes lambda
-x 1.25 below and lambda x 0.75 above the target: the final SOC stays at the
-target (within ~0.25 % SOC) while the kink that interpolation smears is small.
+x 1.25 below and lambda x 0.75 above the target: the kink that interpolation
+smears is small, and with the `dp` agent's 121 nodes the final SOC ends within
+0.15 % SOC of the target on UDDS, HWFET and US06 (coarser grids can end lower:
+SOC 0.162 at 41 nodes on UDDS; docs/dp.md).
 ``"constraint"``: ``terminal_factor`` (2) x the J1711 equivalent of the deficit,
 no credit above. ``"soc-corrected"``: the J1711 equivalent both ways (the DP then
 minimises SOC-corrected fuel itself -- and charges to the top of the grid: the

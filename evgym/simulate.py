@@ -6,7 +6,7 @@ over vehicles: every step is one batched physics call) and return a
 breakdown and the energy audit are computed. ``simulate`` picks the right one from
 the parameter type.
 
-The energy audit (DESIGN.md "Energy audit") is per vehicle type: a result carries
+The energy audit (docs/design.md "Energy audit") is per vehicle type: a result carries
 the trace names of its energy *sources* (what enters: fuel, the cells' OCV x I,
 demand the powertrain could not meet) and *sinks* (losses, road work, storage
 changes), and the residual sum(sources) - sum(sinks) is reported relative to the

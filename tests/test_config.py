@@ -1,6 +1,6 @@
 """Validated YAML configuration (evgym.config, evgym.vehicles.loader).
 
-DESIGN.md: unknown keys (with a close-match hint), missing keys and out-of-range
+docs/design.md: unknown keys (with a close-match hint), missing keys and out-of-range
 values are errors that name the file and key; ``extends`` resolution; nothing a user
 passes in is modified.
 """

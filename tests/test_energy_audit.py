@@ -1,4 +1,4 @@
-"""Cycle-level energy audit (DESIGN.md "Energy audit").
+"""Cycle-level energy audit (docs/design.md "Energy audit").
 
 cells (OCV I) + unmet = battery loss + road work + drivetrain losses + accessories
 + friction braking + change in kinetic and potential energy, over whole cycles,

@@ -101,7 +101,8 @@ MODE_RANGE = (0, 4)  # EV1, EV2, LER, FER, HER (schema.py)
 # As drive cycles (evgym.cycles): no public road is steeper than 100 % (assumption).
 MAX_ABS_GRADE = 1.0
 
-# Unit suffixes of the schema's file columns (DESIGN.md table plus the edge units).
+# Unit suffixes of the schema's file columns (docs/design.md "Conventions", plus the edge
+# units).
 _UNIT_SUFFIXES = ("s", "m", "mps", "kph", "mph", "pct", "c", "a", "v", "gps", "radps", "rpm",
                   "nm", "w")
 _EDGE_UNITS = {"kph": "km/h", "mph": "mph", "pct": "%", "rpm": "rpm"}

@@ -1,7 +1,7 @@
 """Replay a measured log through the model, batched over parameter sets.
 
 Each log is driven on its own speed, grade and ambient temperature. The batch
-axis carries parameter perturbations (DESIGN.md: "batch = parameter
+axis carries parameter perturbations (docs/design.md: "batch = parameter
 perturbations for sensitivities"): B vehicles that differ only in a few scalars
 are stacked into one parameter object (:func:`~evgym.discrepancy.effects.stack_params`)
 and stepped together, so the sensitivities of every effect cost one batched run.

@@ -1,7 +1,7 @@
 """The measured-log schema: column names, units, sensor resolutions.
 
 A measured log is a table (CSV or Parquet) with one row per time stamp. Column
-names carry their unit as a suffix (DESIGN.md); the loader converts edge units
+names carry their unit as a suffix (docs/design.md); the loader converts edge units
 (km/h, mph, %, rpm) to SI. Signals may be logged at different rates: a column
 may be empty on rows where that signal was not sampled (a CAN log merged on one
 time axis). A run of empty cells longer than ``max_gap_s`` inside a signal is an

@@ -50,7 +50,7 @@ from evgym.cycles import DriveCycle, load_cycle
 from evgym.cycles.cycle import AMBIENT_RANGE_C
 from evgym.vehicles.rows import scatter_rows
 
-# Scales of the cycle features (DESIGN.md "Envs": documented, scaled features).
+# Scales of the cycle features (docs/design.md "Envs": documented, scaled features).
 SPEED_SCALE_MPS = 40.0
 ACCEL_SCALE_MPS2 = 4.0
 AMBIENT_SCALE_C = 50.0

@@ -51,7 +51,7 @@ The reaction torques at grounded members do no work and drop out. Ideal gears
 conserve power exactly: sum_i T_i w_i = T_carrier w_carrier + d/dt(kinetic energy);
 mesh, bearing and chain losses are lumped into one final-drive efficiency.
 
-Clipping (quasi-static, DESIGN.md): the output speed and acceleration are imposed
+Clipping (quasi-static, docs/design.md): the output speed and acceleration are imposed
 by the cycle; the engine torque request is clipped to its envelope; in LER and HER
 the engine speed is clipped to the window in which engine, MGA and MGB all stay
 within their speed limits, the engine acceleration is reduced if no machine torque

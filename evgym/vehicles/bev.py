@@ -1,6 +1,6 @@
 """Battery-electric vehicle assembly (single- or multi-speed), one batched step.
 
-Data flows one way (DESIGN.md): cycle step -> road load -> controls (gear,
+Data flows one way (docs/design.md): cycle step -> road load -> controls (gear,
 regen fraction) -> gearbox -> machine envelope and losses -> inverter ->
 electrical bus (+ accessories, HVAC) -> battery -> step result.
 

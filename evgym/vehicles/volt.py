@@ -1,6 +1,6 @@
 """Chevrolet Volt Gen II style multi-mode PHEV assembly, one batched step.
 
-Data flow (DESIGN.md): cycle step -> road load -> controls (mode, engine power
+Data flow (docs/design.md): cycle step -> road load -> controls (mode, engine power
 request, regen fraction) -> engine operating point (optimal line, or fixed speed in
 FER) -> drive unit (two planetary sets, five modes, inertia terms, limits) ->
 machines MGA/MGB and their inverters -> HV bus (+ 12 V, HVAC, drive-unit

@@ -23,7 +23,10 @@ at light load, or a battery that refuses charge), the surplus would either overd
 the axle or vanish as refused charge. The request is lowered by that surplus and
 the step solved again for those rows (at most :data:`SURPLUS_PASSES` times), as the
 hybrid controller limits engine torque to what the battery and machines accept; a
-remainder is reported (negative ``unmet_batt_w``).
+remainder is reported (negative ``unmet_batt_w`` or ``unmet_wheel_w``). Not covered:
+axle power that comes from the engine slowing down (its rotating energy) when a
+request falls faster than the machines can absorb, e.g. at steps well under 1 s;
+that shows as negative ``unmet_wheel_w`` too.
 
 Machines: their loss maps are booked whenever they spin or carry torque (the
 road-load coefficients of this vehicle are derived from drag and rolling
@@ -75,6 +78,7 @@ from evgym.physics.inverter import InverterParams, inverter_loss_w
 from evgym.physics.machine import MachineParams, machine_loss_w, phase_current_a
 from evgym.physics.road_load import RoadLoadParams, road_forces
 from evgym.vehicles.bev import StepDemand
+from evgym.vehicles.rows import scatter_rows, take_rows
 
 MODE_NAMES = du.MODE_NAMES
 # ASSUMPTION: fuel-to-battery efficiency of charge-sustaining charging, for SOC
@@ -293,8 +297,6 @@ def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
     cannot take"). ``limit_surplus=False`` leaves every request as given (the
     surplus is then reported as refused charge or axle overdrive): the DP prices
     each of its controls as one fixed engine operating point, so it uses that."""
-    from evgym.vehicles.rows import scatter_rows, take_rows
-
     res, nxt = _volt_step_once(p, state, demand, controls)
     if not limit_surplus:
         return res, nxt

@@ -1186,9 +1186,13 @@ class DPAgent(Agent):
 
 
 def _dp_factory(env, arg: str | None = None, **kwargs) -> DPAgent:
-    """``dp`` or ``dp:PRESET`` (coarse, medium, fine)."""
+    """``dp`` or ``dp:PRESET`` (coarse, medium, fine; case and spaces ignored)."""
     if arg is not None:
-        kwargs.setdefault("preset", arg)
+        preset = arg.strip().lower()
+        if "preset" in kwargs and kwargs["preset"] != preset:
+            raise ValueError(f"agent spec 'dp:{arg}' and preset={kwargs['preset']!r} disagree; "
+                             "give the preset once")
+        kwargs["preset"] = preset
     return DPAgent(env, **kwargs)
 
 

@@ -199,7 +199,7 @@ def check_agents(agents: Sequence[str], kind: str, vehicle: str,
             if params is None:
                 params = resolve_vehicle(vehicle)[1]
             # the grid the dp agent would solve on (the spec's preset, else its default)
-            preset = spec.partition(":")[2].strip() or DPAgent.DEFAULT_PRESET
+            preset = spec.partition(":")[2].strip().lower() or DPAgent.DEFAULT_PRESET
             n_soc = dp_settings(preset, "volt")["n_soc"]
             problem = default_grid_problem(params, initial_soc(kind, mode, params), n_soc=n_soc)
             if problem is not None:
@@ -432,9 +432,14 @@ def evaluate(vehicle: str, agents: Sequence[str], cycles: Sequence, mode: str = 
     check_agents(agents, kind, name, env_id, mode=mode, params=params)
     from evgym.cycles import load_cycle
 
-    for c in cycles:
-        if not hasattr(c, "time_s"):
-            load_cycle(c)  # an unknown name or a bad file fails before any run
+    # an unknown name or a bad file fails before any run; rows and the gaps to DP are
+    # keyed by cycle name, so two cycles of one name would be compared crosswise
+    names = [c.name if hasattr(c, "time_s") else load_cycle(c).name for c in cycles]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise ValueError(f"cycles must have distinct names (results and gaps to DP are keyed "
+                         f"by them): {', '.join(repr(n) for n in repeated)} more than once; "
+                         "give each cycle its own name")
     results = []
     for cyc in cycles:
         for spec in agents:

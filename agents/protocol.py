@@ -65,11 +65,17 @@ AgentFactory = Callable[..., Agent]
 _REGISTRY: dict[str, tuple[AgentFactory, str | None, tuple[str, ...], str | None]] = {}
 
 
-def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None = None,
-                   vehicles: tuple[str, ...] = ("bev", "volt"),
+_UNSET: Any = object()
+
+
+def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None = _UNSET,
+                   vehicles: tuple[str, ...] = _UNSET,
                    argument: str | None = None) -> None:
     """Make ``make_agent(name, env)`` build ``factory(env, **kwargs)``, and
     ``make_agent("name:ARG", env)`` build ``factory(env, arg="ARG", **kwargs)``.
+
+    ``action_mode`` and ``vehicles`` default to the factory's class attributes when it
+    is an :class:`Agent` subclass (else: the env's default action mode, both kinds).
 
     Names are case-insensitive (stored lower-case, as specs are looked up); they may
     not contain ``:`` (it starts a spec's argument) or ``,`` (it separates the specs
@@ -80,7 +86,12 @@ def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None 
     key = str(name).strip().lower()
     if not key or ":" in key or "," in key:
         raise ValueError(f"agent name must be non-empty without ':' or ',', got {name!r}")
-    _REGISTRY[key] = (factory, action_mode, vehicles, argument)
+    is_agent = isinstance(factory, type) and issubclass(factory, Agent)
+    if action_mode is _UNSET:
+        action_mode = factory.action_mode if is_agent else None
+    if vehicles is _UNSET:
+        vehicles = tuple(factory.vehicles) if is_agent else ("bev", "volt")
+    _REGISTRY[key] = (factory, action_mode, tuple(vehicles), argument)
 
 
 def _split(spec: str) -> tuple[str, str | None]:
@@ -105,10 +116,25 @@ def agent_info(spec: str) -> tuple[str, str | None, tuple[str, ...]]:
 
 def make_agent(spec: str, env, **kwargs: Any) -> Agent:
     """Build a registered agent for ``env`` from ``spec`` ("name" or "name:arg")."""
-    name, _, _ = agent_info(spec)
+    name, _, vehicles = agent_info(spec)
+    kind = _env_vehicle_kind(env)
+    if kind is not None and kind not in vehicles:
+        raise ValueError(f"agent '{spec}' does not drive a {kind.upper()} env (it supports: "
+                         f"{', '.join(vehicles)})")
     _, arg = _split(spec)
     factory = _REGISTRY[name][0]
     return factory(env, arg=arg, **kwargs) if arg is not None else factory(env, **kwargs)
+
+
+def _env_vehicle_kind(env) -> str | None:
+    """"volt" or "bev" for an evgym env (its core's vehicle parameters); None when the
+    env does not say (a user's env: the agent is trusted to fit it)."""
+    params = getattr(getattr(getattr(env, "unwrapped", env), "core", None), "params", None)
+    if params is None:
+        return None
+    from evgym.vehicles.volt import VoltParams
+
+    return "volt" if isinstance(params, VoltParams) else "bev"
 
 
 def registered_agents() -> list[str]:

@@ -652,12 +652,33 @@ def benchmark_agents(vehicles: Sequence[str], cycles: Sequence[str]) -> tuple[li
     return results, notes
 
 
+def _vehicle_file(name: str):
+    from evgym.vehicles.loader import resolve_vehicle_path
+
+    try:
+        return resolve_vehicle_path(name).resolve()
+    except ValueError:
+        return name  # unknown: reported by the run with its own message
+
+
+def _refuse_repeats(flag: str, values, key) -> None:
+    """An option given twice (or by two aliases of one thing) would run it twice."""
+    seen: dict = {}
+    for v in values:
+        k = key(v)
+        if k in seen:
+            raise UserError(f"{flag} {v!r} repeats {flag} {seen[k]!r}; give each once")
+        seen[k] = v
+
+
 def cmd_benchmark(args) -> int:
     from evgym import report
     from evgym.cycles import bundled_cycle_names
 
     vehicles = args.vehicle or list(BENCHMARK_VEHICLES)
     cycles = args.cycle or bundled_cycle_names()
+    _refuse_repeats("--vehicle", vehicles, _vehicle_file)
+    _refuse_repeats("--cycle", cycles, str.lower)
     for name in cycles:
         if name not in bundled_cycle_names():
             raise UserError(f"--cycle {name!r}: benchmark runs bundled cycles only "

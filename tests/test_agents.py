@@ -494,3 +494,46 @@ def test_a_file_that_is_not_a_model_is_refused(capsys, tmp_path):
         ["evaluate", "--vehicle", "bolt2", "--agents", f"ppo:{notes}", "--cycles", "udds"]))
     _, err = capsys.readouterr()
     assert rc == 2 and "is not a saved SB3 model (a .zip)" in err
+
+
+def test_make_agent_refuses_an_agent_of_another_vehicle():
+    volt = gym.make("evgym/VoltPHEV-v0")
+    bolt2 = gym.make("evgym/Bolt2Speed-v0")
+    with pytest.raises(ValueError, match="agent 'max-regen' does not drive a VOLT env"):
+        make_agent("max-regen", volt)
+    with pytest.raises(ValueError, match="agent 'ecms' does not drive a BEV env"):
+        make_agent("ecms", bolt2)
+
+
+def test_register_agent_takes_the_class_attributes_and_dp_presets_ignore_case():
+    from agents import protocol
+    from agents.dp import DPAgent
+
+    class Coast(protocol.Agent):
+        name, action_mode, vehicles = "coast", "regen", ("bev",)
+
+        def act(self, obs, info):
+            return np.zeros(1, np.float32)
+
+    protocol.register_agent("coast", Coast)
+    try:
+        assert protocol.agent_info("coast") == ("coast", "regen", ("bev",))
+        with pytest.raises(ValueError, match="does not drive"):
+            harness.check_agents(["coast"], "volt", "volt")
+    finally:
+        del protocol._REGISTRY["coast"]
+    env = gym.make("evgym/Bolt2Speed-v0")
+    agent = make_agent("dp: Coarse", env)
+    assert isinstance(agent, DPAgent) and agent.dp_kwargs["passes"] == 1
+    with pytest.raises(ValueError, match="disagree"):
+        make_agent("dp:coarse", env, preset="fine")
+
+
+def test_two_cycles_of_one_name_are_refused():
+    from evgym.cycles import cycle_from_arrays
+
+    t = np.arange(31.0)
+    v = np.minimum(t, 30.0 - t).clip(0.0) * 0.8
+    a, b = cycle_from_arrays(t, v), cycle_from_arrays(t, 1.5 * v)  # both "custom"
+    with pytest.raises(ValueError, match="cycles must have distinct names.*'custom'"):
+        harness.evaluate("bolt", ["max-regen", "dp"], [a, b])

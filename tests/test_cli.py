@@ -310,6 +310,8 @@ def test_bad_config_key_names_file_and_key(capsys, tmp_path):
     ["simulate", "--vehicle", "volt", "--cycle", "udds", "--mode", "blended"],
     ["simulate", "--vehicle", "volt", "--cycle", "udds", "--cold-start", "--warm-start"],
     ["range", "--vehicle", "volt"],
+    # one vehicle twice (two aliases): every table would hold it twice
+    ["benchmark", "--skip-agents", "--vehicle", "bolt2", "--vehicle", "bolt_2speed"],
     ["range"],
     [],
 ])

@@ -149,6 +149,48 @@ def test_conformance_failure_names_the_difference(monkeypatch):
         check_vector_matches_single("evgym/BoltBEV-v0", num_envs=2, n_steps=5, **FAST)
 
 
+class _UserEnv(gym.Env):
+    """A user's env for the conformance suite: observation x in [0, 1], one step per
+    action; ``escape_at`` makes x leave its space from that step on."""
+
+    observation_space = gym.spaces.Box(0.0, 1.0, (1,), np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, escape_at=None):
+        self.escape_at = escape_at
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return np.array([0.5], np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        x = 2.0 if self.escape_at is not None and self.t >= self.escape_at else 0.5
+        return np.array([x], np.float32), 0.0, False, self.t >= 50, {}
+
+
+@pytest.fixture
+def user_env_ids():
+    ids = {"ok": "user/Fine-v0", "escapes": "user/Escapes-v0"}
+    gym.register(ids["ok"], entry_point=_UserEnv)
+    gym.register(ids["escapes"], entry_point=_UserEnv, kwargs={"escape_at": 20})
+    yield ids
+    for i in ids.values():
+        gym.registry.pop(i, None)
+
+
+def test_conformance_suite_on_user_envs(user_env_ids):
+    from evgym.testing import check_all, check_determinism
+
+    check_all(user_env_ids["ok"], sb3=False, vector=False)  # no vector entry point: skipped
+    with pytest.raises(AssertionError, match="no vector_entry_point is registered"):
+        check_vector_matches_single(user_env_ids["ok"], num_envs=2, n_steps=5)
+    with pytest.raises(AssertionError, match=r"observation at transition 20 .* not in the "
+                                             r"observation space: feature 0 = 2\.0 outside"):
+        check_determinism(user_env_ids["escapes"], n_steps=40)
+
+
 # --------------------------------------------------------------------------- errors
 
 

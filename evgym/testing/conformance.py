@@ -16,7 +16,8 @@ how to fix it (as PettingZoo's shipped API tests do):
   (needs stable-baselines3, the ``rl`` extra); warnings other than SB3's advice
   to use a [-1, 1] Box action space are failures.
 - :func:`check_determinism`: two same-seed rollouts with seeded random actions
-  match exactly (observation, reward, terminated, truncated, numeric info).
+  match exactly (observation, reward, terminated, truncated, numeric info), and
+  every observation of them lies in the observation space.
 - :func:`check_pickle`: a pickle round-trip mid-episode continues identically.
 - :func:`check_vector_matches_single`: the native vector env equals N single
   envs seeded ``seed + i``, step by step, autoresets included.
@@ -242,9 +243,29 @@ def check_determinism(env_id: str, seed: int = 0, n_steps: int = 200, **kwargs: 
                 "attributes shared between instances, and avoid set-iteration order.")
         for t, (a, b) in enumerate(zip(r1, r2, strict=True)):
             _assert_same_transition(f"{label}: same-seed rollouts differ", t, env1, a, b, hint)
+            _assert_in_space(label, t, env1, a[0])
     finally:
         env1.close()
         env2.close()
+
+
+def _assert_in_space(label: str, step: int, env, obs) -> None:
+    """Every observation of a rollout lies in the observation space (the Gymnasium
+    checker looks at the first few steps only)."""
+    space = env.observation_space
+    if space.contains(obs):
+        return
+    where = ""
+    if isinstance(space, gymnasium.spaces.Box):
+        o = np.asarray(obs, dtype=np.float64).reshape(space.shape)
+        bad = np.flatnonzero(~((o >= space.low) & (o <= space.high)) | ~np.isfinite(o))
+        if bad.size:
+            i = int(bad[0])
+            where = (f": feature {i}{_obs_name(env, i)} = {float(o.flat[i])!r} outside "
+                     f"[{space.low.flat[i]}, {space.high.flat[i]}]")
+    raise AssertionError(f"{label}: the observation at transition {step} (resets included) "
+                         f"is not in the observation space{where}. Clip the feature into its "
+                         "bounds, widen the bounds, or fix the value that escapes them.")
 
 
 def check_pickle(env_id: str, seed: int = 0, n_steps: int = 100, **kwargs: Any) -> None:
@@ -326,6 +347,11 @@ def check_vector_matches_single(env_id: str, num_envs: int = 4, seed: int = 0,
     from gymnasium.vector import AutoresetMode
 
     label = _label(env_id, {"num_envs": num_envs, **kwargs})
+    if gymnasium.spec(env_id).vector_entry_point is None:
+        raise AssertionError(f"{label}: no vector_entry_point is registered, so there is no "
+                             "native vector env to compare; register one "
+                             "(gymnasium.register(..., vector_entry_point=...)) or skip this "
+                             "check (check_all(..., vector=False))")
     venv = gymnasium.make_vec(env_id, num_envs=num_envs,
                               vectorization_mode="vector_entry_point", **kwargs)
     singles = [gymnasium.make(env_id, **kwargs) for _ in range(num_envs)]
@@ -382,11 +408,13 @@ def _check_env_i(label, t, i, env, single, vec, hint) -> None:
                              f"{hint}")
 
 
-def check_all(env_id: str, *, sb3: bool = True, **kwargs: Any) -> None:
-    """Every check above on one env variant (``sb3=False`` skips the SB3 checker)."""
+def check_all(env_id: str, *, sb3: bool = True, vector: bool = True, **kwargs: Any) -> None:
+    """Every check above on one env variant (``sb3=False`` skips the SB3 checker,
+    ``vector=False`` the native vector env's, for an env registered without one)."""
     check_gymnasium(env_id, **kwargs)
     if sb3:
         check_sb3(env_id, **kwargs)
     check_determinism(env_id, **kwargs)
     check_pickle(env_id, **kwargs)
-    check_vector_matches_single(env_id, **kwargs)
+    if vector:
+        check_vector_matches_single(env_id, **kwargs)

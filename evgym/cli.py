@@ -697,6 +697,10 @@ def cmd_benchmark(args) -> int:
 
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
+    removed = report.clear_previous_report(out_dir / "report.md")
+    if removed:
+        _progress(f"{PROG}: {out_dir}: removed the previous benchmark report and its "
+                  f"{len(removed) - 1} plot(s)")
     plots = {}
     for vehicle in vehicles:
         vrows = [r for r in runs if r["vehicle_key"] == vehicle]
@@ -709,8 +713,8 @@ def cmd_benchmark(args) -> int:
     v_head, v_cells = table_cells(volt_runs, VOLT_COLUMNS)
     sections = [
         ("Energy per cycle", report.markdown_table(e_head, e_cells),
-         "Battery terminal energy (discharge positive) and fuel over each bundled "
-         "cycle. BEVs start at SOC 0.9 and 20 degC; the Volt at 22 degC, charge "
+         "Battery terminal energy (discharge positive) and fuel over each cycle run ("
+         + ", ".join(cycles) + "). BEVs start at SOC 0.9 and 20 degC; the Volt at 22 degC, charge "
          "sustaining (CS) from its target SOC with a warm or a cold (coolant and "
          "catalyst at ambient) engine, and charge depleting (CD) from SOC 0.9. "
          "Shifts (BEV) or mode switches (Volt). The audit error is the relative "
@@ -763,8 +767,11 @@ def cmd_benchmark(args) -> int:
                    "gear every step")
                 + "." + (" " + "; ".join(notes) + "." if notes else "")))
         images += harness.plots(agent_results, out_dir / "agents")
+    command = " ".join(["evgym benchmark", *(f"--vehicle {v}" for v in args.vehicle or ()),
+                        *(f"--cycle {c}" for c in args.cycle or ()),
+                        *(["--skip-agents"] if args.skip_agents else [])])
     md_path = report.write_benchmark_report(out_dir / "report.md", sections=sections,
-                                            images=images)
+                                            images=images, command=command)
     _progress(f"{PROG}: wrote {md_path}")
     if args.json:
         from agents.harness import json_rows

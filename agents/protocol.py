@@ -132,9 +132,9 @@ def _env_vehicle_kind(env) -> str | None:
     params = getattr(getattr(getattr(env, "unwrapped", env), "core", None), "params", None)
     if params is None:
         return None
-    from evgym.vehicles.volt import VoltParams
+    from agents.rule_agents import vehicle_kind
 
-    return "volt" if isinstance(params, VoltParams) else "bev"
+    return vehicle_kind(params)
 
 
 def registered_agents() -> list[str]:

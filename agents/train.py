@@ -485,9 +485,9 @@ def env_arguments(env_id: str) -> list[str]:
 
 
 def _check_int(value, where: str, lo: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
-            or int(value) < lo:
-        raise ConfigError(f"{where} must be an integer >= {lo}, got {value!r}")
+    expected = _hp_int(lo)(value)
+    if expected is not None:
+        raise ConfigError(f"{where} must be {expected}, got {value!r}")
     return int(value)
 
 

@@ -300,15 +300,15 @@ def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
     res, nxt = _volt_step_once(p, state, demand, controls)
     if not limit_surplus:
         return res, nxt
-    n = res.engine_power_w.shape[0]
-    mode = np.broadcast_to(controls.mode, (n,))
-    regen = np.broadcast_to(controls.regen_fraction, (n,))
     prev_p = prev_s = None
     for _ in range(SURPLUS_PASSES):
         surplus = engine_surplus_w(res)
         idx = np.flatnonzero(surplus > SURPLUS_TOL_W)
         if idx.size == 0:
             break
+        n = surplus.shape[0]
+        mode = np.broadcast_to(controls.mode, (n,))
+        regen = np.broadcast_to(controls.regen_fraction, (n,))
         power, s_now = res.engine_power_w[idx], surplus[idx]
         # first pass: surplus / path efficiency; then a secant step on each row's own
         # surplus-vs-power slope (overdrive through a split mode changes less than

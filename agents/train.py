@@ -497,7 +497,8 @@ def _is_number(v) -> bool:
 
 def _hp_int(lo: int):
     def check(v):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or v < lo:
+        if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                or v != int(v) or v < lo):
             return f"an integer >= {lo}"
         return None
     return check

@@ -145,6 +145,9 @@ def test_config_unknown_key_has_hint(tmp_path):
     # SB3 hyperparameters of the wrong type or range: named, before any training
     ("evgym/VoltPHEV-v0:\n  ppo:\n    n_steps: sixty-four\n",
      r"ppo\.n_steps must be an integer >= 1, got 'sixty-four'"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    n_timesteps: .inf\n",
+     r"ppo\.n_timesteps must be an integer >= 1, got inf"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    n_steps: .nan\n", r"ppo\.n_steps must be an integer"),
     ("evgym/VoltPHEV-v0:\n  ppo:\n    gamma: high\n",
      r"ppo\.gamma must be a number in \[0, 1\], got 'high'"),
     ("evgym/VoltPHEV-v0:\n  ppo:\n    gae_lambda: 1.5\n", r"gae_lambda must be a number in"),

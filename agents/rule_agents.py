@@ -47,8 +47,8 @@ from agents.volt_rules import (
     volt_supervisor,
 )
 from evgym.physics import engine as eng
-from evgym.physics.inverter import inverter_loss_w
-from evgym.physics.machine import machine_loss_w, max_torque_nm, phase_current_a
+from evgym.physics.inverter import inverter_loss_w, inverter_phase_current_a
+from evgym.physics.machine import machine_loss_w, max_torque_nm
 from evgym.vehicles.bev import BEVParams, BEVState, StepDemand
 from evgym.vehicles.volt import FER, HER, LER, N_MODES, VoltControls, VoltParams, VoltState
 
@@ -217,7 +217,7 @@ def _gear_loss_w(p: BEVParams, gear: int, v_mps, wheel_torque_nm, v_dc: float):
     t = np.where(wheel_torque_nm >= 0.0, wheel_torque_nm / (ratio * eta),
                  wheel_torque_nm * eta / ratio)
     loss = machine_loss_w(p.machine, w, t) + inverter_loss_w(
-        p.inverter, phase_current_a(p.machine, w, t), v_dc, np.abs(t) > 1e-9)
+        p.inverter, inverter_phase_current_a(p.machine, w, t, v_dc), v_dc, np.abs(t) > 1e-9)
     gb = np.abs(t * w) * (1.0 - eta)
     feasible = (np.abs(t) <= max_torque_nm(p.machine, w) * (1.0 + 1e-9)) & (
         w <= p.machine.max_speed_radps * (1.0 + 1e-9))

@@ -12,6 +12,16 @@ current. k_lin lumps the device threshold voltage and the switching energy per a
 method of bolt_bev_model_validated ("High-Voltage DC-AC Inverter Motor Controller
 Model": loss from an IGBT module sized for the machine at 350 V DC), reduced to
 three coefficients; their values per vehicle are in its YAML.
+
+The current the devices carry is bounded below by the voltage the bridge can
+apply. A two-level bridge on V_dc gives at most the six-step fundamental, phase
+amplitude 2 V_dc / pi (rms sqrt(2) V_dc / pi), so an AC power P_ac = 3 V I cos(phi)
+needs I >= |P_ac| / (3 sqrt(2) V_dc / pi). :func:`inverter_phase_current_a` applies
+that bound to the machine model's current (torque / k_t plus the field-weakening
+part), which by itself can fall below it at high speed: for the Bolt machine it
+gives up to ~760 W of AC power per amp at 8810 rpm, where 350 V allows at most
+~470 W/A. The machine's own loss map keeps its current model (its coefficients
+are set against the published map with it); only the inverter sees the bound.
 """
 
 from __future__ import annotations
@@ -21,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.machine import MachineParams, machine_loss_w, phase_current_a
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,6 +44,24 @@ class InverterParams:
                                            doc="on-resistance conduction, per A^2")
     reference_voltage_v: float = param(350.0, unit="V", lo=10.0, hi=2000.0,
                                        doc="DC voltage at which the switching term was set")
+
+
+SIX_STEP_PHASE_RMS_PER_VDC = np.sqrt(2.0) / np.pi  # highest fundamental phase rms / V_dc
+
+
+def inverter_phase_current_a(machine: MachineParams, speed_radps, torque_nm, dc_voltage_v):
+    """RMS phase current through the bridge at each (speed, torque, DC voltage).
+
+    The machine model's current (:func:`~evgym.physics.machine.phase_current_a`), but
+    never less than the AC power over the most the bridge can apply, 3 x the
+    six-step phase rms sqrt(2) V_dc / pi (unity power factor): a physical lower bound.
+    """
+    w = np.asarray(speed_radps, dtype=float)
+    t = np.asarray(torque_nm, dtype=float)
+    ac_w = t * w + machine_loss_w(machine, w, t)
+    v_max = 3.0 * SIX_STEP_PHASE_RMS_PER_VDC * np.maximum(np.asarray(dc_voltage_v, dtype=float),
+                                                          1e-9)
+    return np.maximum(phase_current_a(machine, w, t), np.abs(ac_w) / v_max)
 
 
 def inverter_loss_w(p: InverterParams, phase_current_a, dc_voltage_v, enabled):

@@ -89,8 +89,8 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.inverter import InverterParams, inverter_loss_w
-from evgym.physics.machine import MachineParams, machine_loss_w, max_torque_nm, phase_current_a
+from evgym.physics.inverter import InverterParams, inverter_loss_w, inverter_phase_current_a
+from evgym.physics.machine import MachineParams, machine_loss_w, max_torque_nm
 
 EV1, EV2, LER, FER, HER = 0, 1, 2, 3, 4
 MODE_NAMES = ("EV1", "EV2", "LER", "FER", "HER")
@@ -435,9 +435,9 @@ def _ev2_split(mga, mgb, inverters, v_dc, w_a, w_b, s, j_ac, j_bc, a_lo, a_hi, b
         if inverters is not None:
             inv_a, inv_b = inverters
             v = v_dc[..., None]
-            total = total + inverter_loss_w(inv_a, phase_current_a(mga, wa, t_a), v,
+            total = total + inverter_loss_w(inv_a, inverter_phase_current_a(mga, wa, t_a, v), v,
                                             np.abs(t_a) > 1e-9)
-            total = total + inverter_loss_w(inv_b, phase_current_a(mgb, wb, t_b), v,
+            total = total + inverter_loss_w(inv_b, inverter_phase_current_a(mgb, wb, t_b, v), v,
                                             np.abs(t_b) > 1e-9)
         return total
 

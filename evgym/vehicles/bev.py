@@ -23,12 +23,11 @@ from evgym.physics import battery as batt
 from evgym.physics.auxiliaries import AuxParams, accessory_power_w, hvac_power_w
 from evgym.physics.brakes import RegenParams, split_braking
 from evgym.physics.gearbox import GearboxParams, gear_efficiency, gear_ratio
-from evgym.physics.inverter import InverterParams, inverter_loss_w
+from evgym.physics.inverter import InverterParams, inverter_loss_w, inverter_phase_current_a
 from evgym.physics.machine import (
     MachineParams,
     machine_loss_w,
     max_torque_nm,
-    phase_current_a,
 )
 from evgym.physics.road_load import RoadLoadParams, road_forces
 
@@ -146,7 +145,7 @@ def feasible_gear(p: BEVParams, requested, v_mps) -> tuple[np.ndarray, np.ndarra
 
 def _traction_electrical_w(p: BEVParams, w, torque, v_dc):
     loss = machine_loss_w(p.machine, w, torque)
-    inv = inverter_loss_w(p.inverter, phase_current_a(p.machine, w, torque), v_dc,
+    inv = inverter_loss_w(p.inverter, inverter_phase_current_a(p.machine, w, torque, v_dc), v_dc,
                           np.abs(torque) > 1e-9)
     loss = np.where(np.abs(torque) > 1e-9, loss, 0.0)
     return torque * w + loss + inv, loss, inv

@@ -12,7 +12,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from evgym.physics.inverter import inverter_loss_w
+from evgym.physics.inverter import (
+    SIX_STEP_PHASE_RMS_PER_VDC,
+    inverter_loss_w,
+    inverter_phase_current_a,
+)
 from evgym.physics.machine import (
     RPM_TO_RADPS,
     efficiency_map,
@@ -180,8 +184,35 @@ def _inverter_efficiency(bolt, grid, v_dc=350.0):
     machine = bolt.machine
     ww, tt, inside = grid
     ac = tt * ww + machine_loss_w(machine, ww, tt)
-    inv = inverter_loss_w(bolt.inverter, phase_current_a(machine, ww, tt), v_dc, True)
+    inv = inverter_loss_w(bolt.inverter, inverter_phase_current_a(machine, ww, tt, v_dc), v_dc,
+                          True)
     return np.where(inside, ac / (ac + inv), 0.0)
+
+
+@pytest.mark.parametrize("v_dc", [300.0, 350.0, 400.0])
+def test_inverter_current_respects_the_bridge_voltage_limit(bolt, grid, v_dc):
+    machine = bolt.machine
+    ww, tt, inside = grid
+    ac = tt * ww + machine_loss_w(machine, ww, tt)
+    i = inverter_phase_current_a(machine, ww, tt, v_dc)
+    i_machine = phase_current_a(machine, ww, tt)
+    # never below the machine model's current, and AC power per amp never above
+    # 3 x the six-step phase rms (sqrt(2) V_dc / pi, unity power factor)
+    assert np.all(i >= i_machine)
+    v_max = 3.0 * np.sqrt(2.0) / np.pi * v_dc
+    assert SIX_STEP_PHASE_RMS_PER_VDC == pytest.approx(np.sqrt(2.0) / np.pi)
+    assert np.all(np.abs(ac[inside]) / i[inside] <= v_max * (1.0 + 1e-12))
+    # the machine model alone exceeds it at top speed and full power (~760 W/A at
+    # 350 V), so the bound binds there; at low speed it does not
+    top = (ww > 0.95 * machine.max_speed_radps) & inside & (tt > 100.0)
+    assert np.all(np.abs(ac[top]) / i_machine[top] > v_max)
+    np.testing.assert_allclose(i[top], np.abs(ac[top]) / v_max, rtol=1e-12)
+    low = inside & (ww < 200.0)
+    np.testing.assert_array_equal(i[low], i_machine[low])
+    # generating: the same bound on |P_ac|
+    ig = inverter_phase_current_a(machine, ww[top], -tt[top], v_dc)
+    ac_g = -tt[top] * ww[top] + machine_loss_w(machine, ww[top], -tt[top])
+    np.testing.assert_allclose(ig, np.abs(ac_g) / v_max, rtol=1e-12)
 
 
 def test_inverter_efficiency_plausible(bolt, grid):

@@ -78,9 +78,9 @@ the catalyst below light-off is paid in the replay: ~1-3 g on UDDS), time since
 the last switch long (the pump spike's tail, ~0.004 g per switch, is not seen).
 Pass 2 (``passes=2``, the default) fills all of them per step from pass 1's
 forward trajectory. Its effect on UDDS is mixed (docs/dp.md, grid table): at 61
-nodes the replayed SOC-corrected cost goes from 321.7 g (one pass) to 324.1 g (two,
+nodes the replayed SOC-corrected cost goes from 321.7 g (one pass) to 324.2 g (two,
 where the costate terminal of the second pass ends the run at SOC 0.165); the `dp`
-agent's 121 nodes with two passes give 320.35 g, the replay 0.26 % below the value.
+agent's 121 nodes with two passes give 320.21 g, the replay 0.35 % below the value.
 
 Terminal cost (``terminal``): ``"costate"`` (default): pass 1 charges the deficit
 below the target at 2 x the SAE J1711 fuel equivalent (``"constraint"``), pass 2
@@ -116,7 +116,7 @@ target and the initial SOC always nodes. Presets (:func:`dp_settings`):
 ``coarse`` 31 nodes, 1 pass (tests, smoke runs); ``medium`` 61 nodes, 2 passes
 (:func:`dp_volt_cs`'s default: the imitation's expert, the training reward's
 costate); ``fine`` 121 nodes, 2 passes (the ``dp`` agent's default, the reference
-of the harness and ``evgym benchmark``: its replay is within 0.3 % of its value on
+of the harness and ``evgym benchmark``: its replay is within 0.4 % of its value on
 UDDS, HWFET and US06, where 61 nodes left UDDS at +1.1 %). Measured with a
 training on the other core: UDDS (1369 steps) 23 s at 61 nodes, 43 s at 121;
 HWFET 13 / 24 s, US06 10 / 19 s; the BEV DP 1-3 s per cycle. Cost vs grid

@@ -2,9 +2,9 @@
 
     python benchmarks/bolt_range_sensitivity.py [--json]
 
-``evgym range --vehicle bolt`` gives 370.6 km where bolt_bev_model_validated's
-model gives 380 km (158 Wh/km adjusted). This script recomputes the range (55 %
-UDDS + 45 % HWFET battery Wh/km, divided by 0.7, 60 kWh nominal: the method of
+bolt_bev_model_validated's model gives 380 km (158 Wh/km adjusted). This script
+recomputes the range of ``evgym range --vehicle bolt`` (55 % UDDS + 45 % HWFET
+battery Wh/km, divided by 0.7, 60 kWh nominal: the method of
 :func:`evgym.simulate.epa_range`) with one modelling choice changed at a time,
 so the size of each is measured rather than argued:
 
@@ -21,7 +21,15 @@ so the size of each is measured rather than argued:
   hysteresis and eddy, windage, the constant) set to zero, as if the
   coast-down coefficients, measured with the machine spinning, held all of them.
   The copper loss (with the field-weakening current) stays. This is the other
-  end of what the synthesized map allows, not a model anyone should run.
+  end of what the synthesized map allows, not a model anyone should run;
+- ``inverter f_sw 5 kHz`` / ``15 kHz``, ``inverter E_rr 0 mJ`` / ``30 mJ``: the
+  inverter coefficients derived again from the same device data
+  (``INVERTER_DATASHEET``, see configs/vehicles/bolt.yaml) with one of its two
+  assumptions changed: the switching frequency (10 kHz) and the diode recovery
+  energy (15 mJ);
+- ``inverter as set before the voltage bound``: the coefficients (10 W/A,
+  0.008 W/A^2) that had been chosen to put the inverter map's peak at the
+  paper's 98 % while the phase current could exceed the bridge voltage limit.
 
 None of these is a calibration: the bundled configuration stays as it is.
 """
@@ -44,6 +52,7 @@ from agents.bev_rules import max_regen  # noqa: E402
 from evgym.cycles import load_cycle  # noqa: E402
 from evgym.cycles.cycle import DriveCycle  # noqa: E402
 from evgym.discrepancy.effects import set_key  # noqa: E402
+from evgym.physics.inverter import coefficients_from_datasheet  # noqa: E402
 from evgym.simulate import simulate_bev  # noqa: E402
 from evgym.vehicles.loader import (  # noqa: E402
     read_vehicle_mapping,
@@ -55,6 +64,28 @@ PAPER_RANGE_KM = 380.0  # bolt_bev_model_validated, "Model Performance ... EPA R
 WEIGHTS = {"udds": 0.55, "hwfet": 0.45}  # EPA two-cycle weighting
 ADJUSTMENT = 0.7  # EPA real-world adjustment of the two-cycle consumption
 
+# The Bolt inverter's device data (configs/vehicles/bolt.yaml): Semikron
+# SKiM606GD066HD (IGBT: V_CE0 0.85 V, r_CE 1.4 mOhm, E_on 16 + E_off 53 mJ at 300 V /
+# 600 A, Tj 150 degC) with the diode of SKiM406GD066HD (V_F0 0.85 V, r_F 1.8 mOhm at
+# its 400 A rating), scaled to the paper's 900 A SKiM909GD066HD by chip area.
+INVERTER_DATASHEET = {
+    "threshold_v": 0.85,
+    "resistance_ohm": (1.4e-3 + 1.8e-3 * 400.0 / 600.0) / 2.0 * 600.0 / 900.0,
+    "switching_energy_j": (16.0 + 53.0 + 15.0) * 1e-3,  # E_rr 15 mJ: ASSUMPTION
+    "energy_current_a": 600.0,
+    "energy_voltage_v": 300.0,
+    "switching_hz": 10e3,  # ASSUMPTION
+    "reference_voltage_v": 350.0,
+}
+
+
+def inverter_keys(**changes) -> dict:
+    """Config keys of the inverter derived from INVERTER_DATASHEET with ``changes``."""
+    k_lin, k_quad = coefficients_from_datasheet(**{**INVERTER_DATASHEET, **changes})
+    return {"inverter.linear_loss_w_per_a": float(k_lin),
+            "inverter.quadratic_loss_w_per_a2": float(k_quad)}
+
+
 # config keys each variant sets on the bundled bolt (dotted, as in effect configs)
 VARIANTS = {
     "stock": {},
@@ -63,6 +94,12 @@ VARIANTS = {
     "no-load machine loss in ABC": {
         "machine.hysteresis_w_per_radps": 0.0, "machine.eddy_w_per_radps2": 0.0,
         "machine.windage_w_per_radps3": 0.0, "machine.constant_loss_w": 0.0},
+    "inverter f_sw 5 kHz": inverter_keys(switching_hz=5e3),
+    "inverter f_sw 15 kHz": inverter_keys(switching_hz=15e3),
+    "inverter E_rr 0 mJ": inverter_keys(switching_energy_j=69e-3),
+    "inverter E_rr 30 mJ": inverter_keys(switching_energy_j=99e-3),
+    "inverter as set before the voltage bound": {
+        "inverter.linear_loss_w_per_a": 10.0, "inverter.quadratic_loss_w_per_a2": 0.008},
 }
 
 
@@ -106,10 +143,10 @@ def main() -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
-    print(f"{'variant':<30} {'UDDS Wh/km':>10} {'HWFET Wh/km':>11} {'adjusted':>9} "
+    print(f"{'variant':<42} {'UDDS Wh/km':>10} {'HWFET Wh/km':>11} {'adjusted':>9} "
           f"{'range km':>9} {'vs paper':>9}")
     for r in rows:
-        print(f"{r['variant']:<30} {r['udds_wh_per_km']:>10.2f} {r['hwfet_wh_per_km']:>11.2f} "
+        print(f"{r['variant']:<42} {r['udds_wh_per_km']:>10.2f} {r['hwfet_wh_per_km']:>11.2f} "
               f"{r['adjusted_wh_per_km']:>9.1f} {r['range_km']:>9.1f} "
               f"{100 * r['vs_paper']:>+8.1f}%")
     print(f"\npaper's model: {PAPER_RANGE_KM:.0f} km (158 Wh/km adjusted); "

@@ -333,15 +333,8 @@ def test_range_bolt_json_schema(capsys):
         r["nominal_energy_kwh"] * 1000.0 / (r["combined_wh_per_km"] / 0.7))
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known miss, not a tolerance to widen: with the machine map at its published 97 % "
-    "peak and the inverter at its published 98 % peak, the synthesized maps give "
-    "370.6 km (-2.5 % from the paper's 380 km). Counting the machine's no-load losses "
-    "as already inside the coast-down ABC gives 393.7 km instead, and the issue's regen "
-    "speed ramp costs 0.7 % (benchmarks/bolt_range_sensitivity.py); GM's measured "
-    "part-load efficiency, which decides where in between the truth lies, is not "
-    "published as data"))
 def test_range_bolt_matches_paper(capsys):
+    # issue 2: the paper's model gives 380 km; evgym's Bolt must be within 2 %
     r, _ = run_json(capsys, "range", "--vehicle", "bolt")
     assert r["range_km"] == pytest.approx(PAPER_RANGE_KM, rel=0.02)
 
@@ -509,6 +502,14 @@ def test_range_sensitivity_script_matches_evgym_range(capsys):
                                 {n: load_cycle(n) for n in script.WEIGHTS})
     r, _ = run_json(capsys, "range", "--vehicle", "bolt")
     assert stock["range_km"] == pytest.approx(r["range_km"], rel=1e-12)
+    # the bundled inverter coefficients are the script's device-data derivation
+    # (configs/vehicles/bolt.yaml), rounded to two significant figures
+    inv = load_vehicle("bolt").inverter
+    derived = script.inverter_keys()
+    assert inv.linear_loss_w_per_a == float(f"{derived['inverter.linear_loss_w_per_a']:.2g}")
+    assert inv.quadratic_loss_w_per_a2 == float(
+        f"{derived['inverter.quadratic_loss_w_per_a2']:.2g}")
+    assert inv.reference_voltage_v == script.INVERTER_DATASHEET["reference_voltage_v"]
     smooth = script.smooth_cycle(load_cycle("udds"))
     assert smooth.dt_s == pytest.approx(0.1)
     assert smooth.distance_km == pytest.approx(load_cycle("udds").distance_km, rel=2e-3)

@@ -43,14 +43,29 @@ machine:                     # PMSM, [Bolt] Table 3
   rotor_inertia_kgm2: 0.04         # ASSUMPTION: ~15 kg rotor of ~0.07 m radius
 
 inverter:
-  # ASSUMPTION, following [Bolt]'s method (loss of an IGBT module of 600 V / 900 A
-  # sized for the machine, 350 V DC, 40 degC heat sink): threshold-voltage
-  # conduction plus switching energy per amp of phase current (3 phases), on-state
-  # resistance, and a constant for gate drive and control. Chosen so the peak is
-  # ~98 % as in [Bolt] Fig. 5 (result: 98.3 % at high speed and power).
-  constant_loss_w: 60.0
-  linear_loss_w_per_a: 10.0
-  quadratic_loss_w_per_a2: 0.008
+  # [Bolt]'s method: loss of the Semikron SKiM909GD066HD (600 V / 900 A trench IGBT
+  # six-pack), 350 V DC, 40 degC heat sink. Its datasheet is not at hand; the figures
+  # are those of its 600 A sibling SKiM606GD066HD (same IGBT3 600 V chips, Semikron
+  # datasheet Rev. 2, 2009; diode forward data from SKiM406GD066HD, Rev. 4, 2011),
+  # scaled to 900 A by chip area (resistances x 600/900; threshold voltages and
+  # switching energy per amp unchanged), all at the datasheets' Tj = 150 degC (the
+  # only temperature with switching energies; the hot end, so the losses are not low).
+  # Per leg the current flows through one device at a time, so with mean |i| =
+  # (2 sqrt(2) / pi) I = 0.900 I (I rms) the three legs lose
+  #   conduction 3 (V0 0.900 I + r I^2),  V0 = 0.85 V (V_CE0 and V_F0),
+  #              r = (1.4 + 1.8 x 400/600) / 2 mOhm x 600/900 = 0.87 mOhm;
+  #   switching  3 f_sw (E_on + E_off + E_rr) / 600 A x 0.900 I x V_dc / 300 V,
+  #              E_on 16 + E_off 53 mJ (300 V, 600 A) + E_rr 15 mJ (ASSUMPTION: the
+  #              diode's recovery energy is not in the excerpt; typical of such 600 A
+  #              diodes), f_sw = 10 kHz (ASSUMPTION: usual traction switching frequency).
+  # -> linear 3 x 0.900 x 0.85 + 3 x 10 kHz x 0.14 mJ/A x 0.900 x 350/300
+  #    = 2.30 + 4.41 = 6.7 W/A at 350 V, quadratic 3 x 0.87 mOhm = 0.0026 W/A^2.
+  # With the bridge-voltage current bound (evgym/physics/inverter.py) the map peaks
+  # at 98.4 % (5600 rpm, 119 N*m, 350 V), [Bolt] Fig. 5: 98 %.
+  # benchmarks/bolt_range_sensitivity.py shows what f_sw and E_rr move.
+  constant_loss_w: 60.0              # ASSUMPTION: gate drive, control, DC-link capacitor
+  linear_loss_w_per_a: 6.7
+  quadratic_loss_w_per_a2: 0.0026
   reference_voltage_v: 350.0
 
 battery:

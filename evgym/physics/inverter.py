@@ -47,6 +47,43 @@ class InverterParams:
 
 
 SIX_STEP_PHASE_RMS_PER_VDC = np.sqrt(2.0) / np.pi  # highest fundamental phase rms / V_dc
+MEAN_ABS_PER_RMS = 2.0 * np.sqrt(2.0) / np.pi  # mean |i| / rms of a sine, 0.900
+
+
+def coefficients_from_datasheet(*, threshold_v: float, resistance_ohm: float,
+                                switching_energy_j: float, energy_current_a: float,
+                                energy_voltage_v: float, switching_hz: float,
+                                reference_voltage_v: float) -> tuple[float, float]:
+    """(linear W/A, quadratic W/A^2) of a three-phase bridge from device data.
+
+    Per leg the phase current flows through one device at a time (an IGBT or the
+    opposite diode), so with sinusoidal currents of rms I (mean |i| = 0.900 I):
+
+    - conduction: 3 (V0 0.900 I + r I^2), with ``threshold_v`` V0 and
+      ``resistance_ohm`` r the mean of the IGBT's and the diode's;
+    - switching: each leg turns on, turns off and recovers a diode once per
+      period, E_on + E_off + E_rr = ``switching_energy_j`` measured at
+      ``energy_current_a`` and ``energy_voltage_v``, taken proportional to the
+      current and the DC voltage: 3 f_sw (E / I_E) 0.900 I (V_dc / V_E).
+
+    The linear coefficient is given at ``reference_voltage_v``, as
+    :class:`InverterParams` wants it (the model scales all of it with V_dc, the
+    threshold part too: a small error, for the Bolt 2.3 of 6.7 W/A).
+    """
+    for name, value in (("threshold_v", threshold_v), ("resistance_ohm", resistance_ohm),
+                        ("switching_energy_j", switching_energy_j),
+                        ("switching_hz", switching_hz)):
+        if not (np.isfinite(value) and value >= 0.0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    for name, value in (("energy_current_a", energy_current_a),
+                        ("energy_voltage_v", energy_voltage_v),
+                        ("reference_voltage_v", reference_voltage_v)):
+        if not (np.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    conduction = 3.0 * MEAN_ABS_PER_RMS * threshold_v
+    switching = (3.0 * switching_hz * switching_energy_j / energy_current_a * MEAN_ABS_PER_RMS
+                 * reference_voltage_v / energy_voltage_v)
+    return conduction + switching, 3.0 * resistance_ohm
 
 
 def inverter_phase_current_a(machine: MachineParams, speed_radps, torque_nm, dc_voltage_v):

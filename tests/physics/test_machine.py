@@ -14,6 +14,7 @@ import pytest
 
 from evgym.physics.inverter import (
     SIX_STEP_PHASE_RMS_PER_VDC,
+    coefficients_from_datasheet,
     inverter_loss_w,
     inverter_phase_current_a,
 )
@@ -228,5 +229,41 @@ def test_inverter_efficiency_plausible(bolt, grid):
 
 
 def test_inverter_peak_efficiency_about_98_percent(bolt, grid):
-    peak = _inverter_efficiency(bolt, grid).max()
+    eff = _inverter_efficiency(bolt, grid)
+    peak = eff.max()
     assert 0.975 <= peak <= 0.99
+    # YAML claim: 98.4 % near 5600 rpm / 119 N*m at 350 V
+    ww, tt, _ = grid
+    k = np.unravel_index(np.argmax(eff), eff.shape)
+    assert peak == pytest.approx(0.984, abs=0.001)
+    assert ww[k] / RPM_TO_RADPS == pytest.approx(5600.0, abs=150.0)
+    assert tt[k] == pytest.approx(119.0, abs=5.0)
+
+
+def test_coefficients_from_datasheet_by_hand():
+    # one device type, V0 1 V, r 1 mOhm, 100 mJ at 500 A / 300 V, 10 kHz, given at 300 V:
+    # linear 3 x 0.90032 x 1 + 3 x 1e4 x 0.1 / 500 x 0.90032 = 2.70095 + 5.40190 W/A
+    k_lin, k_quad = coefficients_from_datasheet(
+        threshold_v=1.0, resistance_ohm=1e-3, switching_energy_j=0.1, energy_current_a=500.0,
+        energy_voltage_v=300.0, switching_hz=1e4, reference_voltage_v=300.0)
+    mean_abs = 2.0 * np.sqrt(2.0) / np.pi
+    assert k_lin == pytest.approx(3 * mean_abs + 3 * 1e4 * 0.1 / 500.0 * mean_abs, rel=1e-12)
+    assert k_lin == pytest.approx(8.1028, abs=1e-4)
+    assert k_quad == pytest.approx(3e-3, rel=1e-12)
+    # the switching part scales with the reference voltage, the threshold part does not
+    k_lin_600, _ = coefficients_from_datasheet(
+        threshold_v=1.0, resistance_ohm=1e-3, switching_energy_j=0.1, energy_current_a=500.0,
+        energy_voltage_v=300.0, switching_hz=1e4, reference_voltage_v=600.0)
+    assert k_lin_600 - 3 * mean_abs == pytest.approx(2.0 * (k_lin - 3 * mean_abs), rel=1e-12)
+
+
+@pytest.mark.parametrize(("key", "value"), [("threshold_v", -0.1), ("switching_hz", np.nan),
+                                            ("energy_current_a", 0.0),
+                                            ("reference_voltage_v", np.inf)])
+def test_coefficients_from_datasheet_refuses_bad_numbers(key, value):
+    args = dict(threshold_v=1.0, resistance_ohm=1e-3, switching_energy_j=0.1,
+                energy_current_a=500.0, energy_voltage_v=300.0, switching_hz=1e4,
+                reference_voltage_v=300.0)
+    args[key] = value
+    with pytest.raises(ValueError, match=key):
+        coefficients_from_datasheet(**args)

@@ -78,18 +78,20 @@ the catalyst below light-off is paid in the replay: ~1-3 g on UDDS), time since
 the last switch long (the pump spike's tail, ~0.004 g per switch, is not seen).
 Pass 2 (``passes=2``, the default) fills all of them per step from pass 1's
 forward trajectory. Its effect on UDDS is mixed (docs/dp.md, grid table): at 61
-nodes the replayed SOC-corrected cost goes from 321.7 g (one pass) to 324.2 g (two,
-where the costate terminal of the second pass ends the run at SOC 0.165); the `dp`
-agent's 121 nodes with two passes give 320.21 g, the replay 0.35 % below the value.
+nodes the replayed SOC-corrected cost goes from 334.5 g (one pass) to 332.9 g
+(two); the `dp` agent's 121 nodes with two passes give 335.6 g, where the costate
+terminal of the second pass ends the run at SOC 0.166 and the replay is 0.93 %
+above the value.
 
 Terminal cost (``terminal``): ``"costate"`` (default): pass 1 charges the deficit
 below the target at 2 x the SAE J1711 fuel equivalent (``"constraint"``), pass 2
 uses the marginal value of SOC the first pass found, lambda = -dJ0/dSOC at the
-initial SOC (0.74-0.82 x the J1711 rate on UDDS/HWFET/US06), with slopes lambda
-x 1.25 below and lambda x 0.75 above the target: the kink that interpolation
-smears is small, and with the `dp` agent's 121 nodes the final SOC ends within
-0.15 % SOC of the target on UDDS, HWFET and US06 (coarser grids can end lower:
-SOC 0.162 at 41 nodes on UDDS; docs/dp.md).
+initial SOC (0.83 / 0.79 / 0.78 x the J1711 rate on UDDS/HWFET/US06 with the `dp`
+agent's grid), with slopes lambda x 1.25 below and lambda x 0.75 above the
+target: the kink that interpolation smears is small, but the run can still end
+below the target: with the `dp` agent's 121 nodes at SOC 0.166 on UDDS, within
+0.01 % of it on HWFET and US06 (docs/dp.md, where which grid ends low has moved
+with the physics).
 ``"constraint"``: ``terminal_factor`` (2) x the J1711 equivalent of the deficit,
 no credit above. ``"soc-corrected"``: the J1711 equivalent both ways (the DP then
 minimises SOC-corrected fuel itself -- and charges to the top of the grid: the
@@ -116,8 +118,8 @@ target and the initial SOC always nodes. Presets (:func:`dp_settings`):
 ``coarse`` 31 nodes, 1 pass (tests, smoke runs); ``medium`` 61 nodes, 2 passes
 (:func:`dp_volt_cs`'s default: the imitation's expert, the training reward's
 costate); ``fine`` 121 nodes, 2 passes (the ``dp`` agent's default, the reference
-of the harness and ``evgym benchmark``: its replay is within 0.4 % of its value on
-UDDS, HWFET and US06, where 61 nodes left UDDS at +1.1 %). Measured with a
+of the harness and ``evgym benchmark``: its replay is within 1 % of its value on
+UDDS, HWFET and US06: +0.93 / -0.18 / -0.17 %). Measured with a
 training on the other core: UDDS (1369 steps) 23 s at 61 nodes, 43 s at 121;
 HWFET 13 / 24 s, US06 10 / 19 s; the BEV DP 1-3 s per cycle. Cost vs grid
 size, replay gaps and the DP costs on UDDS/HWFET/US06 are tabulated in

@@ -56,15 +56,17 @@ Choice of the defaults (``s0 = 3.1``, ``k_p = 120``, ``E_start = 10 kJ``): the b
 of 24 settings on WLTC 3b, a cycle the benchmark does not score (``python
 benchmarks/ecms_sweep.py --s0 2.9,3.1,3.3,3.5 --kp 30,60,120 --start-penalty-kj
 0,10``, 225 s), ranked by the gap to the DP with the SOC change priced at the DP's
-costate: +2.40 % there (J1711: +1.22 %, end SOC 0.1795). A ranking by the J1711
+costate: +2.96 % there (J1711: +1.84 %, end SOC 0.1791; with the TPIM losses
+before they were worked out from device data, +2.40 %). A ranking by the J1711
 gap would reward settings that end high, since J1711 credits a surplus at 1 /
 0.30 while the DP's costate is about 0.8 of that. The settings of k_p = 120 with
-the 10 kJ start penalty came first for every s0 (+2.40 to +2.56 %); the earlier
-defaults (s0 3.0, k_p 60, no start penalty), chosen by hand on UDDS / HWFET / US06
-before the drive unit's rotating energy was booked across mode switches, come
-16th among them (+3.37 %, J1711 +2.98 %). An integral term does not earn its
-place: the same grid with ``k_i`` 0.01 / 0.03 / 0.1 is at best +2.36 / +2.34 /
-+2.41 % (each at s0 3.1, k_p 120, 10 kJ), within 0.06 points of ``k_i = 0``.
+the 10 kJ start penalty come first for every s0 (+2.96 to +3.11 %). With the
+earlier TPIM losses: the earlier defaults (s0 3.0, k_p 60, no start penalty),
+chosen by hand on UDDS / HWFET / US06 before the drive unit's rotating energy was
+booked across mode switches, came 16th (+3.37 %, J1711 +2.98 %), and an
+integral term did not earn its place: the same grid with ``k_i`` 0.01 / 0.03 /
+0.1 was at best +2.36 / +2.34 / +2.41 % (each at s0 3.1, k_p 120, 10 kJ), within
+0.06 points of ``k_i = 0``.
 
 A running engine is not stopped before its catalyst has lit off (as the
 rule-based supervisor, for emissions), which matters for cold starts only.

@@ -24,9 +24,9 @@ so the size of each is measured rather than argued:
   end of what the synthesized map allows, not a model anyone should run;
 - ``inverter f_sw 5 kHz`` / ``15 kHz``, ``inverter E_rr 0 mJ`` / ``30 mJ``: the
   inverter coefficients derived again from the same device data
-  (``INVERTER_DATASHEET``, see configs/vehicles/bolt.yaml) with one of its two
-  assumptions changed: the switching frequency (10 kHz) and the diode recovery
-  energy (15 mJ);
+  (``evgym.physics.inverter.sized_igbt_coefficients``, see
+  configs/vehicles/bolt.yaml) with one of its assumptions changed: the
+  switching frequency (10 kHz) and the diode recovery energy (15 mJ);
 - ``inverter as set before the voltage bound``: the coefficients (10 W/A,
   0.008 W/A^2) that had been chosen to put the inverter map's peak at the
   paper's 98 % while the phase current could exceed the bridge voltage limit.
@@ -52,7 +52,7 @@ from agents.bev_rules import max_regen  # noqa: E402
 from evgym.cycles import load_cycle  # noqa: E402
 from evgym.cycles.cycle import DriveCycle  # noqa: E402
 from evgym.discrepancy.effects import set_key  # noqa: E402
-from evgym.physics.inverter import coefficients_from_datasheet  # noqa: E402
+from evgym.physics.inverter import sized_igbt_coefficients  # noqa: E402
 from evgym.simulate import simulate_bev  # noqa: E402
 from evgym.vehicles.loader import (  # noqa: E402
     read_vehicle_mapping,
@@ -64,24 +64,13 @@ PAPER_RANGE_KM = 380.0  # bolt_bev_model_validated, "Model Performance ... EPA R
 WEIGHTS = {"udds": 0.55, "hwfet": 0.45}  # EPA two-cycle weighting
 ADJUSTMENT = 0.7  # EPA real-world adjustment of the two-cycle consumption
 
-# The Bolt inverter's device data (configs/vehicles/bolt.yaml): Semikron
-# SKiM606GD066HD (IGBT: V_CE0 0.85 V, r_CE 1.4 mOhm, E_on 16 + E_off 53 mJ at 300 V /
-# 600 A, Tj 150 degC) with the diode of SKiM406GD066HD (V_F0 0.85 V, r_F 1.8 mOhm at
-# its 400 A rating), scaled to the paper's 900 A SKiM909GD066HD by chip area.
-INVERTER_DATASHEET = {
-    "threshold_v": 0.85,
-    "resistance_ohm": (1.4e-3 + 1.8e-3 * 400.0 / 600.0) / 2.0 * 600.0 / 900.0,
-    "switching_energy_j": (16.0 + 53.0 + 15.0) * 1e-3,  # E_rr 15 mJ: ASSUMPTION
-    "energy_current_a": 600.0,
-    "energy_voltage_v": 300.0,
-    "switching_hz": 10e3,  # ASSUMPTION
-    "reference_voltage_v": 350.0,
-}
+BOLT_RATED_CURRENT_A = 400.0  # bolt_bev_model_validated Table 3 (the 900 A module / 2.25)
 
 
 def inverter_keys(**changes) -> dict:
-    """Config keys of the inverter derived from INVERTER_DATASHEET with ``changes``."""
-    k_lin, k_quad = coefficients_from_datasheet(**{**INVERTER_DATASHEET, **changes})
+    """Config keys of the Bolt inverter from the device data
+    (:func:`evgym.physics.inverter.sized_igbt_coefficients`) with ``changes``."""
+    k_lin, k_quad = sized_igbt_coefficients(BOLT_RATED_CURRENT_A, 350.0, **changes)
     return {"inverter.linear_loss_w_per_a": float(k_lin),
             "inverter.quadratic_loss_w_per_a2": float(k_quad)}
 
@@ -96,8 +85,8 @@ VARIANTS = {
         "machine.windage_w_per_radps3": 0.0, "machine.constant_loss_w": 0.0},
     "inverter f_sw 5 kHz": inverter_keys(switching_hz=5e3),
     "inverter f_sw 15 kHz": inverter_keys(switching_hz=15e3),
-    "inverter E_rr 0 mJ": inverter_keys(switching_energy_j=69e-3),
-    "inverter E_rr 30 mJ": inverter_keys(switching_energy_j=99e-3),
+    "inverter E_rr 0 mJ": inverter_keys(recovery_energy_j=0.0),
+    "inverter E_rr 30 mJ": inverter_keys(recovery_energy_j=30e-3),
     "inverter as set before the voltage bound": {
         "inverter.linear_loss_w_per_a": 10.0, "inverter.quadratic_loss_w_per_a2": 0.008},
 }

@@ -168,8 +168,8 @@ def udds_cs_warm():
 
 
 def test_ecms_beats_rule_based_on_udds_cs_warm(udds_cs_warm):
-    """Measured (`evgym benchmark`, 2026-12-14): rule-based 363.9 g, ECMS 338.5 g
-    SOC-corrected (DP 320.2 g); both end within 1.5 % SOC of the target, so the
+    """Measured (`evgym benchmark`, 2026-12-14): rule-based 383.4 g, ECMS 353.6 g
+    SOC-corrected (DP 335.6 g); both end within 1.5 % SOC of the target, so the
     comparison is fuel, not mostly SOC correction."""
     rule, ecms = udds_cs_warm["rule-based"], udds_cs_warm["ecms"]
     for r in (rule, ecms):

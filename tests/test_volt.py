@@ -604,6 +604,32 @@ def test_record_udds_cs_cold_fuel(record_property):
     assert on["fuel_g"] > off["fuel_g"] > 0.0
 
 
+THESIS_UDDS_CS_COLD_G = 405.0  # volt_gen2_energy_thesis 3.2.1.6: ANL test, UDDS CS, 22 degC
+
+
+def test_udds_cs_cold_fuel_matches_the_thesis_measurement():
+    """Issue 3: UDDS charge sustaining from a cold start at 22 degC with the rule-based
+    supervisor burns 405 g +/- 5 %, ending within 1 % SOC of the target (so the raw
+    fuel is the figure, not only the SOC-corrected one)."""
+    s = run("udds", "cs", cold=True).summary()
+    p = volt()
+    assert abs(s["final_soc"] - p.charge_sustaining.target_soc) <= 0.01
+    assert s["fuel_g"] == pytest.approx(THESIS_UDDS_CS_COLD_G, rel=0.05)
+    assert s["soc_corrected_fuel_g"] == pytest.approx(THESIS_UDDS_CS_COLD_G, rel=0.05)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known miss, not a tolerance to widen: the thermal penalties (catalyst heating, cold "
+    "start, cranking) cost 15 g here, 3.8 % of the 397 g run, where the thesis's cost "
+    "34 g (401 g vs 367 g, 8.5 %); the thesis gives the thresholds and the trends but no "
+    "magnitudes, and the magnitudes in volt_gen2.yaml are assumptions that were not "
+    "raised to reach the 6-12 % band"))
+def test_thermal_penalties_off_lower_udds_fuel_by_6_to_12_percent():
+    on = run("udds", "cs", cold=True).summary()
+    off = run("udds", "cs", cold=True, off=THERMAL).summary()
+    assert 0.06 <= 1.0 - off["fuel_g"] / on["fuel_g"] <= 0.12
+
+
 def test_engine_surplus_is_limited_not_lost():
     """Engine power that neither the wheels nor the battery can take (a large request
     at light load, beyond the charge limit or what the machines absorb) is not burnt

@@ -211,7 +211,9 @@ presets:
   # with 64 envs (6M steps in 333 s), volt-ppo-mode 3056 with 16 (3.6M in 1178 s),
   # volt-ppo-dp 3349 with 16 (2.2M in 658 s, after DP, imitation and the reward's
   # DP costate: 1102 s in all), volt-ppo-route 3154 with 16 (2.2M in 699 s; 1150 s
-  # in all; these two ran side by side).
+  # in all; these two ran side by side). Retrained alone on the device-data
+  # inverter losses: bolt2-ppo 19700 steps/s (307 s in all), volt-ppo-route 3934
+  # (2.2M in 560 s; 955 s in all).
   # max_minutes stops training (and still saves and reports) if a slower machine
   # would run over.
   volt-ppo-route:

@@ -51,7 +51,9 @@ inverter:
   # switching energy per amp unchanged), all at the datasheets' Tj = 150 degC (the
   # only temperature with switching energies; the hot end, so the losses are not low).
   # Per leg the current flows through one device at a time, so with mean |i| =
-  # (2 sqrt(2) / pi) I = 0.900 I (I rms) the three legs lose
+  # (2 sqrt(2) / pi) I = 0.900 I (I rms) the three legs lose (evgym.physics.inverter.
+  # sized_igbt_coefficients does this arithmetic, for a module of 900/400 = 2.25 x the
+  # machine's rated current)
   #   conduction 3 (V0 0.900 I + r I^2),  V0 = 0.85 V (V_CE0 and V_F0),
   #              r = (1.4 + 1.8 x 400/600) / 2 mOhm x 600/900 = 0.87 mOhm;
   #   switching  3 f_sw (E_on + E_off + E_rr) / 600 A x 0.900 I x V_dc / 300 V,

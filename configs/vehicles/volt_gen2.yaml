@@ -101,22 +101,27 @@ mgb:
   rotor_inertia_kgm2: 0.03       # ASSUMPTION: rotor + PG2 sun (~11 kg, ~0.075 m radius)
 
 tpim_a:
-  # TPIM-A (inverter of MGA). ASSUMPTION, [Bolt] method (IGBT conduction threshold and
-  # switching per amp + on-resistance), sized for MGA's 300 A; GM's map ([Thesis]
-  # Fig. 3.16, from its ref. [33]) is not available as data. With MGA's loss model these
-  # give a peak of 98.7 % (at 10,500 rpm / 43 N*m, 406 V) and a median of 97.0 % over
-  # the motoring envelope (IGBT traction inverters of this class: ~97-99 %).
-  constant_loss_w: 25.0
-  linear_loss_w_per_a: 3.4
-  quadratic_loss_w_per_a2: 0.007
+  # TPIM-A (inverter of MGA). GM's map ([Thesis] Fig. 3.16, from its ref. [33]) is not
+  # available as data. ASSUMPTION: the Bolt's inverter derivation (configs/vehicles/
+  # bolt.yaml; evgym.physics.inverter.sized_igbt_coefficients): Semikron 600 V trench
+  # IGBT3 device data at Tj 150 degC, f_sw 10 kHz, diode E_rr 15 mJ, in a module of
+  # 2.25 x the machine's rated current as the Bolt paper's 900 A for 400 A: 675 A for
+  # MGA's 300 A. Linear 2.30 + 4.41 x 406/350 = 7.4 W/A at 406 V, quadratic
+  # 3 x 1.3 mOhm x 600/675 = 0.0035 W/A^2. With MGA's loss model: peak 97.8 % (10,500
+  # rpm / 44 N*m, 406 V), median 94.8 % over the motoring envelope.
+  constant_loss_w: 25.0          # ASSUMPTION: gate drive, control (smaller bridge than the Bolt's 60 W)
+  linear_loss_w_per_a: 7.4
+  quadratic_loss_w_per_a2: 0.0035
   reference_voltage_v: 406.0     # [Thesis] Fig. 3.16: TPIM-A map given at 406 V
 
 tpim_b:
-  # TPIM-B (inverter of MGB). ASSUMPTION as for TPIM-A, sized for 420 A: peak 99.0 %
-  # (12,000 rpm / 69 N*m, 410 V), median 97.6 % over the motoring envelope.
-  constant_loss_w: 30.0
-  linear_loss_w_per_a: 3.6
-  quadratic_loss_w_per_a2: 0.006
+  # TPIM-B (inverter of MGB), [Thesis] Fig. 3.17 not available as data. ASSUMPTION as
+  # for TPIM-A, module 945 A for MGB's 420 A: linear 2.30 + 4.41 x 410/350 = 7.5 W/A
+  # at 410 V, quadratic 3 x 1.3 mOhm x 600/945 = 0.0025 W/A^2; peak 98.4 % (11,800 rpm
+  # / 70 N*m, 410 V), median 96.1 % over the motoring envelope.
+  constant_loss_w: 30.0          # ASSUMPTION
+  linear_loss_w_per_a: 7.5
+  quadratic_loss_w_per_a2: 0.0025
   reference_voltage_v: 410.0     # [Thesis] Fig. 3.17: TPIM-B map given at 410 V
 
 battery:

@@ -108,3 +108,51 @@ def inverter_loss_w(p: InverterParams, phase_current_a, dc_voltage_v, enabled):
     loss = (p.constant_loss_w + p.linear_loss_w_per_a * v_ratio * i
             + p.quadratic_loss_w_per_a2 * i * i)
     return np.where(enabled, loss, 0.0)
+
+
+# Device data (typical values at Tj = 150 degC) of Semikron's 600 V trench IGBT3
+# six-packs, the family of the module bolt_bev_model_validated names for the Bolt
+# (SKiM909GD066HD, 900 A), taken from its 600 A sibling SKiM606GD066HD (datasheet
+# Rev. 2, 2009): IGBT V_CE0 0.85 V, r_CE 1.4 mOhm, E_on 16 + E_off 53 mJ at
+# 300 V / 600 A; its diode forward data from SKiM406GD066HD (Rev. 4, 2011): V_F0
+# 0.85 V, r_F 1.8 mOhm at its 400 A rating, i.e. 1.2 mOhm scaled to 600 A.
+SEMIKRON_066HD_600A = {
+    "module_current_a": 600.0,
+    "threshold_v": 0.85,                        # IGBT V_CE0 = diode V_F0
+    "resistance_ohm": (1.4e-3 + 1.2e-3) / 2.0,  # mean of IGBT and diode
+    "switching_energy_j": (16.0 + 53.0) * 1e-3,  # E_on + E_off (diode E_rr added apart)
+    "energy_current_a": 600.0,
+    "energy_voltage_v": 300.0,
+}
+# ASSUMPTIONS of the sizing below, each a common value, not a published one for
+# either vehicle: switching frequency, the diode's recovery energy at 300 V / 600 A
+# (not in the datasheet excerpts; about a fifth of E_on + E_off), and the module
+# rating per amp of the machine's rated current (bolt_bev_model_validated pairs
+# its 400 A machine with a 900 A module).
+DEFAULT_SWITCHING_HZ = 10e3
+DEFAULT_RECOVERY_ENERGY_J = 15e-3
+MODULE_CURRENT_PER_RATED_A = 900.0 / 400.0
+
+
+def sized_igbt_coefficients(rated_current_a: float, reference_voltage_v: float, *,
+                            switching_hz: float = DEFAULT_SWITCHING_HZ,
+                            recovery_energy_j: float = DEFAULT_RECOVERY_ENERGY_J,
+                            module_per_rated: float = MODULE_CURRENT_PER_RATED_A
+                            ) -> tuple[float, float]:
+    """(linear W/A, quadratic W/A^2) of a bridge of SEMIKRON_066HD_600A chips sized
+    for a machine of ``rated_current_a``: a module of ``module_per_rated`` x that
+    current, its on-resistance scaled by chip area (threshold voltages and
+    switching energy per amp unchanged), through :func:`coefficients_from_datasheet`.
+    """
+    if not (np.isfinite(rated_current_a) and rated_current_a > 0.0):
+        raise ValueError(f"rated_current_a must be a finite number > 0, got {rated_current_a!r}")
+    if not (np.isfinite(module_per_rated) and module_per_rated > 0.0):
+        raise ValueError(f"module_per_rated must be a finite number > 0, got {module_per_rated!r}")
+    d = SEMIKRON_066HD_600A
+    module_a = module_per_rated * rated_current_a
+    return coefficients_from_datasheet(
+        threshold_v=d["threshold_v"],
+        resistance_ohm=d["resistance_ohm"] * d["module_current_a"] / module_a,
+        switching_energy_j=d["switching_energy_j"] + recovery_energy_j,
+        energy_current_a=d["energy_current_a"], energy_voltage_v=d["energy_voltage_v"],
+        switching_hz=switching_hz, reference_voltage_v=reference_voltage_v)

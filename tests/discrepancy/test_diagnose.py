@@ -56,7 +56,12 @@ VOLT_ONLY = [n for n in effect_names(VOLT) if n not in BEV_CASES]
 # capacity fade needs a large SOC swing (0.5 % SOC steps), so a long hard log
 SPECIAL = {"capacity_fade": {"cycles": ("us06*4",), "ambients": (-8.0, 20.0, 32.0)},
            # the coolant's heat loss shows once the engine has run warm: all of UDDS
-           "coolant_heat_loss": {"cycles": ("udds",), "ambients": VOLT_AMBIENTS}}
+           "coolant_heat_loss": {"cycles": ("udds",), "ambients": VOLT_AMBIENTS},
+           # the pump spike is ~5 kJ of battery energy per bag-1 log, against a noise
+           # floor of ~1 kJ in a log's cumulative I x V: on bag 1 the held-out gap
+           # shrank >= 70 % for 5 of 6 noise seeds (seed 11: 65 %), on all of UDDS
+           # (more switches, signal ~ t, noise ~ sqrt(t)) for 6 of 6 (76-98 %)
+           "aux_pump_switch_spike": {"cycles": ("udds",), "ambients": VOLT_AMBIENTS}}
 
 
 def test_every_named_effect_of_the_issue_is_in_the_library():

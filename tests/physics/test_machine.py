@@ -17,6 +17,7 @@ from evgym.physics.inverter import (
     coefficients_from_datasheet,
     inverter_loss_w,
     inverter_phase_current_a,
+    sized_igbt_coefficients,
 )
 from evgym.physics.machine import (
     RPM_TO_RADPS,
@@ -267,3 +268,33 @@ def test_coefficients_from_datasheet_refuses_bad_numbers(key, value):
     args[key] = value
     with pytest.raises(ValueError, match=key):
         coefficients_from_datasheet(**args)
+
+
+@pytest.mark.parametrize(("vehicle", "machine_key", "inverter_key"), [
+    ("bolt", "machine", "inverter"), ("volt", "mga", "tpim_a"), ("volt", "mgb", "tpim_b")])
+def test_bundled_inverters_are_the_device_data_sizing(vehicle, machine_key, inverter_key):
+    # configs/vehicles/*.yaml: every traction inverter is the same IGBT family sized
+    # for its machine's rated current, rounded to 0.1 W/A and two significant figures
+    p = load_vehicle(vehicle)
+    machine, inv = getattr(p, machine_key), getattr(p, inverter_key)
+    k_lin, k_quad = sized_igbt_coefficients(machine.rated_current_a, inv.reference_voltage_v)
+    assert inv.linear_loss_w_per_a == round(float(k_lin), 1)
+    assert inv.quadratic_loss_w_per_a2 == float(f"{k_quad:.2g}")
+
+
+def test_sized_igbt_coefficients_scale_with_the_module():
+    # the Bolt: 400 A machine -> 900 A module, 6.71 W/A at 350 V (bolt.yaml arithmetic)
+    k_lin, k_quad = sized_igbt_coefficients(400.0, 350.0)
+    assert k_lin == pytest.approx(2.2958 + 4.4116, abs=1e-3)
+    assert k_quad == pytest.approx(3 * 1.3e-3 * 600.0 / 900.0, rel=1e-12)
+    # twice the machine current: half the on-resistance, the same per-amp terms
+    k_lin2, k_quad2 = sized_igbt_coefficients(800.0, 350.0)
+    assert k_lin2 == pytest.approx(k_lin, rel=1e-12)
+    assert k_quad2 == pytest.approx(k_quad / 2.0, rel=1e-12)
+    # switching frequency and recovery energy move the switching part only
+    k5, _ = sized_igbt_coefficients(400.0, 350.0, switching_hz=5e3)
+    k0, _ = sized_igbt_coefficients(400.0, 350.0, recovery_energy_j=0.0)
+    assert k_lin - k5 == pytest.approx(4.4116 / 2.0, abs=1e-3)
+    assert k_lin - k0 == pytest.approx(4.4116 * 15.0 / 84.0, abs=1e-3)
+    with pytest.raises(ValueError, match="rated_current_a"):
+        sized_igbt_coefficients(0.0, 350.0)

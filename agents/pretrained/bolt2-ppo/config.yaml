@@ -28,6 +28,7 @@ evgym/Bolt2Speed-v0:
     reward: env
     bootstrap_on_terminate: false
     terminal_penalty: 0.0
+    pretrain: null
     learning_rate: 0.0003
     n_steps: 128
     batch_size: 2048

@@ -86,16 +86,20 @@ def coefficients_from_datasheet(*, threshold_v: float, resistance_ohm: float,
     return conduction + switching, 3.0 * resistance_ohm
 
 
-def inverter_phase_current_a(machine: MachineParams, speed_radps, torque_nm, dc_voltage_v):
+def inverter_phase_current_a(machine: MachineParams, speed_radps, torque_nm, dc_voltage_v,
+                             loss_w=None):
     """RMS phase current through the bridge at each (speed, torque, DC voltage).
 
     The machine model's current (:func:`~evgym.physics.machine.phase_current_a`), but
     never less than the AC power over the most the bridge can apply, 3 x the
     six-step phase rms sqrt(2) V_dc / pi (unity power factor): a physical lower bound.
+    ``loss_w``: the machine loss at these points if the caller has it already
+    (else computed here).
     """
     w = np.asarray(speed_radps, dtype=float)
     t = np.asarray(torque_nm, dtype=float)
-    ac_w = t * w + machine_loss_w(machine, w, t)
+    loss = machine_loss_w(machine, w, t) if loss_w is None else np.asarray(loss_w, dtype=float)
+    ac_w = t * w + loss
     v_max = 3.0 * SIX_STEP_PHASE_RMS_PER_VDC * np.maximum(np.asarray(dc_voltage_v, dtype=float),
                                                           1e-9)
     return np.maximum(phase_current_a(machine, w, t), np.abs(ac_w) / v_max)

@@ -145,8 +145,8 @@ def feasible_gear(p: BEVParams, requested, v_mps) -> tuple[np.ndarray, np.ndarra
 
 def _traction_electrical_w(p: BEVParams, w, torque, v_dc):
     loss = machine_loss_w(p.machine, w, torque)
-    inv = inverter_loss_w(p.inverter, inverter_phase_current_a(p.machine, w, torque, v_dc), v_dc,
-                          np.abs(torque) > 1e-9)
+    inv = inverter_loss_w(p.inverter, inverter_phase_current_a(p.machine, w, torque, v_dc, loss),
+                          v_dc, np.abs(torque) > 1e-9)
     loss = np.where(np.abs(torque) > 1e-9, loss, 0.0)
     return torque * w + loss + inv, loss, inv
 

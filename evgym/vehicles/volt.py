@@ -248,7 +248,7 @@ def warm_state(p: VoltParams, batch: int, soc, temp_c=22.0) -> VoltState:
 def _machine_electrical(m: MachineParams, inv: InverterParams, w, t, v_dc):
     active = (np.abs(w) > 1e-6) | (np.abs(t) > 1e-9)
     loss = np.where(active, machine_loss_w(m, w, t), 0.0)
-    inv_loss = inverter_loss_w(inv, inverter_phase_current_a(m, w, t, v_dc), v_dc, active)
+    inv_loss = inverter_loss_w(inv, inverter_phase_current_a(m, w, t, v_dc, loss), v_dc, active)
     return t * w + loss + inv_loss, loss, inv_loss
 
 

@@ -298,3 +298,23 @@ def test_sized_igbt_coefficients_scale_with_the_module():
     assert k_lin - k0 == pytest.approx(4.4116 * 15.0 / 84.0, abs=1e-3)
     with pytest.raises(ValueError, match="rated_current_a"):
         sized_igbt_coefficients(0.0, 350.0)
+
+
+@pytest.mark.parametrize(("machine_key", "inverter_key", "peak", "rpm", "median"), [
+    ("mga", "tpim_a", 0.978, 10500.0, 0.948), ("mgb", "tpim_b", 0.984, 11800.0, 0.961)])
+def test_volt_tpim_maps_as_the_yaml_states(machine_key, inverter_key, peak, rpm, median):
+    # configs/vehicles/volt_gen2.yaml: peaks and medians over the motoring envelope
+    p = load_vehicle("volt")
+    m, inv = getattr(p, machine_key), getattr(p, inverter_key)
+    w = np.linspace(m.max_speed_radps / 300, m.max_speed_radps, 300)
+    t = np.linspace(m.peak_torque_nm / 200, m.peak_torque_nm, 200)
+    ww, tt = np.meshgrid(w, t)
+    inside = tt <= max_torque_nm(m, ww)
+    v = inv.reference_voltage_v
+    ac = tt * ww + machine_loss_w(m, ww, tt)
+    loss = inverter_loss_w(inv, inverter_phase_current_a(m, ww, tt, v), v, True)
+    eff = np.where(inside, ac / (ac + loss), 0.0)
+    k = np.unravel_index(np.argmax(eff), eff.shape)
+    assert eff[k] == pytest.approx(peak, abs=0.001)
+    assert ww[k] / RPM_TO_RADPS == pytest.approx(rpm, abs=200.0)
+    assert float(np.median(eff[inside])) == pytest.approx(median, abs=0.001)

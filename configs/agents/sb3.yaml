@@ -213,7 +213,8 @@ presets:
   # DP costate: 1102 s in all), volt-ppo-route 3154 with 16 (2.2M in 699 s; 1150 s
   # in all; these two ran side by side). Retrained alone on the device-data
   # inverter losses: bolt2-ppo 19700 steps/s (307 s in all), volt-ppo-route 3934
-  # (2.2M in 560 s; 955 s in all).
+  # (2.2M in 560 s; 955 s in all), volt-ppo-mode 3027 (3.6M in 1189 s), volt-ppo-dp
+  # 2.2M in 609 s (1007 s in all, beside a bolt2 training).
   # max_minutes stops training (and still saves and reports) if a slower machine
   # would run over.
   volt-ppo-route:

@@ -216,8 +216,9 @@ def _gear_loss_w(p: BEVParams, gear: int, v_mps, wheel_torque_nm, v_dc: float):
     # motoring: the machine gives T_w / (ratio eta); generating: T_w eta / ratio
     t = np.where(wheel_torque_nm >= 0.0, wheel_torque_nm / (ratio * eta),
                  wheel_torque_nm * eta / ratio)
-    loss = machine_loss_w(p.machine, w, t) + inverter_loss_w(
-        p.inverter, inverter_phase_current_a(p.machine, w, t, v_dc), v_dc, np.abs(t) > 1e-9)
+    mot = machine_loss_w(p.machine, w, t)
+    loss = mot + inverter_loss_w(
+        p.inverter, inverter_phase_current_a(p.machine, w, t, v_dc, mot), v_dc, np.abs(t) > 1e-9)
     gb = np.abs(t * w) * (1.0 - eta)
     feasible = (np.abs(t) <= max_torque_nm(p.machine, w) * (1.0 + 1e-9)) & (
         w <= p.machine.max_speed_radps * (1.0 + 1e-9))

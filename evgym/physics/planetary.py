@@ -431,14 +431,15 @@ def _ev2_split(mga, mgb, inverters, v_dc, w_a, w_b, s, j_ac, j_bc, a_lo, a_hi, b
     def loss(t_a):
         t_b = (s[..., None] - j_ac[..., None] * t_a) / j_bc[..., None]
         wa, wb = w_a[..., None], w_b[..., None]
-        total = machine_loss_w(mga, wa, t_a) + machine_loss_w(mgb, wb, t_b)
+        loss_a, loss_b = machine_loss_w(mga, wa, t_a), machine_loss_w(mgb, wb, t_b)
+        total = loss_a + loss_b
         if inverters is not None:
             inv_a, inv_b = inverters
             v = v_dc[..., None]
-            total = total + inverter_loss_w(inv_a, inverter_phase_current_a(mga, wa, t_a, v), v,
-                                            np.abs(t_a) > 1e-9)
-            total = total + inverter_loss_w(inv_b, inverter_phase_current_a(mgb, wb, t_b, v), v,
-                                            np.abs(t_b) > 1e-9)
+            i_a = inverter_phase_current_a(mga, wa, t_a, v, loss_a)
+            i_b = inverter_phase_current_a(mgb, wb, t_b, v, loss_b)
+            total = total + inverter_loss_w(inv_a, i_a, v, np.abs(t_a) > 1e-9)
+            total = total + inverter_loss_w(inv_b, i_b, v, np.abs(t_b) > 1e-9)
         return total
 
     u = np.linspace(0.0, 1.0, n_grid)

@@ -182,13 +182,16 @@ def test_inverter_loss_nonnegative_and_disabled_zero(bolt, machine):
         float(inverter_loss_w(zero_lin, 200.0, 350.0, True)))
 
 
-def _inverter_efficiency(bolt, grid, v_dc=350.0):
-    machine = bolt.machine
+def _bridge_efficiency(machine, inverter, grid, v_dc):
+    """Inverter efficiency (AC out / DC in, motoring) on a (speed, torque, inside) grid."""
     ww, tt, inside = grid
     ac = tt * ww + machine_loss_w(machine, ww, tt)
-    inv = inverter_loss_w(bolt.inverter, inverter_phase_current_a(machine, ww, tt, v_dc), v_dc,
-                          True)
+    inv = inverter_loss_w(inverter, inverter_phase_current_a(machine, ww, tt, v_dc), v_dc, True)
     return np.where(inside, ac / (ac + inv), 0.0)
+
+
+def _inverter_efficiency(bolt, grid, v_dc=350.0):
+    return _bridge_efficiency(bolt.machine, bolt.inverter, grid, v_dc)
 
 
 @pytest.mark.parametrize("v_dc", [300.0, 350.0, 400.0])
@@ -310,10 +313,7 @@ def test_volt_tpim_maps_as_the_yaml_states(machine_key, inverter_key, peak, rpm,
     t = np.linspace(m.peak_torque_nm / 200, m.peak_torque_nm, 200)
     ww, tt = np.meshgrid(w, t)
     inside = tt <= max_torque_nm(m, ww)
-    v = inv.reference_voltage_v
-    ac = tt * ww + machine_loss_w(m, ww, tt)
-    loss = inverter_loss_w(inv, inverter_phase_current_a(m, ww, tt, v), v, True)
-    eff = np.where(inside, ac / (ac + loss), 0.0)
+    eff = _bridge_efficiency(m, inv, (ww, tt, inside), inv.reference_voltage_v)
     k = np.unravel_index(np.argmax(eff), eff.shape)
     assert eff[k] == pytest.approx(peak, abs=0.001)
     assert ww[k] / RPM_TO_RADPS == pytest.approx(rpm, abs=200.0)

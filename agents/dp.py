@@ -76,22 +76,24 @@ seen), battery temperature at its initial value (UDDS warms it ~0.4 K), coolant 
 the thermostat and catalyst at the warm-start value (a long EV stretch that cools
 the catalyst below light-off is paid in the replay: ~1-3 g on UDDS), time since
 the last switch long (the pump spike's tail, ~0.004 g per switch, is not seen).
-Pass 2 (``passes=2``, the default) fills all of them per step from pass 1's
-forward trajectory. Its effect on UDDS is mixed (docs/dp.md, grid table): at 61
-nodes the replayed SOC-corrected cost goes from 334.5 g (one pass) to 332.9 g
-(two); the `dp` agent's 121 nodes with two passes give 335.6 g, where the costate
-terminal of the second pass ends the run at SOC 0.166 and the replay is 0.93 %
-above the value.
+Pass n > 1 fills all of them per step from pass n - 1's forward trajectory
+(``passes=2`` is :func:`dp_volt_cs`'s default, the ``dp`` agent runs three). The
+iteration is not always settled after two (docs/dp.md, grid table): at 61 nodes
+the replayed SOC-corrected cost on UDDS goes from 334.5 g (one pass) to 332.9 g
+(two) and 332.8 g (three); at 121 nodes the second pass's plan ends at SOC 0.166,
+off the first pass's path and so off its fills, and costs 335.6 g (replay 0.93 %
+above the value), the third comes back to 332.4 g at SOC 0.1695 (replay 0.50 %
+below the value). On HWFET and US06 the third pass moves the result by 0.01 g or
+less.
 
 Terminal cost (``terminal``): ``"costate"`` (default): pass 1 charges the deficit
 below the target at 2 x the SAE J1711 fuel equivalent (``"constraint"``), pass 2
 uses the marginal value of SOC the first pass found, lambda = -dJ0/dSOC at the
-initial SOC (0.83 / 0.79 / 0.78 x the J1711 rate on UDDS/HWFET/US06 with the `dp`
+initial SOC (0.83 / 0.79 / 0.79 x the J1711 rate on UDDS/HWFET/US06 with the `dp`
 agent's grid), with slopes lambda x 1.25 below and lambda x 0.75 above the
 target: the kink that interpolation smears is small, but the run can still end
-below the target: with the `dp` agent's 121 nodes at SOC 0.166 on UDDS, within
-0.01 % of it on HWFET and US06 (docs/dp.md, where which grid ends low has moved
-with the physics).
+below the target (two passes of 121 nodes on UDDS: SOC 0.166; with the ``dp``
+agent's three: 0.1695 on UDDS, within 0.01 % of the target on HWFET and US06).
 ``"constraint"``: ``terminal_factor`` (2) x the J1711 equivalent of the deficit,
 no credit above. ``"soc-corrected"``: the J1711 equivalent both ways (the DP then
 minimises SOC-corrected fuel itself -- and charges to the top of the grid: the
@@ -117,11 +119,11 @@ refused beyond twice that width, a charge-depleting start: pass ``soc_grid``), t
 target and the initial SOC always nodes. Presets (:func:`dp_settings`):
 ``coarse`` 31 nodes, 1 pass (tests, smoke runs); ``medium`` 61 nodes, 2 passes
 (:func:`dp_volt_cs`'s default: the imitation's expert, the training reward's
-costate); ``fine`` 121 nodes, 2 passes (the ``dp`` agent's default, the reference
+costate); ``fine`` 121 nodes, 3 passes (the ``dp`` agent's default, the reference
 of the harness and ``evgym benchmark``: its replay is within 1 % of its value on
-UDDS, HWFET and US06: +0.93 / -0.18 / -0.17 %). Measured with a
-training on the other core: UDDS (1369 steps) 23 s at 61 nodes, 43 s at 121;
-HWFET 13 / 24 s, US06 10 / 19 s; the BEV DP 1-3 s per cycle. Cost vs grid
+UDDS, HWFET and US06: -0.50 / -0.18 / -0.17 %). Measured with another job on the
+other core: UDDS (1369 steps) 22 s at 61 nodes and 2 passes, 57 s at 121 and 3;
+HWFET 31 s, US06 24 s at 121 and 3; the BEV DP 1-3 s per cycle. Cost vs grid
 size, replay gaps and the DP costs on UDDS/HWFET/US06 are tabulated in
 ``docs/dp.md``.
 """
@@ -185,11 +187,11 @@ def dp_settings(preset: str = "medium", vehicle: str = "volt") -> dict:
 
     Volt: ``coarse`` 31 SOC nodes, one pass (tests and smoke runs: a few % pessimistic
     value on short cycles); ``medium`` 61 nodes, two passes (``dp_volt_cs``'s
-    default); ``fine`` 121 nodes, two passes (the ``dp`` agent's default). BEV:
+    default); ``fine`` 121 nodes, three passes (the ``dp`` agent's default). BEV:
     ``coarse`` one pass, else two.
     """
     presets = {"coarse": {"n_soc": 31, "passes": 1}, "medium": {"n_soc": 61, "passes": 2},
-               "fine": {"n_soc": 121, "passes": 2}}
+               "fine": {"n_soc": 121, "passes": 3}}
     if preset not in presets:
         raise ValueError(f"preset must be one of {list(presets)}, got {preset!r}")
     if vehicle not in ("volt", "bev"):

@@ -26,8 +26,19 @@ per candidate, and takes the candidate of least equivalent power
   SOC error (A-ECMS, a PI law on SOC as in Onori, Serrao & Rizzoni, *Hybrid
   Electric Vehicles: Energy Management Strategies*, Springer 2016):
 
-      s = clip(s0 + k_p (SOC_target - SOC) + k_i integral (SOC_target - SOC) dt,
+      s = clip(s0 + k_p g(t) (SOC_ref - SOC) + k_i integral (SOC_ref - SOC) dt,
                s_min, s_max)
+      g(t) = 1 + H / t_go                  (H = terminal_horizon_s)
+      SOC_ref = SOC_target - f_KE x (m_eq v^2 / 2) / E_SOC   (f_KE = regen_reserve_fraction)
+
+  with ``t_go`` the trip time left (the cycle is known, as it is to the DP; at
+  least one step) and ``E_SOC`` the pack's nominal energy per unit SOC. Both
+  additions are about where the trip *ends*, which a constant gain does not see:
+  g(t) tightens the SOC hold as the end nears, so that a deficit or a surplus is
+  worked off while there is time; SOC_ref keeps room for the share ``f_KE`` of the
+  kinetic energy that the next stop brings back (at 130 km/h 0.3 x 1.2 MJ, ~0.5 %
+  of SOC), so a trip that ends with a long braking from speed (WLTC 3b, HWFET)
+  does not end above the target by that much. At a standstill SOC_ref is the target.
 
   ``s0``: one J from the cells is worth the fuel the engine -> generator ->
   battery path needs to put it back. The harness's SAE J1711 style SOC
@@ -52,21 +63,26 @@ per candidate, and takes the candidate of least equivalent power
   (graded, so that where every candidate ends below, the one that ends highest
   wins). All are ASSUMPTIONS (ours).
 
-Choice of the defaults (``s0 = 3.1``, ``k_p = 120``, ``E_start = 10 kJ``): the best
-of 24 settings on WLTC 3b, a cycle the benchmark does not score (``python
-benchmarks/ecms_sweep.py --s0 2.9,3.1,3.3,3.5 --kp 30,60,120 --start-penalty-kj
-0,10``, 225 s), ranked by the gap to the DP with the SOC change priced at the DP's
-costate: +2.96 % there (J1711: +1.84 %, end SOC 0.1791; with the TPIM losses
-before they were worked out from device data, +2.40 %). A ranking by the J1711
-gap would reward settings that end high, since J1711 credits a surplus at 1 /
-0.30 while the DP's costate is about 0.8 of that. The settings of k_p = 120 with
-the 10 kJ start penalty come first for every s0 (+2.96 to +3.11 %). With the
-earlier TPIM losses: the earlier defaults (s0 3.0, k_p 60, no start penalty),
-chosen by hand on UDDS / HWFET / US06 before the drive unit's rotating energy was
-booked across mode switches, came 16th (+3.37 %, J1711 +2.98 %), and an
-integral term did not earn its place: the same grid with ``k_i`` 0.01 / 0.03 /
-0.1 was at best +2.36 / +2.34 / +2.41 % (each at s0 3.1, k_p 120, 10 kJ), within
-0.06 points of ``k_i = 0``.
+Choice of the defaults (``s0 = 2.9``, ``k_p = 120``, ``E_start = 10 kJ``, ``H = 120
+s``, ``f_KE = 0.3``): the first row of ``python benchmarks/ecms_sweep.py`` on WLTC 3b,
+a cycle the benchmark does not score (54 settings: s0 2.9 / 3.1 / 3.3, k_p 60 / 120,
+H 0 / 120 / 300 s, f_KE 0 / 0.3 / 0.6; the timing is in the README). The ranking:
+the SAE J1711 gap to the DP, the settings whose net energy change is inside
+J1711's own 1 % window first. J1711 corrects SOC at the average 0.30
+engine-to-battery efficiency, so it over-credits a surplus (the DP's costate is
+about 0.8 of its rate), and it asks for the net energy change to be within 1 % of
+the fuel energy for that reason; ranking by the J1711 gap alone would reward
+settings that end high, ranking by the costate gap alone ignores where a run ends.
+The default there: +2.40 % under J1711 (+3.00 % at the costate), final SOC 0.1748,
+NEC -0.92 %. The earlier defaults (s0 3.1, k_p 120, 10 kJ, no H or f_KE, the best
+of a costate-ranked sweep: +2.96 % at the costate) ended WLTC 3b at SOC 0.1791,
+NEC -1.69 % (+1.85 % under J1711, outside J1711's window); without f_KE every
+setting with k_p 120 ended outside it. With the TPIM losses before they were
+worked out from device data: the defaults before those (s0 3.0, k_p 60, no start
+penalty), chosen by hand on UDDS / HWFET / US06 before the drive unit's rotating
+energy was booked across mode switches, came 16th of that sweep, and an integral
+term did not earn its place (``k_i`` 0.01 / 0.03 / 0.1 within 0.06 points of
+``k_i = 0``).
 
 A running engine is not stopped before its catalyst has lit off (as the
 rule-based supervisor, for emissions), which matters for cold starts only.
@@ -99,12 +115,14 @@ from evgym.vehicles.volt import (
 class ECMSParams:
     """Weights of the A-ECMS (see the module doc; ASSUMPTIONS, ours)."""
 
-    s0: float = 3.1  # J of fuel per J from the cells (DP costate on WLTC 3b: 2.89)
+    s0: float = 2.9  # J of fuel per J from the cells (DP costate on WLTC 3b: 2.89)
     kp: float = 120.0  # per unit of SOC error
     ki: float = 0.0  # per unit of SOC error and second
     s_min: float = 0.5
     s_max: float = 8.0
     integral_limit: float = 2.0  # |k_i x integral| at most this
+    terminal_horizon_s: float = 120.0  # k_p x (1 + this / time to go); 0: a constant k_p
+    regen_reserve_fraction: float = 0.3  # SOC target lowered by this x kinetic energy
     unmet_weight: float = 20.0  # J-equivalent per J of demand not met
     limit_penalty_w: float = 20e3  # for a candidate that hits a component limit
     switch_penalty_j: float = 1e3  # per mode switch (the env's switch_penalty, 1 kJ)
@@ -176,20 +194,51 @@ class ECMSAgent(Agent):
         self.integral = 0.0
         self.last_s = self.ecms.s0
 
-    def equivalence_factor(self, soc: float, dt: float) -> float:
+    def soc_reference(self, speed_mps: float) -> float:
+        """The SOC to steer to: the target, lowered by the share
+        ``regen_reserve_fraction`` of the vehicle's kinetic energy (equivalent mass)
+        that the next stop would bring back to the cells, so that the battery is at
+        the target when the vehicle stands (at the end of a trip)."""
+        e, p = self.ecms, self.core.params
+        if not e.regen_reserve_fraction:
+            return float(self.core.target_soc)
+        ke_j = 0.5 * p.road.equivalent_mass_kg * float(speed_mps) ** 2
+        return float(self.core.target_soc
+                     - e.regen_reserve_fraction * ke_j / (p.battery.nominal_energy_wh * 3600.0))
+
+    def equivalence_factor(self, soc: float, dt: float, time_to_go_s: float | None = None,
+                           soc_ref: float | None = None) -> float:
+        """s for the step; ``time_to_go_s`` (the trip time left, s) scales k_p by
+        ``1 + terminal_horizon_s / time_to_go_s`` (not below one step); the SOC
+        error is taken from ``soc_ref`` (default: the target)."""
         e = self.ecms
-        err = self.core.target_soc - soc
+        err = (self.core.target_soc if soc_ref is None else soc_ref) - soc
         if e.ki:
             self.integral = float(np.clip(self.integral + err * dt,
                                           -e.integral_limit / e.ki, e.integral_limit / e.ki))
-        s = e.s0 + e.kp * err + e.ki * self.integral
+        kp = e.kp
+        if e.terminal_horizon_s and time_to_go_s is not None:
+            kp = kp * (1.0 + e.terminal_horizon_s / max(float(time_to_go_s), dt))
+        s = e.s0 + kp * err + e.ki * self.integral
         return float(np.clip(s, e.s_min, e.s_max))
+
+    def step_equivalence_factor(self, state: VoltState, demand: StepDemand) -> float:
+        """s for the step about to be taken (env 0), kept as ``last_s``."""
+        soc = float(np.asarray(state.battery.soc)[0])
+        self.last_s = self.equivalence_factor(
+            soc, demand.dt_s, self.time_to_go_s(),
+            self.soc_reference(float(np.asarray(demand.v0_mps)[0])))
+        return self.last_s
+
+    def time_to_go_s(self) -> float:
+        """Trip time left from the current step's start (env 0), s."""
+        core = self.core
+        return float(core.end[0] - core.k[0]) * float(core.dt_s)
 
     def act(self, obs, info):
         core = self.core
         p, state, demand = core.params, core.state, core.demand_at()
-        soc = float(state.battery.soc[0])
-        s = self.last_s = self.equivalence_factor(soc, demand.dt_s)
+        s = self.step_equivalence_factor(state, demand)
         lit = float(state.catalyst_c[0]) >= p.penalties.catalyst_light_off_c
         cost, _ = ecms_costs(p, state, demand, self.modes, self.power, s, self.ecms,
                              engine_may_stop=lit or not bool(state.engine_on[0]))

@@ -5,10 +5,10 @@
 Prints, as Markdown:
 
 - UDDS, charge sustaining, warm: value, replayed cost, SOC-corrected cost, final
-  SOC, replay gap and time for 1 and 2 passes over several SOC grids;
+  SOC, replay gap and time for 1, 2 and 3 passes over several SOC grids;
 - the 80 s trapezoid and the first UDDS hill (160-320 s) of ``tests/test_dp.py``
   for 1 and 2 passes, where the end effects dominate;
-- the `dp` agent's DP (121 nodes, 2 passes) on UDDS, HWFET and US06 beside the
+- the `dp` agent's DP (121 nodes, 3 passes) on UDDS, HWFET and US06 beside the
   rule-based supervisor (``simulate_volt``, continuous engine power).
 
 ``--quick`` runs the default grid only (the last table), about a minute.
@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from agents.dp import dp_volt_cs  # noqa: E402
+from agents.dp import dp_settings, dp_volt_cs  # noqa: E402
 from evgym.cycles import cycle_from_arrays, load_cycle  # noqa: E402
 from evgym.simulate import simulate_volt  # noqa: E402
 from evgym.vehicles import load_vehicle  # noqa: E402
@@ -35,7 +35,8 @@ from evgym.vehicles import load_vehicle  # noqa: E402
 SHORT = cycle_from_arrays(
     np.arange(81.0), np.interp(np.arange(81.0), [0, 15, 60, 80], [0, 20, 20, 0]),
     name="short")
-UDDS_GRIDS = [(1, 31), (1, 61), (2, 21), (2, 41), (2, 61), (2, 121)]
+UDDS_GRIDS = [(1, 31), (1, 61), (1, 121), (2, 21), (2, 41), (2, 61), (2, 121), (3, 61),
+              (3, 121)]
 SHORT_GRIDS = [(1, 21), (1, 41), (1, 81), (1, 161), (2, 41), (2, 161)]
 SEGMENT_GRIDS = [(1, 31), (1, 61), (1, 121), (1, 241), (2, 61), (2, 241)]
 
@@ -70,7 +71,8 @@ def per_cycle(p) -> list[str]:
             "SOC-corr. g |",
             "|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
     for name in ("udds", "hwfet", "us06"):
-        r, wall = _solve(p, name, 2, 121)
+        settings = dp_settings("fine")
+        r, wall = _solve(p, name, settings["passes"], settings["n_soc"])
         rule = simulate_volt(p, load_cycle(name), cold_start=False).summary(0)
         pen = r.penalties_g
         rows.append(f"| {name.upper()} | {r.cost_g:.2f} | {r.fuel_g:.2f} | {r.final_soc:.4f} | "
@@ -95,7 +97,8 @@ def main(argv=None) -> int:
                 "UDDS 160-320 s:", "",
                 *convergence(p, load_cycle("udds").segment(160.0, 320.0), SEGMENT_GRIDS,
                              False), ""]
-    out += ["## DP costs, Volt charge sustaining, warm (the dp agent: 121 nodes, 2 passes)", "",
+    out += ["## DP costs, Volt charge sustaining, warm "
+            "(the dp agent: preset fine, 121 nodes, 3 passes)", "",
             *per_cycle(p)]
     print("\n".join(out))
     return 0

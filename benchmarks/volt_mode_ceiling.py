@@ -44,7 +44,7 @@ class ModeOnlyECMS(ECMSAgent):
     def act(self, obs, info):
         core = self.core
         p, state, demand = core.params, core.state, core.demand_at()
-        s = self.last_s = self.equivalence_factor(float(state.battery.soc[0]), demand.dt_s)
+        s = self.step_equivalence_factor(state, demand)
         request = float(core.rule_engine_power_w(state, demand)[0])
         modes = np.arange(5, dtype=np.int64)
         power = np.where(modes >= 2, request, 0.0)  # LER, FER, HER run the engine

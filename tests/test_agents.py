@@ -153,6 +153,44 @@ def test_ecms_one_batched_physics_call_per_step(short_cycle, monkeypatch):
     assert calls == [modes.size] * 5 and modes.size == 2 + 3 * 11
 
 
+def _ecms_on(short_cycle, **params):
+    from agents.ecms import ECMSParams
+
+    env = gym.make("evgym/VoltPHEV-v0", action_mode="mode+power", cycles=[short_cycle])
+    env.reset(seed=0)
+    return ECMSAgent(env, params=ECMSParams(**params))
+
+
+def test_ecms_soc_gain_grows_as_the_trip_end_nears(short_cycle):
+    agent = _ecms_on(short_cycle, s0=3.0, kp=100.0, terminal_horizon_s=120.0)
+    target = agent.core.target_soc
+    soc = target - 0.003
+    # k_p x (1 + 120 / t): 100 x 2 at 120 s to go, 100 x 13 at 10 s, x 121 at the end
+    # (time to go taken as at least one 1 s step), clipped to [s_min, s_max] = [0.5, 8]
+    assert agent.equivalence_factor(soc, 1.0, 120.0) == pytest.approx(3.0 + 0.6)
+    assert agent.equivalence_factor(soc, 1.0, 10.0) == pytest.approx(3.0 + 3.9)
+    assert agent.equivalence_factor(soc, 1.0, 0.0) == pytest.approx(8.0)
+    assert agent.equivalence_factor(target + 0.001, 1.0, 10.0) == pytest.approx(3.0 - 1.3)
+    assert agent.equivalence_factor(target + 0.003, 1.0, 10.0) == pytest.approx(0.5)
+    constant = _ecms_on(short_cycle, s0=3.0, kp=100.0, terminal_horizon_s=0.0)
+    for t_go in (1000.0, 10.0, None):
+        assert constant.equivalence_factor(soc, 1.0, t_go) == pytest.approx(3.0 + 0.3)
+    # the agent's own time to go: the 150 s cycle from its start
+    assert agent.time_to_go_s() == pytest.approx(150.0)
+
+
+def test_ecms_soc_reference_leaves_room_for_the_kinetic_energy(short_cycle):
+    agent = _ecms_on(short_cycle, regen_reserve_fraction=0.3)
+    p = agent.core.params
+    target = agent.core.target_soc
+    assert agent.soc_reference(0.0) == target
+    ke = 0.5 * p.road.equivalent_mass_kg * 30.0 ** 2
+    expected = target - 0.3 * ke / (p.battery.nominal_energy_wh * 3600.0)
+    assert agent.soc_reference(30.0) == pytest.approx(expected)
+    assert 0.003 < target - expected < 0.004  # 0.3 x ~0.8 MJ at 108 km/h, 66 MJ per unit SOC
+    assert _ecms_on(short_cycle, regen_reserve_fraction=0.0).soc_reference(30.0) == target
+
+
 def test_ecms_keeps_soc_near_target_on_a_short_cycle(short_cycle):
     row, tr = harness.run_episode("volt", "ecms", short_cycle)
     assert row["completed"]
@@ -168,8 +206,8 @@ def udds_cs_warm():
 
 
 def test_ecms_beats_rule_based_on_udds_cs_warm(udds_cs_warm):
-    """Measured (`evgym benchmark`, 2026-12-14): rule-based 383.4 g, ECMS 353.6 g
-    SOC-corrected (DP 335.6 g); both end within 1.5 % SOC of the target, so the
+    """Measured (`evgym benchmark`, 2026-12-14): rule-based 383.4 g, ECMS 350.4 g
+    SOC-corrected (DP 332.4 g); both end within 1.5 % SOC of the target, so the
     comparison is fuel, not mostly SOC correction."""
     rule, ecms = udds_cs_warm["rule-based"], udds_cs_warm["ecms"]
     for r in (rule, ecms):

@@ -390,8 +390,6 @@ def test_benchmark_full_json(capsys, tmp_path):
         assert (out_dir / name).read_bytes().startswith(PNG_MAGIC)
 
 
-# (vehicle, agent) on HWFET with a J1711 SOC-corrected cost below the DP's (see the test)
-KNOWN_BELOW_DP_J1711 = {("volt", "ecms")}
 
 
 def test_benchmark_agents_against_dp(capsys, tmp_path):
@@ -411,26 +409,15 @@ def test_benchmark_agents_against_dp(capsys, tmp_path):
         assert [(r["agent"], r["cycle"]) for r in got] == [(a, "hwfet") for a in expected]
         dp = next(r for r in got if r["agent"] == "dp")
         assert dp["gap_to_dp"] == 0.0
-        below = set()
-        for r in got:
+        for r in got:  # the DP is the lowest-cost agent (Volt: under J1711)
             assert r["completed"], r["agent"]
             assert r["cost"] == pytest.approx(dp["cost"] * (1.0 + r["gap_to_dp"]))
-            if r["gap_to_dp"] < 0.0:
-                below.add((vehicle, r["agent"]))
-                if vehicle == "volt":  # and it is no charge-sustaining test by J1711's rule
-                    assert r["soc_correction_within_j1711"] is False, r["agent"]
+            assert r["gap_to_dp"] >= 0.0, (vehicle, r["agent"])
         if vehicle == "volt":  # the DP's marginal value of SOC prices the SOC change too
             assert 1000.0 < dp["dp_costate_g_per_soc"] < 10000.0
             assert dp["gap_to_dp_at_costate"] == 0.0
             for r in got:  # at its own price of SOC the DP is the lowest
                 assert r["gap_to_dp_at_costate"] >= 0.0, r["agent"]
-        # Under the J1711 price the DP is lowest except where a run ends above the
-        # target and J1711 credits the surplus above the DP's marginal cost of it:
-        # ECMS on HWFET (SOC 0.177, -0.5 %; +1.2 % at the DP's costate; its net energy
-        # change is -2.1 % of its fuel energy, outside J1711's 1 % for a valid
-        # charge-sustaining test). A known miss of issue 4, listed so that any change
-        # to it shows here.
-        assert below <= KNOWN_BELOW_DP_J1711, below
     assert "ppo" in pretrained_agents("bolt2")[0]  # the bundled two-speed policy runs
     md = (out_dir / "report.md").read_text()
     assert "## Agents against the DP optimum: volt" in md

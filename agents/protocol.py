@@ -70,7 +70,7 @@ _UNSET: Any = object()
 
 def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None = _UNSET,
                    vehicles: tuple[str, ...] = _UNSET,
-                   argument: str | None = None) -> None:
+                   argument: str | None = None, replace: bool = False) -> None:
     """Make ``make_agent(name, env)`` build ``factory(env, **kwargs)``, and
     ``make_agent("name:ARG", env)`` build ``factory(env, arg="ARG", **kwargs)``.
 
@@ -81,11 +81,18 @@ def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None 
     not contain ``:`` (it starts a spec's argument) or ``,`` (it separates the specs
     of a list on the command line). ``argument`` says what the argument after the
     colon is (e.g. ``"PATH"``, for error messages); None (default): the agent
-    takes none, and a spec that gives one is rejected.
+    takes none, and a spec that gives one is rejected. A name already registered
+    (a built-in such as ``dp`` included) is refused unless ``replace=True``.
     """
     key = str(name).strip().lower()
     if not key or ":" in key or "," in key:
         raise ValueError(f"agent name must be non-empty without ':' or ',', got {name!r}")
+    if getattr(factory, "__module__", None) not in BUILTIN_AGENT_MODULES:
+        _load_builtin_agents()  # so that a built-in's name is taken before a user's
+    if key in _REGISTRY and not replace:
+        raise ValueError(f"agent {key!r} is already registered "
+                         f"({_REGISTRY[key][0]!r}); pick another name, or pass "
+                         f"replace=True to replace it")
     is_agent = isinstance(factory, type) and issubclass(factory, Agent)
     if action_mode is _UNSET:
         action_mode = factory.action_mode if is_agent else None
@@ -142,11 +149,15 @@ def registered_agents() -> list[str]:
     return sorted(_REGISTRY)
 
 
+BUILTIN_AGENT_MODULES = ("agents.rule_agents", "agents.ecms", "agents.dp",
+                         "agents.sb3_agents")
+
+
 def _load_builtin_agents() -> None:
     """Import the modules that register the built-in agents (idempotent)."""
     import importlib
 
-    for module in ("agents.rule_agents", "agents.ecms", "agents.dp", "agents.sb3_agents"):
+    for module in BUILTIN_AGENT_MODULES:
         try:
             importlib.import_module(module)
         except ModuleNotFoundError as exc:  # optional pieces (e.g. SB3 not installed)

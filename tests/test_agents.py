@@ -359,6 +359,33 @@ def test_register_agent_names_are_case_insensitive_and_checked():
             protocol.register_agent(bad, ECMSAgent)
 
 
+def test_register_agent_does_not_silently_replace_an_agent():
+    from agents import protocol
+
+    before = dict(protocol._REGISTRY)
+    for taken in ("dp", "ECMS", " rule-based "):
+        with pytest.raises(ValueError, match="already registered.*replace=True"):
+            protocol.register_agent(taken, ECMSAgent)
+    assert protocol._REGISTRY == before
+    # a user's registration before the built-ins are loaded is refused too, not
+    # overwritten when they load
+    import subprocess
+    import sys
+
+    code = ("from agents.protocol import register_agent, make_agent\n"
+            "try:\n    register_agent('dp', object)\n"
+            "except ValueError as exc:\n    print('refused:', exc)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.startswith("refused: agent 'dp' is already registered"), out
+    protocol.register_agent("ecms-copy", ECMSAgent)
+    try:
+        protocol.register_agent("ecms-copy", ECMSAgent, vehicles=("volt",), replace=True)
+        assert protocol.agent_info("ecms-copy")[2] == ("volt",)
+    finally:
+        del protocol._REGISTRY["ecms-copy"]
+
+
 def test_a_run_that_empties_the_battery_gets_no_gap_and_is_flagged(tmp_path):
     from agents import protocol
     from agents.protocol import Agent

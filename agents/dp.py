@@ -87,8 +87,8 @@ below the value). On HWFET and US06 the third pass moves the result by 0.01 g or
 less.
 
 Terminal cost (``terminal``): ``"costate"`` (default): pass 1 charges the deficit
-below the target at 2 x the SAE J1711 fuel equivalent (``"constraint"``), pass 2
-uses the marginal value of SOC the first pass found, lambda = -dJ0/dSOC at the
+below the target at 2 x the SAE J1711 fuel equivalent (``"constraint"``), each
+later pass the marginal value of SOC the pass before found, lambda = -dJ0/dSOC at the
 initial SOC (0.83 / 0.79 / 0.79 x the J1711 rate on UDDS/HWFET/US06 with the `dp`
 agent's grid), with slopes lambda x 1.25 below and lambda x 0.75 above the
 target: the kink that interpolation smears is small, but the run can still end

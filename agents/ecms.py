@@ -186,6 +186,8 @@ class ECMSAgent(Agent):
         if levels is None:
             levels = np.linspace(0.0, core.engine_max_power_w, 11)
         self.modes, self.power = candidate_controls(levels)
+        # J per unit SOC (the pack's nominal energy), for the SOC reference
+        self.soc_energy_j = core.params.battery.nominal_energy_wh * 3600.0
         self.integral = 0.0
         self.last_s = self.ecms.s0
 
@@ -203,8 +205,7 @@ class ECMSAgent(Agent):
         if not e.regen_reserve_fraction:
             return float(self.core.target_soc)
         ke_j = 0.5 * p.road.equivalent_mass_kg * float(speed_mps) ** 2
-        return float(self.core.target_soc
-                     - e.regen_reserve_fraction * ke_j / (p.battery.nominal_energy_wh * 3600.0))
+        return float(self.core.target_soc - e.regen_reserve_fraction * ke_j / self.soc_energy_j)
 
     def equivalence_factor(self, soc: float, dt: float, time_to_go_s: float | None = None,
                            soc_ref: float | None = None) -> float:

@@ -55,6 +55,7 @@ from evgym.discrepancy.effects import set_key  # noqa: E402
 from evgym.physics.inverter import sized_igbt_coefficients  # noqa: E402
 from evgym.simulate import simulate_bev  # noqa: E402
 from evgym.vehicles.loader import (  # noqa: E402
+    load_vehicle,
     read_vehicle_mapping,
     resolve_vehicle_path,
     vehicle_from_mapping,
@@ -64,13 +65,15 @@ PAPER_RANGE_KM = 380.0  # bolt_bev_model_validated, "Model Performance ... EPA R
 WEIGHTS = {"udds": 0.55, "hwfet": 0.45}  # EPA two-cycle weighting
 ADJUSTMENT = 0.7  # EPA real-world adjustment of the two-cycle consumption
 
-BOLT_RATED_CURRENT_A = 400.0  # bolt_bev_model_validated Table 3 (the 900 A module / 2.25)
+BOLT = load_vehicle("bolt")
 
 
 def inverter_keys(**changes) -> dict:
     """Config keys of the Bolt inverter from the device data
-    (:func:`evgym.physics.inverter.sized_igbt_coefficients`) with ``changes``."""
-    k_lin, k_quad = sized_igbt_coefficients(BOLT_RATED_CURRENT_A, 350.0, **changes)
+    (:func:`evgym.physics.inverter.sized_igbt_coefficients`, for the bundled Bolt's
+    machine rating and inverter reference voltage) with ``changes``."""
+    k_lin, k_quad = sized_igbt_coefficients(BOLT.machine.rated_current_a,
+                                            BOLT.inverter.reference_voltage_v, **changes)
     return {"inverter.linear_loss_w_per_a": float(k_lin),
             "inverter.quadratic_loss_w_per_a2": float(k_quad)}
 

@@ -235,11 +235,13 @@ class CycleDemands(NamedTuple):
                    dt, cycle.name)
 
     @classmethod
-    def from_core(cls, core, i: int = 0) -> CycleDemands:
+    def from_core(cls, core, i: int = 0, max_steps: int | None = None) -> CycleDemands:
         """The demands env ``i`` of an :class:`~evgym.envs.core.EpisodeCore` will see,
-        from its current sample to the end of its episode (as ``demand_at``)."""
+        from its current sample to the end of its episode (as ``demand_at``), or the
+        first ``max_steps`` of them."""
         c, k, end = int(core.cycle_index[i]), int(core.k[i]), int(core.end[i])
-        ks = np.arange(k, end)
+        last = end if max_steps is None else min(end, k + max(int(max_steps), 0))
+        ks = np.arange(k, last)
         k1 = np.minimum(ks + 1, end)
         amb_const = float(core.amb_const[i])
         if np.isnan(amb_const):

@@ -8,12 +8,13 @@ policy's) picks the drive-unit mode; the engine power comes from the env's
 built-in charge-sustaining request (wheel demand plus accessories plus an SOC
 gain). ``mode-ecms`` below is the A-ECMS of ``agents.ecms`` restricted to that
 action: each step it tries the five modes at the built-in engine power, in one
-batched physics call, and keeps the least equivalent-fuel one. Beside it run
-the full A-ECMS (mode x 11 engine power levels), the rule-based supervisor and
-the DP optimum, all through the evaluation harness on the same warm
-charge-sustaining runs. A greedy controller is not the optimum of its action
-set, so the table bounds nothing; it shows how much of the gap to DP the
-engine-power choice carries.
+batched physics call, and keeps the least equivalent-fuel one (the instantaneous
+A-ECMS's weights, ``agents.ecms.INSTANTANEOUS``, no look-ahead). Beside it run the
+full A-ECMS (mode x 11 engine power levels, with its look-ahead), the rule-based
+supervisor and the DP optimum, all through the evaluation harness on the same warm
+charge-sustaining runs. A greedy controller is not the optimum of its action set,
+so the table bounds nothing; it shows how much of the gap to DP the engine-power
+choice carries.
 
 ``--engine-floor-kw`` runs ``mode-ecms`` once per floor of the built-in request
 (the env's ``mode_engine_min_power_w``; default only 0, the env's default) and
@@ -31,15 +32,19 @@ import time
 import numpy as np
 
 from agents import harness
-from agents.ecms import ECMSAgent, ecms_costs
+from agents.ecms import INSTANTANEOUS, ECMSAgent, ecms_costs
 from agents.protocol import register_agent
 
 
 class ModeOnlyECMS(ECMSAgent):
-    """A-ECMS over the five modes at the env's built-in engine power request."""
+    """A-ECMS over the five modes at the env's built-in engine power request, with
+    the instantaneous A-ECMS's weights (``agents.ecms.INSTANTANEOUS``: no look-ahead)."""
 
     name = "mode-ecms"
     action_mode = "mode"
+
+    def __init__(self, env, params=None, **kwargs):
+        super().__init__(env, params=params or INSTANTANEOUS, **kwargs)
 
     def act(self, obs, info):
         core = self.core

@@ -132,8 +132,10 @@ def test_rule_based_mode_plus_power_is_the_supervisor_rounded(short_cycle):
 # --------------------------------------------------------------------------- ECMS
 
 
-def test_ecms_one_batched_physics_call_per_step(short_cycle, monkeypatch):
+@pytest.mark.parametrize("lookahead_s", [0.0, 5.0])
+def test_ecms_one_batched_physics_call_per_step(short_cycle, monkeypatch, lookahead_s):
     import agents.ecms as ecms_module
+    from agents.ecms import ECMSParams
 
     calls = []
     real = ecms_module.volt_step
@@ -144,13 +146,94 @@ def test_ecms_one_batched_physics_call_per_step(short_cycle, monkeypatch):
 
     monkeypatch.setattr(ecms_module, "volt_step", counting)
     env = gym.make("evgym/VoltPHEV-v0", action_mode="mode+power", cycles=[short_cycle])
-    agent = make_agent("ecms", env)
-    assert isinstance(agent, ECMSAgent)
+    agent = ECMSAgent(env, params=ECMSParams(lookahead_s=lookahead_s))
     obs, info = env.reset(seed=0)
     for _ in range(5):
         obs, *_, info = env.step(agent.act(obs, info))
     modes, _ = candidate_controls(env.unwrapped.core.power_levels_w)
-    assert calls == [modes.size] * 5 and modes.size == 2 + 3 * 11
+    assert modes.size == 2 + 3 * 11
+    # this step's candidates; with the look-ahead also the ER candidates started in
+    # the first future step and every candidate in each of the 5 future steps
+    per_step = modes.size + (0 if lookahead_s == 0 else 3 * 11 + 5 * modes.size)
+    assert calls == [per_step] * 5
+
+
+def test_ecms_cost_to_go_matches_brute_force():
+    import itertools
+
+    from agents.ecms import cost_to_go
+
+    rng = np.random.default_rng(3)
+    k, m = 3, 4
+    steady = rng.uniform(0.0, 10.0, (m, k))
+    steady[2, 1] = np.inf  # a candidate that cannot run in one future step
+    first = rng.uniform(0.0, 5.0, (k, k))
+    between = [rng.uniform(0.0, 5.0, (k, k)) for _ in range(m - 1)]
+    got = cost_to_go(first, steady, between)
+    for j in range(k):
+        best = np.inf
+        for seq in itertools.product(range(k), repeat=m):
+            total = first[j, seq[0]] + steady[0, seq[0]]
+            for n in range(1, m):
+                total += between[n - 1][seq[n - 1], seq[n]] + steady[n, seq[n]]
+            best = min(best, total)
+        assert got[j] == pytest.approx(best, rel=1e-12)
+    with pytest.raises(ValueError, match="need 3 transition matrices"):
+        cost_to_go(first, steady, between[:2])
+
+
+def test_ecms_transition_costs_by_hand():
+    from agents.ecms import ECMSParams, transition_costs
+    from evgym.physics.engine import transient_penalty_g
+    from evgym.vehicles.volt import EV1, FER, HER
+
+    p = load_vehicle("volt")
+    e = ECMSParams(switch_penalty_j=1e3, stop_penalty_j=500.0)
+    s, dt = 3.0, 1.0
+    modes = np.array([EV1, FER, HER])
+    on = np.array([False, True, True])
+    w = np.array([0.0, 200.0, 250.0])
+    tq = np.array([0.0, 80.0, 100.0])
+    ke_end = np.array([1000.0, 4000.0, 5000.0])
+    ke_start = np.array([1100.0, 4200.0, 5300.0])
+    overhead = np.array([np.inf, 7e3, 8e3])
+    t = transition_costs(p, e, s, dt, modes, (on, w, tq, ke_end), (on, w, tq, ke_start),
+                         overhead)
+    lhv = p.engine.fuel_lhv_j_per_kg
+    # EV -> EV: the rotating energy's change only; EV -> ER: the start overhead
+    assert t[0, 0] == pytest.approx(s * 100.0)
+    assert t[0, 1] == 7e3 and t[0, 2] == 8e3
+    # ER -> EV: switch + stop + the rotating energy given back, priced at s
+    assert t[1, 0] == pytest.approx(1e3 + 500.0 + s * (1100.0 - 4000.0))
+    # ER -> ER: switch, rotating energy, transient fuel (none for the same point)
+    assert t[1, 1] == pytest.approx(s * 200.0)
+    g = float(transient_penalty_g(p.engine, 50.0, 20.0)) * 1e-3 * lhv
+    assert g > 0.0
+    assert t[1, 2] == pytest.approx(1e3 + s * (5300.0 - 4000.0) + g)
+
+
+def test_ecms_without_lookahead_is_the_instantaneous_minimum(short_cycle):
+    from agents.ecms import ECMSParams, ecms_costs
+
+    env = gym.make("evgym/VoltPHEV-v0", action_mode="mode+power", cycles=[short_cycle])
+    agent = ECMSAgent(env, params=ECMSParams(lookahead_s=0.0))
+    obs, info = env.reset(seed=0)
+    core = env.unwrapped.core
+    for _ in range(3):
+        obs, *_, info = env.step(agent.act(obs, info))
+    state, demand = core.state, core.demand_at()
+    got = agent.step_costs(state, demand, 3.0)
+    want, _ = ecms_costs(core.params, state, demand, agent.modes, agent.power, 3.0,
+                         agent.ecms)
+    np.testing.assert_array_equal(got, want)
+    # with a look-ahead the same step's costs carry each candidate's cost to go
+    ahead = ECMSAgent(env, params=ECMSParams(lookahead_s=10.0))
+    with_la = ahead.step_costs(state, demand, 3.0)
+    assert with_la.shape == want.shape and np.all(np.isfinite(with_la[:2]))
+    ok = np.isfinite(want) & np.isfinite(with_la)
+    to_go = with_la[ok] - want[ok]
+    assert np.all(to_go > 0.0)  # 10 s of acceleration ahead: every future costs
+    assert np.ptp(to_go) > 1e3  # and what comes after depends on this step's choice
 
 
 def _ecms_on(short_cycle, **params):
@@ -191,6 +274,30 @@ def test_ecms_soc_reference_leaves_room_for_the_kinetic_energy(short_cycle):
     assert _ecms_on(short_cycle, regen_reserve_fraction=0.0).soc_reference(30.0) == target
 
 
+@pytest.mark.parametrize(("name", "value"), [("lookahead_s", -1.0), ("kp", float("nan")),
+                                           ("regen_reserve_fraction", -0.1)])
+def test_ecms_params_reject_bad_weights(name, value):
+    from agents.ecms import ECMSParams
+
+    with pytest.raises(ValueError, match=f"ECMSParams.{name} must be a finite number"):
+        ECMSParams(**{name: value})
+
+
+def test_ecms_regen_reserve_is_the_share_a_stop_brings_back():
+    from agents.ecms import ECMSParams, regen_share_of_kinetic_energy
+
+    p = load_vehicle("volt")
+    share = regen_share_of_kinetic_energy(p, np.array([50.0, 80.0, 110.0]) / 3.6, 1.0)
+    assert np.all((share > 0.6) & (share < 0.8)), share
+    # a gentler stop gives back less (more of it goes to the road load), from speed too
+    gentle = regen_share_of_kinetic_energy(p, np.array([80.0]) / 3.6, 0.5)
+    assert gentle[0] < share[1]
+    # the A-ECMS's reserve is this share at 1 m/s^2 (module doc), to 0.05
+    assert abs(ECMSParams().regen_reserve_fraction - share.mean()) < 0.05
+    with pytest.raises(ValueError, match="deceleration > 0"):
+        regen_share_of_kinetic_energy(p, 20.0, 0.0)
+
+
 def test_ecms_keeps_soc_near_target_on_a_short_cycle(short_cycle):
     row, tr = harness.run_episode("volt", "ecms", short_cycle)
     assert row["completed"]
@@ -206,7 +313,7 @@ def udds_cs_warm():
 
 
 def test_ecms_beats_rule_based_on_udds_cs_warm(udds_cs_warm):
-    """Measured (`evgym benchmark`, 2026-12-14): rule-based 383.4 g, ECMS 350.4 g
+    """Measured (`evgym benchmark`, 2026-12-14): rule-based 383.4 g, ECMS 338.7 g
     SOC-corrected (DP 332.4 g); both end within 1.5 % SOC of the target, so the
     comparison is fuel, not mostly SOC correction."""
     rule, ecms = udds_cs_warm["rule-based"], udds_cs_warm["ecms"]

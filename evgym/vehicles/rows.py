@@ -39,6 +39,23 @@ def take_rows(tree, idx):
     return map_rows(tree, lambda a: a[idx])
 
 
+def concat_rows(*trees):
+    """The rows of every tree, one after the other (same structure; a
+    :class:`~evgym.vehicles.bev.StepDemand`'s ``dt_s`` must agree)."""
+    if not trees:
+        raise ValueError("concat_rows needs at least one tree")
+    first = trees[0]
+    if isinstance(first, StepDemand):
+        dts = {float(t.dt_s) for t in trees}
+        if len(dts) != 1:
+            raise ValueError(f"concat_rows: step demands of different dt_s {sorted(dts)}")
+        return StepDemand(*(np.concatenate([np.asarray(t[i]) for t in trees], axis=0)
+                            for i in range(4)), first.dt_s)
+    if isinstance(first, tuple) and hasattr(first, "_fields"):
+        return type(first)(*(concat_rows(*parts) for parts in zip(*trees, strict=True)))
+    return np.concatenate([np.asarray(t) for t in trees], axis=0)
+
+
 def scatter_rows(tree, idx, new):
     """Copy of ``tree`` with rows ``idx`` replaced by the rows of ``new`` (same structure)."""
     if isinstance(tree, tuple) and hasattr(tree, "_fields"):

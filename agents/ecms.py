@@ -209,7 +209,7 @@ def regen_share_of_kinetic_energy(p: VoltParams, speed_mps, decel_mps2: float = 
                                   soc: float = 0.17, dt_s: float = 1.0) -> np.ndarray:
     """Share of the kinetic energy (equivalent mass) that a stop brings back to the
     cells: EV1, full regen, braking at ``decel_mps2`` on the flat from each speed of
-    ``speed_mps`` to a standstill, warm, from ``soc`` (one batched run over the
+    ``speed_mps`` to a standstill, from ``soc`` (one batched run over the
     speeds). What the road load, the drive unit, the battery and the accessories
     take on the way is lost. The source of ``regen_reserve_fraction`` (module doc)."""
     from evgym.vehicles.volt import initial_state
@@ -281,7 +281,7 @@ def ecms_costs(p: VoltParams, state: VoltState, demand: StepDemand, modes, power
 
 
 def lookahead_rows(p: VoltParams, state: VoltState, future: StepDemand, modes, power):
-    """Rows of the engine on/off look-ahead (module doc) for the ``m`` future steps of
+    """Rows of the look-ahead (module doc) for the ``m`` future steps of
     ``future`` (env 0's state): the ER candidates *starting* in the first of them (from
     EV1, engine off), then every candidate at every future step in its own mode and
     at a steady operating point (an ER candidate with its engine already running at
@@ -305,7 +305,7 @@ def lookahead_rows(p: VoltParams, state: VoltState, future: StepDemand, modes, p
     steady = repeat_rows(one, k * m)._replace(
         mode=mode_t, engine_on=on_t, engine_speed_radps=np.where(on_t, w_e, 0.0),
         engine_torque_nm=np.where(on_t, t_e, 0.0),
-        time_since_switch_s=np.full(k * m, 1e3))
+        time_since_switch_s=np.full(k * m, 1e3))  # long in its mode: no post-switch pump
     states = concat_rows(start, steady)
     demands = concat_rows(start_d, steady_d)
     controls = VoltControls(mode=np.concatenate([modes[er], mode_t]),
@@ -437,7 +437,7 @@ class ECMSAgent(Agent):
         return float(core.end[0] - core.k[0]) * float(core.dt_s)
 
     def lookahead_steps(self) -> int:
-        """Future steps the engine on/off look-ahead covers (0: none)."""
+        """Future steps the look-ahead covers (0: none)."""
         return int(round(max(self.ecms.lookahead_s, 0.0) / float(self.core.dt_s)))
 
     def step_costs(self, state: VoltState, demand: StepDemand, s: float):

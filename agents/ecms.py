@@ -286,10 +286,11 @@ def lookahead_rows(p: VoltParams, state: VoltState, future: StepDemand, modes, p
     EV1, engine off), then every candidate at every future step in its own mode and
     at a steady operating point (an ER candidate with its engine already running at
     the speed and torque it asks for, an EV candidate with the engine off), step-major.
+    ``power``: the candidates' engine power, (k,) for every step or (m, k) per step.
     """
     modes = np.asarray(modes)
-    power = np.asarray(power, dtype=float)
     k, m = modes.size, future.v0_mps.size
+    power_t = np.broadcast_to(np.asarray(power, dtype=float), (m, k)).reshape(-1)
     er = modes >= LER
     n_er = int(er.sum())
     one = take_rows(state, slice(0, 1))
@@ -298,7 +299,7 @@ def lookahead_rows(p: VoltParams, state: VoltState, future: StepDemand, modes, p
         engine_speed_radps=np.zeros(n_er), engine_torque_nm=np.zeros(n_er))
     start_d = repeat_rows(take_rows(future, slice(0, 1)), n_er)
     steady_d = repeat_rows(future, k)
-    mode_t, power_t = np.tile(modes, m), np.tile(power, m)
+    mode_t = np.tile(modes, m)
     w_ax = steady_d.v_mean_mps / p.drive_unit.wheel_radius_m
     w_e, t_e = engine_request(p, mode_t, w_ax, power_t)
     on_t = mode_t >= LER
@@ -309,7 +310,7 @@ def lookahead_rows(p: VoltParams, state: VoltState, future: StepDemand, modes, p
     states = concat_rows(start, steady)
     demands = concat_rows(start_d, steady_d)
     controls = VoltControls(mode=np.concatenate([modes[er], mode_t]),
-                            engine_power_w=np.concatenate([power[er], power_t]),
+                            engine_power_w=np.concatenate([power_t[:k][er], power_t]),
                             regen_fraction=np.ones(n_er + k * m))
     return states, demands, controls
 
@@ -440,22 +441,28 @@ class ECMSAgent(Agent):
         """Future steps the look-ahead covers (0: none)."""
         return int(round(max(self.ecms.lookahead_s, 0.0) / float(self.core.dt_s)))
 
-    def step_costs(self, state: VoltState, demand: StepDemand, s: float):
+    def step_costs(self, state: VoltState, demand: StepDemand, s: float, modes=None,
+                   power=None, power_ahead=None):
         """Equivalent power of each candidate for the step (env 0), the look-ahead's
-        cost to go included: one batched physics call."""
+        cost to go included: one batched physics call. ``modes`` / ``power``: the
+        candidates (default the agent's 35); ``power_ahead(future)``: their engine
+        power in each future step of ``future`` (m, k) (default ``power``)."""
         p, e = self.core.params, self.ecms
+        modes = self.modes if modes is None else np.asarray(modes)
+        power = self.power if power is None else np.asarray(power, dtype=float)
         lit = float(state.catalyst_c[0]) >= p.penalties.catalyst_light_off_c
         may_stop = lit or not bool(state.engine_on[0])
         n = self.lookahead_steps()
         if n == 0:
-            return ecms_costs(p, state, demand, self.modes, self.power, s, e,
+            return ecms_costs(p, state, demand, modes, power, s, e,
                               engine_may_stop=may_stop)[0]
         nxt = CycleDemands.from_core(self.core, 0, max_steps=n + 1)
-        states, d, controls = candidate_rows(state, demand, self.modes, self.power)
-        k, m = self.modes.size, nxt.n_steps - 1
+        states, d, controls = candidate_rows(state, demand, modes, power)
+        k, m = modes.size, nxt.n_steps - 1
         if m > 0:
             future = nxt.at(np.arange(1, m + 1), 1)
-            ls, ld, lc = lookahead_rows(p, state, future, self.modes, self.power)
+            ahead = power if power_ahead is None else power_ahead(future)
+            ls, ld, lc = lookahead_rows(p, state, future, modes, ahead)
             states, d = concat_rows(states, ls), concat_rows(d, ld)
             controls = VoltControls(*(np.concatenate([a, b]) for a, b in zip(controls, lc,
                                                                               strict=True)))
@@ -463,10 +470,10 @@ class ECMSAgent(Agent):
         cost = equivalent_power(p, states, d, controls.mode, res, s, e)
         head = cost[:k]
         if not may_stop:
-            head = np.where(self.modes < LER, np.inf, head)
+            head = np.where(modes < LER, np.inf, head)
         if m == 0:
             return head
-        er = self.modes >= LER
+        er = modes >= LER
         n_er = int(er.sum())
         dt = demand.dt_s
         sl = slice(k + n_er, None)
@@ -490,9 +497,9 @@ class ECMSAgent(Agent):
         ahead_end = tuple(a.reshape(m, k) for a in point(sl, ke_end))
         ahead_start = tuple(a.reshape(m, k) for a in point(sl, ke_start))
         # from each future step to the next, and from this step to the first
-        between = transition_costs(p, e, s, dt, self.modes, tuple(a[:-1] for a in ahead_end),
+        between = transition_costs(p, e, s, dt, modes, tuple(a[:-1] for a in ahead_end),
                                    tuple(a[1:] for a in ahead_start), overhead)
-        first = transition_costs(p, e, s, dt, self.modes, point(slice(0, k), ke_end),
+        first = transition_costs(p, e, s, dt, modes, point(slice(0, k), ke_end),
                                  tuple(a[0] for a in ahead_start), overhead)
         return head + cost_to_go(first, steady, between)
 

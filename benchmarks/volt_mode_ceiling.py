@@ -2,6 +2,7 @@
 
     python benchmarks/volt_mode_ceiling.py [--cycles udds,hwfet,us06]
                                            [--engine-floor-kw 0,10,15,20,25,30]
+                                           [--lookahead-s 20]
 
 The ``"mode"`` action of ``evgym/VoltPHEV-v0`` (the bundled ``volt-ppo-mode``
 policy's) picks the drive-unit mode; the engine power comes from the env's
@@ -22,6 +23,10 @@ prints a table of each floor's gap to DP under J1711 and at the DP's costate.
 On WLTC 3b, a cycle the evaluation does not score (``--cycles wltc3b
 --engine-floor-kw 0,10,15,20,25,30``, 121 s), the costate gap is +4.43 / +3.46 /
 +2.73 / +2.70 / +2.82 / +3.80 %.
+
+``--lookahead-s 20`` gives ``mode-ecms`` the full A-ECMS's weights and its look-ahead
+(the built-in request priced in each future step): on WLTC 3b +1.93 % (+2.13 % at
+the costate), on UDDS / HWFET / US06 +7.6 / +2.1 / +2.9 % (README).
 """
 
 from __future__ import annotations
@@ -32,13 +37,16 @@ import time
 import numpy as np
 
 from agents import harness
-from agents.ecms import INSTANTANEOUS, ECMSAgent, ecms_costs
+from agents.ecms import INSTANTANEOUS, ECMSAgent, ECMSParams
 from agents.protocol import register_agent
+from evgym.vehicles.rows import repeat_rows, take_rows
 
 
 class ModeOnlyECMS(ECMSAgent):
     """A-ECMS over the five modes at the env's built-in engine power request, with
-    the instantaneous A-ECMS's weights (``agents.ecms.INSTANTANEOUS``: no look-ahead)."""
+    the instantaneous A-ECMS's weights (``agents.ecms.INSTANTANEOUS``: no look-ahead)
+    unless given others (``--lookahead-s``: the full agent's weights with that
+    look-ahead, the built-in request priced in each future step)."""
 
     name = "mode-ecms"
     action_mode = "mode"
@@ -48,14 +56,21 @@ class ModeOnlyECMS(ECMSAgent):
 
     def act(self, obs, info):
         core = self.core
-        p, state, demand = core.params, core.state, core.demand_at()
+        state, demand = core.state, core.demand_at()
         s = self.step_equivalence_factor(state, demand)
-        request = float(core.rule_engine_power_w(state, demand)[0])
         modes = np.arange(5, dtype=np.int64)
-        power = np.where(modes >= 2, request, 0.0)  # LER, FER, HER run the engine
-        lit = float(state.catalyst_c[0]) >= p.penalties.catalyst_light_off_c
-        cost, _ = ecms_costs(p, state, demand, modes, power, s, self.ecms,
-                             engine_may_stop=lit or not bool(state.engine_on[0]))
+        er = modes >= 2  # LER, FER, HER run the engine
+
+        def request(d):
+            rows = repeat_rows(take_rows(state, slice(0, 1)), d.v0_mps.size)
+            return np.asarray(core.rule_engine_power_w(rows, d), dtype=float)
+
+        def ahead(future):
+            return np.where(er[None, :], request(future)[:, None], 0.0)
+
+        power = np.where(er, float(core.rule_engine_power_w(state, demand)[0]), 0.0)
+        cost = self.step_costs(state, demand, s, modes=modes, power=power,
+                               power_ahead=ahead)
         return int(np.argmin(cost))
 
 
@@ -64,7 +79,12 @@ def main() -> int:
     ap.add_argument("--cycles", default="udds,hwfet,us06")
     ap.add_argument("--engine-floor-kw", default="0",
                     help="comma-separated floors of the mode action's engine power, kW")
+    ap.add_argument("--lookahead-s", type=float, default=0.0,
+                    help="mode-ecms with the full A-ECMS's weights and this look-ahead, s "
+                         "(default 0: the instantaneous weights, INSTANTANEOUS)")
     args = ap.parse_args()
+    if not args.lookahead_s >= 0.0:
+        ap.error(f"--lookahead-s must be >= 0, got {args.lookahead_s}")
     try:
         floors = [float(x) for x in args.engine_floor_kw.split(",") if x.strip()]
     except ValueError:
@@ -73,7 +93,12 @@ def main() -> int:
     if not floors:
         ap.error("--engine-floor-kw: expected at least one number")
     cycles = [c for c in args.cycles.split(",") if c]
-    register_agent("mode-ecms", ModeOnlyECMS, action_mode="mode", vehicles=("volt",))
+    weights = ECMSParams(lookahead_s=args.lookahead_s) if args.lookahead_s else None
+
+    def factory(env, **kwargs):
+        return ModeOnlyECMS(env, params=weights, **kwargs)
+
+    register_agent("mode-ecms", factory, action_mode="mode", vehicles=("volt",))
     t0 = time.perf_counter()
     if floors == [0.0]:
         rows = harness.evaluate("volt", ["rule-based", "mode-ecms", "ecms", "dp"], cycles)

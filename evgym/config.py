@@ -54,17 +54,29 @@ def _where(source: str, key: str) -> str:
     return f"{source}: key '{key}'" if key else source
 
 
+SHOWN_CHARS = 80  # an error message echoes at most this much of a value
+
+
+def shown(value: Any) -> str:
+    """``repr(value)`` for an error message, shortened beyond :data:`SHOWN_CHARS`
+    (a 400-digit number, a long list) to its start, its end and its length."""
+    text = repr(value)
+    if len(text) <= SHOWN_CHARS:
+        return text
+    return f"{text[:SHOWN_CHARS - 24]}...{text[-12:]} ({len(text)} characters)"
+
+
 def _check_number(value: Any, f: dataclasses.Field, source: str, key: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(
-            f"{_where(source, key)} must be a number, got {type(value).__name__} {value!r}"
+            f"{_where(source, key)} must be a number, got {type(value).__name__} {shown(value)}"
         )
     try:
         value = float(value)
     except OverflowError:  # an int too large for a float
-        raise ConfigError(f"{_where(source, key)} must be finite, got {value!r}") from None
+        raise ConfigError(f"{_where(source, key)} must be finite, got {shown(value)}") from None
     if not math.isfinite(value):
-        raise ConfigError(f"{_where(source, key)} must be finite, got {value!r}")
+        raise ConfigError(f"{_where(source, key)} must be finite, got {shown(value)}")
     lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
     unit = f.metadata.get("unit", "-")
     if (lo is not None and value < lo) or (hi is not None and value > hi):
@@ -86,7 +98,7 @@ def _convert(tp: Any, value: Any, f: dataclasses.Field, source: str, key: str) -
         return from_mapping(tp, value, source=source, prefix=key)
     if origin in (tuple, list):
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(f"{_where(source, key)} must be a list, got {value!r}")
+            raise ConfigError(f"{_where(source, key)} must be a list, got {shown(value)}")
         (inner, *_rest) = typing.get_args(tp) or (float,)
         items = [
             _convert(inner, v, f, source, f"{key}[{i}]") for i, v in enumerate(value)
@@ -96,16 +108,16 @@ def _convert(tp: Any, value: Any, f: dataclasses.Field, source: str, key: str) -
         return _check_number(value, f, source, key)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{_where(source, key)} must be an integer, got {value!r}")
+            raise ConfigError(f"{_where(source, key)} must be an integer, got {shown(value)}")
         _check_number(value, f, source, key)
         return int(value)
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{_where(source, key)} must be true or false, got {value!r}")
+            raise ConfigError(f"{_where(source, key)} must be true or false, got {shown(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{_where(source, key)} must be a string, got {value!r}")
+            raise ConfigError(f"{_where(source, key)} must be a string, got {shown(value)}")
         return value
     return value
 

@@ -234,6 +234,17 @@ def test_ecms_without_lookahead_is_the_instantaneous_minimum(short_cycle):
     to_go = with_la[ok] - want[ok]
     assert np.all(to_go > 0.0)  # 10 s of acceleration ahead: every future costs
     assert np.ptp(to_go) > 1e3  # and what comes after depends on this step's choice
+    # per-step engine powers ahead (the mode-only ceiling's built-in request) give
+    # the same costs when they are the candidates' own powers at every step ...
+    same = ahead.step_costs(state, demand, 3.0, modes=ahead.modes, power=ahead.power,
+                            power_ahead=lambda f: np.broadcast_to(ahead.power,
+                                                                  (f.v0_mps.size, 35)))
+    np.testing.assert_array_equal(same, with_la)
+    # ... and a subset of candidates is priced on its own (five modes, one power)
+    five = np.arange(5)
+    power = np.where(five >= 2, 30e3, 0.0)
+    sub = ahead.step_costs(state, demand, 3.0, modes=five, power=power)
+    assert sub.shape == (5,) and np.all(np.isfinite(sub[:2]))
 
 
 def _ecms_on(short_cycle, **params):

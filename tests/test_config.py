@@ -346,6 +346,16 @@ def test_inconsistent_values_are_refused_at_load(tmp_path, base, change, expect)
     assert expect in load_error(tmp_path, data)
 
 
+def test_a_huge_value_is_not_echoed_whole(tmp_path):
+    msg = load_error(tmp_path, {"extends": "bolt", "road": {"mass_kg": 10 ** 400}})
+    assert "key 'road.mass_kg' must be finite" in msg
+    assert "(401 characters)" in msg and len(msg) < 400
+    assert "1000000" in msg  # its start is still shown
+    from evgym.config import shown
+
+    assert shown(1.5) == "1.5" and shown([0.1] * 3) == "[0.1, 0.1, 0.1]"
+
+
 def test_a_file_that_is_not_utf8_names_itself(tmp_path):
     path = tmp_path / "latin1.yaml"
     path.write_bytes(b"extends: bolt\nname: \xff\n")

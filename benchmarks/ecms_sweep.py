@@ -1,17 +1,18 @@
 """Sweep the A-ECMS weights on a cycle the benchmark does not score (WLTC 3b).
 
-    python benchmarks/ecms_sweep.py [--cycles wltc3b] [--s0 2.8,2.9] [--kp 15,30,120]
-                                    [--ki 0] [--start-penalty-kj 0,10]
-                                    [--terminal-horizon-s 120] [--regen-reserve 0.3]
+    python benchmarks/ecms_sweep.py [--cycles wltc3b] [--s0 2.8,2.9] [--kp 15,30]
+                                    [--ki 0] [--start-penalty-kj 0]
+                                    [--terminal-horizon-s 120] [--regen-reserve 0.7]
                                     [--lookahead-s 0,20]
                                     [--rank j1711-valid|costate|j1711] [--json]
 
 The defaults of :class:`agents.ecms.ECMSParams` (s0 2.8, k_p 15, no extra start
-penalty, terminal horizon 120 s, regen reserve 0.3, look-ahead 20 s) are the first
+penalty, terminal horizon 120 s, regen reserve 0.7, look-ahead 20 s) are the first
 row of this script's default run on WLTC 3b, a cycle ``evgym benchmark`` does not
-score; its rows with look-ahead 0 hold the instantaneous A-ECMS
-(``agents.ecms.INSTANTANEOUS``: s0 2.9, k_p 120, 10 kJ). It runs the A-ECMS over the
-grid of equivalence factor ``s0``, SOC gain ``k_p`` (and integral gain ``k_i``,
+score (the reserve is the physics' share, not swept: ``agents/ecms.py``); a row
+with the instantaneous A-ECMS's weights (``agents.ecms.INSTANTANEOUS``: s0 2.9, k_p
+120, 10 kJ, reserve 0.3, no look-ahead) is marked when the grid holds it. It runs
+the A-ECMS over the grid of equivalence factor ``s0``, SOC gain ``k_p`` (and integral gain ``k_i``,
 default 0 only), extra engine-start penalty, terminal horizon ``H`` (k_p x (1 + H /
 time to go)), regen reserve (the SOC reference lowered by that share of the
 kinetic energy) and look-ahead (the receding-horizon cost to go over the next

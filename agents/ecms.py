@@ -163,6 +163,7 @@ from evgym.vehicles.volt import (
     VoltParams,
     VoltState,
     engine_request,
+    initial_state,
     volt_step,
 )
 
@@ -212,8 +213,6 @@ def regen_share_of_kinetic_energy(p: VoltParams, speed_mps, decel_mps2: float = 
     ``speed_mps`` to a standstill, from ``soc`` (one batched run over the
     speeds). What the road load, the drive unit, the battery and the accessories
     take on the way is lost. The source of ``regen_reserve_fraction`` (module doc)."""
-    from evgym.vehicles.volt import initial_state
-
     v0 = np.atleast_1d(np.asarray(speed_mps, dtype=float))
     if decel_mps2 <= 0 or np.any(v0 <= 0):
         raise ValueError("regen_share_of_kinetic_energy needs speeds and a deceleration > 0")
@@ -439,7 +438,7 @@ class ECMSAgent(Agent):
 
     def lookahead_steps(self) -> int:
         """Future steps the look-ahead covers (0: none)."""
-        return int(round(max(self.ecms.lookahead_s, 0.0) / float(self.core.dt_s)))
+        return int(round(self.ecms.lookahead_s / float(self.core.dt_s)))
 
     def step_costs(self, state: VoltState, demand: StepDemand, s: float, modes=None,
                    power=None, power_ahead=None):
@@ -463,9 +462,8 @@ class ECMSAgent(Agent):
             future = nxt.at(np.arange(1, m + 1), 1)
             ahead = power if power_ahead is None else power_ahead(future)
             ls, ld, lc = lookahead_rows(p, state, future, modes, ahead)
-            states, d = concat_rows(states, ls), concat_rows(d, ld)
-            controls = VoltControls(*(np.concatenate([a, b]) for a, b in zip(controls, lc,
-                                                                              strict=True)))
+            states, d, controls = (concat_rows(states, ls), concat_rows(d, ld),
+                                   concat_rows(controls, lc))
         res, _ = volt_step(p, states, d, controls)
         cost = equivalent_power(p, states, d, controls.mode, res, s, e)
         head = cost[:k]

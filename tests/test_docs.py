@@ -1,0 +1,174 @@
+"""The docs cannot go stale: generated pages, the site build, the README's and the
+tutorials' code blocks.
+
+- The env, CLI and vehicle reference pages under docs/ must be what
+  ``python -m evgym.docgen`` writes from the code today.
+- ``mkdocs build --strict`` must pass (skipped, saying why, where mkdocs, its
+  Material theme or mkdocstrings is not installed; the ``test`` extra installs them).
+- Every ``python`` and ``bash`` code block of README.md and of the tutorials runs as
+  written, in a fresh folder. A block is skipped only where the line just before its
+  opening fence is the marker ``<!-- docs-test: skip REASON -->`` (for installs, the
+  full test suite, runs of minutes); the reason is printed with the skip.
+- A tutorial block followed by a ``text`` block that starts with the marker line
+  ``<!-- docs-test: output -->`` (the line just before its fence) must print exactly
+  that text.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from evgym import docgen
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+TUTORIALS = sorted((DOCS / "tutorials").glob("*.md"))
+SKIP = re.compile(r"<!--\s*docs-test:\s*skip\s*(.*?)\s*-->")
+OUTPUT = re.compile(r"<!--\s*docs-test:\s*output\s*-->")
+FENCE = re.compile(r"^```(\w*)\s*$")
+
+
+def code_blocks(path: Path) -> list[dict]:
+    """Fenced blocks of a Markdown file: language, code, line, skip reason, and
+    whether the block is marked as the expected output of the block before it."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    blocks, i = [], 0
+    while i < len(lines):
+        m = FENCE.match(lines[i])
+        if not m:
+            i += 1
+            continue
+        j = i + 1
+        while j < len(lines) and lines[j].rstrip() != "```":
+            j += 1
+        before = lines[i - 1] if i > 0 else ""
+        skip = SKIP.search(before)
+        blocks.append({"lang": m.group(1), "code": "\n".join(lines[i + 1:j]) + "\n",
+                       "line": i + 1, "skip": skip.group(1) if skip else None,
+                       "output": bool(OUTPUT.search(before))})
+        i = j + 1
+    return blocks
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env["PATH"] = str(Path(sys.executable).parent) + os.pathsep + env.get("PATH", "")
+    env["MPLBACKEND"] = "Agg"
+    env["OMP_NUM_THREADS"] = "1"  # torch: one thread, as fast on a small MLP, no contention
+    env.setdefault("NO_MKDOCS_2_WARNING", "1")
+    return env
+
+
+def run_block(block: dict, cwd: Path, timeout: float = 600.0) -> str:
+    if block["lang"] == "python":
+        cmd = [sys.executable, "-c", block["code"]]
+    else:
+        cmd = ["bash", "-euo", "pipefail", "-c", block["code"]]
+    p = subprocess.run(cmd, cwd=cwd, env=_env(), capture_output=True, text=True,
+                       timeout=timeout)
+    assert p.returncode == 0, (f"block at line {block['line']} failed (rc {p.returncode}):\n"
+                               f"{block['code']}\n--- stdout\n{p.stdout[-3000:]}\n"
+                               f"--- stderr\n{p.stderr[-3000:]}")
+    return p.stdout
+
+
+# --------------------------------------------------------------------------- generated pages
+
+
+def test_generated_reference_pages_match_the_code():
+    stale = docgen.stale_pages(DOCS)
+    assert not stale, (f"generated docs pages differ from the code: {stale}; run "
+                       "`python -m evgym.docgen` and commit the pages")
+
+
+def test_a_reward_term_change_makes_the_env_page_stale(monkeypatch):
+    from evgym.envs import bev_env
+
+    (doc,) = [d for d in docgen.single_env_docs() if d.page == "BoltBEV-v0"]
+    committed = (DOCS / "envs" / "BoltBEV-v0.md").read_text(encoding="utf-8")
+    assert docgen.env_page(doc).rstrip("\n") + "\n" == committed
+    original = bev_env.BEVCore.reward_terms
+
+    def with_comfort(self, result, demand, controls):
+        terms = original(self, result, demand, controls)
+        terms["comfort"] = 0.0 * terms["energy"]
+        return terms
+
+    monkeypatch.setattr(bev_env.BEVCore, "reward_terms", with_comfort)
+    page = docgen.env_page(doc)
+    assert page != committed
+    assert "| `comfort` |" in page
+
+
+def test_observation_meanings_come_from_the_docstrings():
+    # every feature of every single-agent env has a meaning from its docstring table
+    for d in docgen.single_env_docs():
+        text = (DOCS / "envs" / f"{d.page}.md").read_text(encoding="utf-8")
+        rows = [r for r in text.splitlines() if re.match(r"\| \d+ \| `", r)]
+        assert rows, d.page
+        empty = [r for r in rows if r.endswith("| - |")]
+        assert not empty, f"{d.page}: features without a meaning: {empty}"
+
+
+# --------------------------------------------------------------------------- site build
+
+
+def test_mkdocs_build_strict(tmp_path):
+    missing = [m for m in ("mkdocs", "material", "mkdocstrings", "mkdocstrings_handlers.python")
+               if importlib.util.find_spec(m.split(".")[0]) is None
+               or (m.count(".") and importlib.util.find_spec(m) is None)]
+    if missing:
+        pytest.skip(f"mkdocs build not checked: {', '.join(missing)} not installed "
+                    "(pip install -e '.[test]' installs them)")
+    p = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f",
+                        str(ROOT / "mkdocs.yml"), "-d", str(tmp_path / "site")],
+                       cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stdout[-4000:] + p.stderr[-4000:]
+    assert (tmp_path / "site" / "envs" / "VoltPHEV-v0" / "index.html").is_file()
+
+
+# --------------------------------------------------------------------------- code blocks
+
+
+def _runnable(path: Path):
+    return [pytest.param(b, id=f"{path.name}:{b['line']}")
+            for b in code_blocks(path) if b["lang"] in ("python", "bash")]
+
+
+def test_readme_has_code_blocks_and_keeps_the_ci_test_command():
+    blocks = code_blocks(ROOT / "README.md")
+    assert [b for b in blocks if b["lang"] == "python" and not b["skip"]]
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+    command = 'pip install -e ".[test]" && python -m pytest -q -n auto'
+    assert command in ci
+    assert any(command in b["code"] for b in blocks if b["lang"] == "bash")
+
+
+@pytest.mark.parametrize("block", _runnable(ROOT / "README.md"))
+def test_readme_code_block_runs(block, tmp_path):
+    if block["skip"]:
+        pytest.skip(f"README.md line {block['line']}: {block['skip']}")
+    run_block(block, tmp_path)
+
+
+@pytest.mark.parametrize("path", TUTORIALS, ids=[p.name for p in TUTORIALS])
+def test_tutorial_runs_and_prints_what_the_page_shows(path, tmp_path):
+    blocks = code_blocks(path)
+    ran = 0
+    for k, block in enumerate(blocks):
+        if block["lang"] not in ("python", "bash") or block["skip"]:
+            continue
+        out = run_block(block, tmp_path)
+        ran += 1
+        nxt = blocks[k + 1] if k + 1 < len(blocks) else None
+        if nxt is not None and nxt["output"]:
+            assert out == nxt["code"], (f"{path.name} line {block['line']}: the page shows\n"
+                                        f"{nxt['code']}\nthe code prints\n{out}")
+    assert ran, f"{path.name} has no runnable block"

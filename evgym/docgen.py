@@ -546,6 +546,38 @@ def _param_rows(obj, prefix: str, comments: dict, rows: list) -> None:
                      rng, _md_cell(meta.get("doc", "")), _md_cell(note)])
 
 
+def _notes_with_parents(path: Path) -> dict[str, str]:
+    """:func:`yaml_comments` of a vehicle file over those of the files it ``extends:``
+    (a key the file sets carries its own note, not its parent's)."""
+    from evgym.config import read_yaml
+    from evgym.vehicles.loader import resolve_vehicle_path
+
+    notes = yaml_comments(path.read_text(encoding="utf-8"))
+    parent = read_yaml(path).get("extends")
+    if parent is None:
+        return notes
+    candidate = path.parent / str(parent)
+    base = _notes_with_parents(candidate if candidate.is_file()
+                               else resolve_vehicle_path(parent))
+    own = {k for k in yaml_keys(path.read_text(encoding="utf-8"))}
+    return {**{k: v for k, v in base.items() if k not in own}, **notes}
+
+
+def yaml_keys(text: str) -> list[str]:
+    """Dotted keys of a block-style YAML file, in order."""
+    keys, stack = [], []
+    for line in text.splitlines():
+        m = re.match(r"^(\s*)([A-Za-z_]\w*):", line)
+        if not m or line.strip().startswith("#"):
+            continue
+        indent = len(m.group(1))
+        while stack and stack[-1][0] >= indent:
+            stack.pop()
+        stack.append((indent, m.group(2)))
+        keys.append(".".join(k for _, k in stack))
+    return keys
+
+
 def vehicles_page() -> str:
     from evgym.vehicles.loader import (
         bundled_vehicle_names,
@@ -567,7 +599,7 @@ def vehicles_page() -> str:
         path = resolve_vehicle_path(name)
         params = load_vehicle(name)
         mapping = read_vehicle_mapping(path)
-        comments = yaml_comments(path.read_text(encoding="utf-8"))
+        comments = _notes_with_parents(path)
         lines.append(f"## {name}\n")
         lines.append(f"`configs/vehicles/{path.name}`, `{type(params).__name__}`: "
                      f"{_md_cell(str(mapping.get('description', '')))}. Source: "

@@ -151,11 +151,22 @@ def test_readme_has_code_blocks_and_keeps_the_ci_test_command():
     assert any(command in b["code"] for b in blocks if b["lang"] == "bash")
 
 
-@pytest.mark.parametrize("block", _runnable(ROOT / "README.md"))
-def test_readme_code_block_runs(block, tmp_path):
+# the pages whose blocks run one by one (each in a fresh folder)
+EXAMPLE_PAGES = (ROOT / "README.md", DOCS / "what-is-there.md")
+
+
+@pytest.mark.parametrize("block", [b for p in EXAMPLE_PAGES for b in _runnable(p)])
+def test_example_code_block_runs(block, tmp_path):
     if block["skip"]:
-        pytest.skip(f"README.md line {block['line']}: {block['skip']}")
+        pytest.skip(f"line {block['line']}: {block['skip']}")
     run_block(block, tmp_path)
+
+
+def test_code_fences_are_balanced():
+    for path in [ROOT / "README.md", *sorted(DOCS.rglob("*.md"))]:
+        fences = [k + 1 for k, line in enumerate(path.read_text(encoding="utf-8").splitlines())
+                  if line.startswith("```")]
+        assert len(fences) % 2 == 0, f"{path}: an unclosed code fence (fence lines {fences})"
 
 
 @pytest.mark.parametrize("path", TUTORIALS, ids=[p.name for p in TUTORIALS])

@@ -291,6 +291,32 @@ def test_step_before_reset_and_after_end():
         env.step(np.array([1.0], np.float32))
 
 
+def test_last_step_physics_is_a_read_only_copy_of_the_step():
+    """The core's hook returns the last step's physics records without changing them."""
+    env = Bolt2SpeedVectorEnv(num_envs=3, action_mode="gear+regen", **FAST)
+    core = env.core
+    assert core.last_step_physics() is None  # no step yet
+    env.reset(seed=3)
+    action = np.array([[-1.0, 1.0], [1.0, 0.0], [0.5, -1.0]], dtype=np.float32)
+    _, reward, _, _, info = env.step(action)
+    demand, controls, result = core.last_step_physics()
+    assert demand.dt_s == core.dt_s
+    np.testing.assert_array_equal(controls.gear, info["gear_requested"])
+    np.testing.assert_array_equal(result.batt_power_w, info["batt_power_w"])
+    np.testing.assert_array_equal(result.mot_torque_nm, info["mot_torque_nm"])
+    np.testing.assert_array_equal(result.soc, info["soc"])
+    with pytest.raises(ValueError, match="read-only"):
+        result.batt_power_w[0] = 0.0
+    # the copies are the caller's: the core's own record is not the array handed out
+    assert not np.shares_memory(result.batt_power_w, core._last_physics[2].batt_power_w)
+    # calling the hook changes nothing: the same run without it gives the same rewards
+    other = Bolt2SpeedVectorEnv(num_envs=3, action_mode="gear+regen", **FAST)
+    other.reset(seed=3)
+    _, reward_other, _, _, _ = other.step(action)
+    np.testing.assert_array_equal(reward, reward_other)
+    np.testing.assert_array_equal(env.step(action)[1], other.step(action)[1])
+
+
 def test_unknown_reset_option():
     env = Bolt2SpeedEnv(cycles=["udds", "hwfet"])
     with pytest.raises(ValueError, match="unknown reset option 'cylce'; did you mean 'cycle'"):

@@ -48,7 +48,7 @@ from gymnasium import spaces
 
 from evgym.cycles import DriveCycle, load_cycle
 from evgym.cycles.cycle import AMBIENT_RANGE_C
-from evgym.vehicles.rows import scatter_rows
+from evgym.vehicles.rows import map_rows, scatter_rows
 
 # Scales of the cycle features (docs/design.md "Envs": documented, scaled features).
 SPEED_SCALE_MPS = 40.0
@@ -377,6 +377,7 @@ class EpisodeCore(ABC):
         self.episode_step = np.zeros(n, dtype=np.int64)
         self.amb_const = np.full(n, np.nan)  # NaN: ambient from the cycle
         self.state = None
+        self._last_physics = None  # (demand, controls, result) of the last step
         self.record_history = bool(record_history)
         self.history: dict[str, np.ndarray] = {}
         if self.record_history:
@@ -594,6 +595,7 @@ class EpisodeCore(ABC):
         demand = self.demand_at()
         controls, control_info = self.controls_from_actions(actions, self.state, demand)
         result, next_state = self.physics_step(self.state, demand, controls)
+        self._last_physics = (demand, controls, result)
         self.state = next_state
         self.k = np.minimum(self.k + 1, self.end)
         self.episode_step = self.episode_step + 1
@@ -614,6 +616,27 @@ class EpisodeCore(ABC):
                 if src is not None:
                     trace[rows, col] = np.asarray(src, dtype=float)
         return reward, terminated, truncated, terms, info
+
+    def last_step_physics(self):
+        """``(demand, controls, result)`` of the last :meth:`step`, or None before one.
+
+        A read-only hook for checks from outside (``benchmarks/soak.py``: component
+        limits and the energy audit need physical quantities that ``info`` does not
+        carry). The three are the physics' own records (e.g.
+        :class:`~evgym.vehicles.bev.BEVStepResult`) with one row per env, returned as
+        read-only copies, so calling this changes nothing. Rows of envs whose episode
+        had already ended are the held-speed steps that the vector env discards
+        (autoreset).
+        """
+        if self._last_physics is None:
+            return None
+
+        def frozen(a: np.ndarray) -> np.ndarray:
+            out = np.array(a, copy=True)
+            out.setflags(write=False)
+            return out
+
+        return tuple(map_rows(part, frozen) for part in self._last_physics)
 
     def cycle_info(self) -> dict[str, np.ndarray]:
         """Where each env is on its cycle (time_s on the cycle's clock, speed)."""

@@ -27,6 +27,8 @@ signals:
   # kept as an extra column)
   soc: {column: "SoC [%]", unit: "%"}
   ambient: {column: "Ambient Temperature [°C]", unit: degC}
+  # kept as an extra column; the plausibility check compares it with d(speed)/dt
+  accel: {column: "Longitudinal Acceleration [m/s^2]", unit: m/s^2}
   # heater (CAN) + A/C compressor power; every file has both. The data set's README
   # warns that the climate signals are not trustworthy in every file (e.g. summer
   # trips whose heater power exceeds the battery power at standstill): check them

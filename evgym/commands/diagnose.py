@@ -6,7 +6,9 @@ Usage::
     evgym diagnose --vehicle bolt --without hvac_load --logs logs/ --out diag/
 
 PATHS (``--logs``, repeatable or comma separated) are log files or folders of
-logs. Writes ``OUT/report.md`` with its PNGs and ``OUT/vehicle_fitted.yaml``
+logs; with ``--log-format NAME|YAML`` they are a logger's own export, read
+through that log format (``evgym logs convert`` writes the same as schema
+logs). Writes ``OUT/report.md`` with its PNGs and ``OUT/vehicle_fitted.yaml``
 (the model with the fitted effects: ``evgym simulate --config
 OUT/vehicle_fitted.yaml``). JSON keys: ``gap_before`` and ``gap_after``
 (RMS of the per-log relative cumulative energy error, fractions: battery energy
@@ -32,6 +34,9 @@ def add_parser(subparsers):
     p.add_argument("--config", default=None, metavar="YAML", help="vehicle YAML instead")
     p.add_argument("--logs", action="append", required=True, metavar="PATHS",
                    help="log files or folders (repeatable or comma separated)")
+    p.add_argument("--log-format", default=None, metavar="NAME|YAML",
+                   help="read the logs as this logger's export (a bundled log format or a "
+                        "format YAML; see evgym logs formats) instead of schema logs")
     p.add_argument("--out", required=True, metavar="DIR", help="folder for report and config")
     p.add_argument("--without", default=None, metavar="LIST",
                    help="diagnose the vehicle with these effects switched off (comma list), "
@@ -76,7 +81,12 @@ def run(args) -> int:
     for p in paths:
         if not Path(p).exists():
             raise FileNotFoundError(f"--logs {p}: no such log file or folder")
-    logs = load_logs(paths)
+    if args.log_format:
+        from evgym.discrepancy.log_formats import load_foreign_logs
+
+        logs = load_foreign_logs(paths, args.log_format)
+    else:
+        logs = load_logs(paths)
     effects = None
     if args.effects:
         effects = [s.strip() for s in args.effects.split(",") if s.strip()]

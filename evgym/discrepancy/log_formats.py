@@ -120,11 +120,13 @@ UNITS: dict[str, dict[str, tuple[Decimal, Decimal]]] = {
     "torque": {"N*m": (Decimal(1), Decimal(0)), "kN*m": (Decimal(1000), Decimal(0))},
     "mass_flow": {"g/s": (Decimal(1), Decimal(0)), "mg/s": (Decimal("0.001"), Decimal(0)),
                   "kg/s": (Decimal(1000), Decimal(0))},
+    "acceleration": {"m/s^2": (Decimal(1), Decimal(0)), "g": (Decimal("9.80665"), Decimal(0))},
     "count": {"-": (Decimal(1), Decimal(0))},
 }
 # spellings of the same unit
-UNIT_ALIASES = {"°C": "degC", "C": "degC", "kph": "km/h", "Nm": "N*m", "kNm": "kN*m",
-                "1": "-", "percent": "%", "rad/sec": "rad/s", "sec": "s"}
+UNIT_ALIASES = {"m/s2": "m/s^2", "m/s²": "m/s^2", "°C": "degC", "C": "degC", "kph": "km/h",
+                "Nm": "N*m", "kNm": "kN*m", "1": "-", "percent": "%", "rad/sec": "rad/s",
+                "sec": "s"}
 
 
 @dataclass(frozen=True)
@@ -164,11 +166,14 @@ SIGNALS: dict[str, _Target] = {
     "gear": _Target("count", {"-": "gear"}, "gear index"),
     "distance": _Target("length", {"m": "distance_m"},
                         "odometer / trip distance (kept as an extra column; checks speed)"),
+    "accel": _Target("acceleration", {"m/s^2": "accel_mps2"},
+                     "longitudinal acceleration (kept as an extra column; checks speed)"),
 }
 SIGNS = ("discharge_positive", "discharge_negative")
 OTHERS = ("keep", "drop")
 # output columns that are not schema signals: the loader keeps them as extras
-_EXTRA_OUTPUTS = {"batt_power_w": "batt_power", "distance_m": "distance"}
+_EXTRA_OUTPUTS = {"batt_power_w": "batt_power", "distance_m": "distance",
+                  "accel_mps2": "accel"}
 
 
 def _known_units(target: _Target) -> list[str]:
@@ -270,7 +275,7 @@ def log_format_from_mapping(data: Mapping[str, Any], *, source: str = "<mapping>
                           f"({', '.join(SIGNALS)}) to {{column, unit}}")
     signals: dict[str, SignalSpec] = {}
     for key, raw in fmt.signals.items():
-        where = f"{source}: key 'signals.{key}'"
+        where = f"{source}: key 'signals.{key}"
         if key not in SIGNALS:
             close = difflib.get_close_matches(str(key), list(SIGNALS), n=1)
             hint = f"; did you mean '{close[0]}'?" if close else ""
@@ -692,6 +697,11 @@ PEAK_POWER_W = (500.0, 2.0e6)  # peak battery power while driving (W): a car tha
 # needs more than 500 W at some point; no road vehicle's pack delivers 2 MW
 POWER_RATIO = (0.8, 1.25)  # batt_power / (voltage x current), allowing for filtering
 DISTANCE_RATIO = (0.85, 1.18)  # integral of speed / logged distance
+# spread of d(speed)/dt over that of a logged acceleration, both on 1 s: 0.73-0.93 on the
+# BMW i3 trips we looked at (TripA01, A06, B02, B13; the accelerometer also reads grade
+# and body pitch), a factor 3.6 (km/h read as m/s) gives 2.6-3.4
+ACCEL_RATIO = (0.5, 1.8)
+MIN_ACCEL_CORRELATION = 0.5  # below it the two are not the same signal: no verdict
 
 
 def _on_seconds(log: MeasuredLog, key: str, grid: np.ndarray) -> np.ndarray:
@@ -719,8 +729,10 @@ def check_plausible(log: MeasuredLog, log_format: str | os.PathLike | LogFormat)
     nothing. Checks, each where the log has the signals (thresholds above):
 
     - speed: at most 70 m/s (a larger value is a smaller unit than declared);
-      with ``distance`` mapped, the integral of speed matches the distance
-      driven within -15..+18 % (3.6 is km/h vs m/s, 1.609 mph vs km/h);
+      with ``accel`` mapped, the spread of d(speed)/dt is 0.5..1.8 x that of
+      the logged acceleration (where the two correlate); with ``distance``
+      mapped, the integral of speed matches the distance driven within
+      -15..+18 % (3.6 is km/h vs m/s, 1.609 mph vs km/h);
     - battery voltage 6..1500 V; peak |voltage x current| while driving
       0.5 kW..2 MW (a factor 1000: mA vs A, kV vs V);
     - current sign: over the seconds the car accelerates (> 0.5 m/s^2 above
@@ -763,6 +775,20 @@ def check_plausible(log: MeasuredLog, log_format: str | os.PathLike | LogFormat)
                           f"m/s, 1.609 mph vs km/h); check `signals.speed.unit: "
                           f"{spec['speed'].unit}` and `signals.distance.unit: "
                           f"{spec['distance'].unit}`", "signals.speed.unit")
+    acc = _extra_on(log, "accel_mps2", grid)
+    moving = v > MOVING_MPS
+    if acc is not None and driving_s >= MIN_DRIVING_S:
+        dv = np.gradient(v, grid)[moving]
+        am = acc[moving]
+        if np.std(am) > 0 and np.std(dv) > 0:
+            corr = float(np.corrcoef(dv, am)[0, 1])
+            ratio = float(np.std(dv) / np.std(am))
+            checked["speed_accel_ratio"] = ratio
+            if corr >= MIN_ACCEL_CORRELATION and not ACCEL_RATIO[0] <= ratio <= ACCEL_RATIO[1]:
+                raise err(f"speed/acceleration: the speed changes {ratio:.3g} x as fast as the "
+                          f"logged acceleration says (expected about 1; 3.6 is km/h vs m/s); "
+                          f"check `signals.speed.unit: {spec['speed'].unit}` and "
+                          f"`signals.accel.unit: {spec['accel'].unit}`", "signals.speed.unit")
     if "batt_voltage_v" in log.values:
         vb = np.median(log.values["batt_voltage_v"])
         checked["median_voltage_v"] = float(vb)

@@ -1,0 +1,365 @@
+"""Tests for evgym.discrepancy.log_formats and `evgym logs convert`: foreign logs -> schema."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+from decimal import Decimal
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from evgym.cli import main
+from evgym.config import ConfigError, configs_dir
+from evgym.discrepancy.log_formats import (
+    bundled_log_formats,
+    check_plausible,
+    convert_file,
+    convert_files,
+    load_log_format,
+    log_format_from_mapping,
+    to_measured,
+    write_converted,
+)
+from evgym.discrepancy.logs import LogFormatError, load_log
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+SUMMER = DATA / "real_logs" / "bmw_i3_TripA03_excerpt.csv"
+WINTER = DATA / "real_logs" / "bmw_i3_TripB02_excerpt.csv"
+ACME = DATA / "log_formats" / "acme_datalog.csv"
+ACME_FORMAT = DATA / "log_formats" / "acme-datalog.yaml"
+BMW = "bmw-i3-dataport"
+
+
+def _raw(path: Path, encoding="cp1252", delimiter=";", header_row=1, skip=0):
+    """The input's cells per column name (the test's own reader)."""
+    with open(path, encoding=encoding, newline="") as fh:
+        rows = list(csv.reader(fh, delimiter=delimiter))
+    header = [h.strip() for h in rows[header_row - 1]]
+    data = [r for r in rows[header_row + skip:] if any(c.strip() for c in r)]
+    return {h: [r[i] for r in data] for i, h in enumerate(header)}
+
+
+def _bmw_mapping() -> dict:
+    return yaml.safe_load((configs_dir() / "log_formats" / f"{BMW}.yaml")
+                          .read_text(encoding="utf-8"))
+
+
+def _acme_mapping() -> dict:
+    return yaml.safe_load(ACME_FORMAT.read_text(encoding="utf-8"))
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+# --------------------------------------------------------------------------- the formats
+
+
+def test_bmw_format_is_bundled_and_loads_by_name_and_path():
+    assert BMW in bundled_log_formats()
+    by_name = load_log_format(BMW)
+    by_path = load_log_format(configs_dir() / "log_formats" / f"{BMW}.yaml")
+    assert by_name == by_path
+    assert by_name.encoding == "cp1252" and by_name.delimiter == ";"
+    assert by_name.signals["batt_current"].sign == "discharge_negative"
+
+
+def test_unknown_format_name_gets_a_close_match():
+    with pytest.raises(ConfigError, match="unknown log format 'bmw-i3-dataprt'.*did you mean "
+                                          "'bmw-i3-dataport'"):
+        load_log_format("bmw-i3-dataprt")
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    (lambda m: m.update(delimeter=";"), "unknown key 'delimeter'.*did you mean 'delimiter'"),
+    (lambda m: m["signals"].update(batt_curent=m["signals"].pop("batt_current")),
+     "unknown signal 'signals.batt_curent'.*did you mean 'batt_current'"),
+    (lambda m: m["signals"]["soc"].update(optinal=True),
+     "unknown key 'signals.soc.optinal'.*did you mean 'optional'"),
+    (lambda m: m["time"].update(unt="s"), "unknown key 'time.unt'.*did you mean 'unit'"),
+])
+def test_unknown_key_is_named_with_a_hint(edit, message):
+    mapping = _bmw_mapping()
+    edit(mapping)
+    with pytest.raises(ConfigError, match=message):
+        log_format_from_mapping(mapping, source="fmt.yaml")
+
+
+def test_unit_it_cannot_convert_lists_the_known_units():
+    mapping = _bmw_mapping()
+    mapping["signals"]["hvac_power"]["unit"] = "hp"
+    with pytest.raises(ConfigError) as err:
+        log_format_from_mapping(mapping, source="fmt.yaml")
+    text = str(err.value)
+    assert "fmt.yaml: key 'signals.hvac_power.unit'" in text and "'hp'" in text
+    assert "known units: W, kW, MW" in text
+
+
+@pytest.mark.parametrize(("edit", "message"), [
+    (lambda m: m["signals"]["batt_current"].pop("sign"), "signals.batt_current.sign' must be"),
+    (lambda m: m["signals"]["soc"].update(sign="discharge_positive"), "only batt_current"),
+    (lambda m: m["signals"].pop("speed"), "'signals.speed' is required"),
+    (lambda m: m["signals"].update(grade={"column": "x", "unit": "%"}), "map one"),
+    (lambda m: m["time"].update(sample_rate_hz=10), "either 'time.column'"),
+    (lambda m: m.update(decimal=",", delimiter=","), "'decimal' and 'delimiter'"),
+    (lambda m: m.update(encoding="cp9999"), "unknown encoding"),
+    (lambda m: m.update(others="maybe"), "'others' must be one of keep, drop"),
+    (lambda m: m.update(ignore=["SoC [%]"]), "is mapped .* and ignored"),
+])
+def test_inconsistent_format_is_refused(edit, message):
+    mapping = _bmw_mapping()
+    edit(mapping)
+    with pytest.raises(ConfigError, match=message):
+        log_format_from_mapping(mapping, source="fmt.yaml")
+
+
+# --------------------------------------------------------------------------- conversion
+
+
+@pytest.mark.parametrize("path", [SUMMER, WINTER])
+def test_bmw_excerpt_round_trips_exactly(tmp_path, path):
+    before = _digest(path)
+    conv = convert_file(path, BMW)
+    log = to_measured(conv)
+    out = write_converted(conv, tmp_path / "trip.csv")
+    back = load_log(out)
+    assert _digest(path) == before  # the input is only read
+    assert back.name == log.name == path.stem
+    assert back.signals == log.signals
+    for key in log.signals:
+        np.testing.assert_array_equal(back.times[key], log.times[key])
+        np.testing.assert_array_equal(back.values[key], log.values[key])
+    raw = _raw(path)
+    n = len(raw["Time [s]"])
+    assert conv.n_rows == n and back.meta["log_format"] == BMW
+    np.testing.assert_array_equal(back.times["speed_mps"], [float(t) for t in raw["Time [s]"]])
+    # km/h is a schema unit: written as read, the loader scales by 1/3.6
+    np.testing.assert_array_equal(back.values["speed_mps"],
+                                  [float(v) * (1.0 / 3.6) for v in raw["Velocity [km/h]"]])
+    # the declared sign negates exactly; nothing else changes
+    np.testing.assert_array_equal(back.values["batt_current_a"],
+                                  [-float(v) for v in raw["Battery Current [A]"]])
+    np.testing.assert_array_equal(back.values["soc"], [float(v) * 0.01 for v in raw["SoC [%]"]])
+    # kW -> W on the decimal text: exactly the decimal sum x 1000
+    want = [float((Decimal(h) + Decimal(a)) * 1000) for h, a in
+            zip(raw["Heating Power CAN [kW]"], raw["AirCon Power [kW]"], strict=True)]
+    np.testing.assert_array_equal(back.values["hvac_w"], want)
+    # unmapped columns are kept as they were, the ignored duplicates are listed
+    np.testing.assert_array_equal(back.extras["accel_mps2"][1],
+                                  [float(v) for v in raw["Longitudinal Acceleration [m/s^2]"]])
+    np.testing.assert_array_equal(back.extras["Motor Torque [Nm]"][1],
+                                  [float(v) for v in raw["Motor Torque [Nm]"]])
+    if path is WINTER:
+        assert conv.dropped == ("Temperature Vent right [°C]",) * 2
+        header = WINTER.read_bytes().decode("cp1252").splitlines()[0].split(";")
+        # all but time, the 9 mapped columns (hvac is two) and the 2 ignored ones
+        assert len(header) == 48 and len(back.extras) == 48 - 1 - 9 - 2 + 1  # + accel_mps2
+    else:
+        assert conv.dropped == ()
+
+
+def test_bmw_excerpts_pass_the_plausibility_check():
+    for _conv, log in convert_files([SUMMER, WINTER], BMW):
+        checked = check_plausible(log, BMW)
+        assert checked["accelerating_s"] >= 5
+        assert checked["batt_current_charging_share_accelerating"] < 0.2
+        assert 300 < checked["median_voltage_v"] < 420  # a 96-cell pack
+
+
+def test_optional_signal_missing_from_some_files():
+    mapping = _bmw_mapping()
+    mapping["signals"]["hvac_power"] = {"column": "Heating Power LIN [W]", "unit": "W",
+                                        "optional": True}
+    fmt = log_format_from_mapping(mapping, source="fmt.yaml")
+    summer, winter = convert_file(SUMMER, fmt), convert_file(WINTER, fmt)
+    assert summer.missing == ("hvac_power",) and "hvac_w" not in summer.columns
+    assert winter.missing == () and winter.columns["hvac_w"] == \
+        [c.strip() for c in _raw(WINTER)["Heating Power LIN [W]"]]
+    mapping["signals"]["hvac_power"]["optional"] = False
+    with pytest.raises(LogFormatError) as err:
+        convert_file(SUMMER, log_format_from_mapping(mapping, source="fmt.yaml"))
+    text = str(err.value)
+    assert text.startswith(f"{SUMMER}: row 1:")
+    assert "'Heating Power LIN [W]' is not in the header" in text
+    assert "mapping key 'signals.hvac_power.column'" in text
+
+
+def test_missing_column_is_named_with_file_and_key():
+    mapping = _bmw_mapping()
+    mapping["signals"]["soc"]["column"] = "SOC [%]"
+    with pytest.raises(LogFormatError) as err:
+        convert_file(WINTER, log_format_from_mapping(mapping, source="fmt.yaml"))
+    assert str(err.value).startswith(str(WINTER))
+    assert "mapped column 'SOC [%]' is not in the header; did you mean 'SoC [%]'?" \
+        in str(err.value)
+    assert err.value.reason.endswith("mapping key 'signals.soc.column')")
+
+
+def test_acme_example_converts_units_exactly():
+    conv, log = convert_files(ACME, ACME_FORMAT)[0]
+    raw = _raw(ACME, encoding="utf-8", header_row=3, skip=1)
+    dec = [Decimal(c.replace(",", ".")) for c in raw["Alt"]]
+    assert conv.columns["altitude_m"] == [format(d * Decimal("0.3048"), "f") for d in dec]
+    assert [Decimal(t) for t in conv.columns["time_s"]] == \
+        [Decimal(t) * Decimal("0.001") for t in raw["t"]]
+    np.testing.assert_array_equal(log.extras["batt_power_w"][1],
+                                  [float(Decimal(c.replace(",", ".")) * 1000)
+                                   for c in raw["HV Power"]])
+    assert conv.dropped == ("GPS fix",) and conv.n_rows == len(raw["t"]) == 301
+    checked = check_plausible(log, ACME_FORMAT)
+    assert 0.95 < checked["power_ratio"] < 1.05
+    assert 0.95 < checked["speed_distance_ratio"] < 1.05
+
+
+# --------------------------------------------------------------------------- problems
+
+
+def test_wrong_current_sign_is_caught_and_names_the_key():
+    mapping = _bmw_mapping()
+    mapping["signals"]["batt_current"]["sign"] = "discharge_positive"
+    fmt = log_format_from_mapping(mapping, source="fmt.yaml")
+    conv = convert_file(SUMMER, fmt)
+    log = to_measured(conv)  # the schema loader cannot tell
+    with pytest.raises(LogFormatError) as err:
+        check_plausible(log, fmt)
+    text = str(err.value)
+    assert "batt_current sign" in text
+    assert "set `signals.batt_current.sign: discharge_negative` (now discharge_positive)" in text
+    # nothing was flipped: the log holds the values as the (wrong) mapping said
+    np.testing.assert_array_equal(log.values["batt_current_a"],
+                                  [float(v) for v in _raw(SUMMER)["Battery Current [A]"]])
+
+
+def test_wrong_power_sign_is_caught():
+    mapping = _acme_mapping()
+    mapping["signals"]["batt_power"]["sign"] = "discharge_negative"
+    fmt = log_format_from_mapping(mapping, source="fmt.yaml")
+    with pytest.raises(LogFormatError, match="set `signals.batt_power.sign: discharge_positive`"):
+        convert_files(ACME, fmt)
+
+
+@pytest.mark.parametrize(("signal", "unit", "key"), [
+    ("batt_power", "W", "signals.batt_power.unit"),  # kW read as W
+    ("batt_current", "mA", "signals.batt_current.unit"),
+    ("batt_voltage", "kV", "signals.batt_voltage.unit"),
+    ("speed", "km/h", "signals.speed.unit"),  # mph read as km/h: distance disagrees
+    ("speed", "m/s", "signals.speed.unit"),
+    ("distance", "km", "signals.speed.unit"),
+])
+def test_wrong_unit_is_caught_and_names_the_key(signal, unit, key):
+    mapping = _acme_mapping()
+    mapping["signals"][signal]["unit"] = unit
+    fmt = log_format_from_mapping(mapping, source="fmt.yaml")
+    with pytest.raises(LogFormatError) as err:
+        convert_files(ACME, fmt)
+    assert f"mapping key '{key}'" in str(err.value)
+    assert str(err.value).startswith(str(ACME))
+
+
+def test_bmw_speed_read_as_metres_per_second_is_caught():
+    mapping = _bmw_mapping()
+    mapping["signals"]["speed"]["unit"] = "m/s"
+    with pytest.raises(LogFormatError, match="speed/acceleration: the speed changes 3.*"
+                                             "signals.speed.unit: m/s"):
+        convert_files(WINTER, log_format_from_mapping(mapping, source="fmt.yaml"))
+
+
+def _acme_copy(tmp_path, edit_line: int, column: int, value: str) -> Path:
+    lines = ACME.read_bytes().decode("utf-8").split("\r\n")
+    cells = lines[edit_line - 1].split(";")
+    cells[column] = value
+    lines[edit_line - 1] = ";".join(cells)
+    path = tmp_path / "acme.csv"
+    path.write_text("\r\n".join(lines), encoding="utf-8", newline="")
+    return path
+
+
+def test_bad_cell_names_line_column_and_key(tmp_path):
+    path = _acme_copy(tmp_path, 40, 6, "80,x")
+    with pytest.raises(LogFormatError) as err:
+        convert_file(path, ACME_FORMAT)
+    assert err.value.row == 40 and err.value.column == "SOC"
+    assert "not a number: '80,x'" in str(err.value)
+    assert "mapping key 'signals.soc.column'" in str(err.value)
+
+
+def test_empty_cell_stays_empty_and_is_counted(tmp_path):
+    path = _acme_copy(tmp_path, 40, 6, "")
+    conv = convert_file(path, ACME_FORMAT)
+    assert conv.empty["soc_pct"] == 1 and conv.summary()["empty_cells"] == {"soc_pct": 1}
+    log = to_measured(conv)
+    assert log.values["soc"].size == conv.n_rows - 1
+
+
+def test_loader_error_names_input_line_and_mapping_key(tmp_path):
+    path = _acme_copy(tmp_path, 40, 6, "180,0")  # SOC above 100 %
+    with pytest.raises(LogFormatError) as err:
+        convert_files(path, ACME_FORMAT)
+    assert err.value.row == 40 and err.value.column == "SOC"
+    assert "soc must be in [0, 1]" in str(err.value) and "'signals.soc'" in str(err.value)
+
+
+def test_time_that_does_not_increase_is_an_error(tmp_path):
+    path = _acme_copy(tmp_path, 40, 0, "17000")  # line 39 holds 17000 ms
+    with pytest.raises(LogFormatError, match="row 40, column 't': time must be strictly "
+                                             "increasing; duplicate time"):
+        convert_file(path, ACME_FORMAT)
+
+
+def test_row_of_wrong_length_is_an_error(tmp_path):
+    path = _acme_copy(tmp_path, 12, 9, "3;4")
+    with pytest.raises(LogFormatError, match="row 12: row has 11 cells but the header has 10"):
+        convert_file(path, ACME_FORMAT)
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_cli_convert_writes_schema_logs_and_refuses_to_overwrite(tmp_path, capsys):
+    out = tmp_path / "schema"
+    rc = main(["logs", "convert", "--log-format", BMW, str(SUMMER), str(WINTER),
+               "--out", str(out)])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert f"{WINTER} -> {out / WINTER.name}: 900 rows" in text
+    assert "columns left out (2): Temperature Vent right [°C], Temperature Vent right [°C]" \
+        in text
+    logs = sorted(p.name for p in out.iterdir())
+    assert logs == sorted([SUMMER.name, WINTER.name])
+    assert load_log(out / SUMMER.name).has("batt_current_a")
+    assert main(["logs", "convert", "--log-format", BMW, str(SUMMER), "--out", str(out)]) == 2
+    assert "exists; pass --overwrite" in capsys.readouterr().err
+    assert main(["logs", "convert", "--log-format", BMW, str(SUMMER), "--out", str(out),
+                 "--overwrite"]) == 0
+
+
+def test_cli_convert_never_writes_the_input(tmp_path, capsys):
+    src = tmp_path / SUMMER.name
+    src.write_bytes(SUMMER.read_bytes())
+    before = _digest(src)
+    assert main(["logs", "convert", "--log-format", BMW, str(src), "--out", str(tmp_path),
+                 "--overwrite"]) == 2
+    assert "the input is never written" in capsys.readouterr().err
+    assert _digest(src) == before
+
+
+def test_cli_convert_error_is_clear(tmp_path, capsys):
+    bad = tmp_path / "fmt.yaml"
+    mapping = _acme_mapping()
+    mapping["signals"]["batt_power"]["unit"] = "W"
+    bad.write_text(yaml.safe_dump(mapping), encoding="utf-8")
+    assert main(["logs", "convert", "--log-format", str(bad), str(ACME),
+                 "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "batt_power unit" in err and "mapping key 'signals.batt_power.unit'" in err
+    assert not (tmp_path / "o").exists()  # nothing is written when a file fails
+
+
+def test_cli_formats_lists_the_bundled_formats(capsys):
+    assert main(["logs", "formats"]) == 0
+    text = capsys.readouterr().out
+    assert text.startswith(f"{BMW}: ")
+    assert "batt_current  A, mA, kA  (sign: discharge_positive | discharge_negative)" in text

@@ -84,6 +84,8 @@ def run_convert(args) -> int:
         empty = ", ".join(f"{k} {v}" for k, v in row["empty_cells"].items()) or "none"
         print(f"{row['source']} -> {row['out']}: {row['rows']} rows, {row['duration_s']:g} s; "
               f"signals {', '.join(row['signals'])}; empty cells: {empty}")
+        if row["check_columns"]:
+            print(f"  for the plausibility check: {', '.join(row['check_columns'])}")
         if row["missing_optional"]:
             print(f"  optional signals not in this file: {', '.join(row['missing_optional'])}")
         if row["dropped_columns"]:

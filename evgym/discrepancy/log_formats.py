@@ -224,7 +224,7 @@ class LogFormat:
     ignore: tuple[str, ...] = param(default_factory=tuple, doc="columns left out")
     others: str = param("keep", doc="unmapped columns: keep (extra columns) or drop")
     meta: Any = param(None, doc="metadata written into every converted log")
-    source: str = field(default="<mapping>", metadata={"unit": "-", "doc": "file"})
+    source: str = field(default="<mapping>", init=False, metadata={"doc": "the format file"})
 
     def spec(self, signal: str) -> SignalSpec:
         return self.signals[signal]
@@ -264,9 +264,6 @@ def log_format_from_mapping(data: Mapping[str, Any], *, source: str = "<mapping>
     """Validate a format mapping (as read from YAML); errors name ``source`` and the key."""
     if not isinstance(data, Mapping):
         raise ConfigError(f"{source}: a log format must be a mapping")
-    if "source" in data:
-        raise ConfigError(f"{source}: unknown key 'source' for LogFormat (the file is the "
-                          "source)")
     fmt = from_mapping(LogFormat, data, source=source)
     if not isinstance(fmt.name, str) or not fmt.name.strip():
         raise ConfigError(f"{source}: key 'name' must be a non-empty string")
@@ -347,9 +344,11 @@ def log_format_from_mapping(data: Mapping[str, Any], *, source: str = "<mapping>
                               f"{mapped[col.strip()]}) and ignored")
     time = dataclasses.replace(t, column=None if t.column is None else t.column.strip(),
                                unit=_unit(t.unit))
-    return dataclasses.replace(fmt, signals=signals, time=time, source=source,
-                               ignore=tuple(c.strip() for c in fmt.ignore),
-                               meta=dict(fmt.meta or {}))
+    fmt = dataclasses.replace(fmt, signals=signals, time=time,
+                              ignore=tuple(c.strip() for c in fmt.ignore),
+                              meta=dict(fmt.meta or {}))
+    object.__setattr__(fmt, "source", source)
+    return fmt
 
 
 # --------------------------------------------------------------------------- conversion
@@ -387,6 +386,7 @@ class ConvertedLog:
         """Counts for a report: rows, signals, empty cells, what was left out."""
         return {"log": self.name, "source": self.source, "rows": self.n_rows,
                 "columns": [c for c in self.columns if c != TIME_COLUMN],
+                "check_columns": [c for c in self.columns if c in _EXTRA_OUTPUTS],
                 "empty_cells": {k: v for k, v in self.empty.items() if v},
                 "missing_optional": list(self.missing), "dropped_columns": list(self.dropped)}
 
@@ -479,6 +479,49 @@ def _text(d: Decimal) -> str:
     return format(d, "f") if d != 0 else "0"
 
 
+def _time_cells(rows, i, lines, fmt, label, factor, offset) -> list[str]:
+    """Time cells in seconds, each checked: a number, not empty, strictly increasing."""
+    cells = []
+    prev = None
+    for r, row in enumerate(rows):
+        try:
+            d = _decimal(row[i], fmt)
+        except ValueError as exc:
+            raise _fail(fmt, label, f"{exc}: {row[i]!r}", int(lines[r]), fmt.time.column,
+                        "time.column") from None
+        if d is None:
+            raise _fail(fmt, label, "empty time cell", int(lines[r]), fmt.time.column,
+                        "time.column")
+        t = d * factor + offset
+        if prev is not None and t <= prev:
+            kind = "duplicate time" if t == prev else "time goes backwards"
+            raise _fail(fmt, label, f"time must be strictly increasing; {kind}: "
+                        f"{row[i].strip()} follows the line above", int(lines[r]),
+                        fmt.time.column, "time.column")
+        prev = t
+        cells.append(row[i].strip() if factor == 1 and offset == 0 and fmt.decimal == "."
+                     else _text(t))
+    return cells
+
+
+def _fast_float(cells: list[str]) -> np.ndarray | None:
+    """Stripped text cells as floats (NaN where empty), or None if any cell is not a
+    finite number (then the schema loader parses the text and names the bad cell)."""
+    try:
+        if "" not in cells:
+            vals = np.array(cells, dtype=float)
+            return vals if np.all(np.isfinite(vals)) else None
+        empty = np.fromiter((not c for c in cells), dtype=bool, count=len(cells))
+        vals = np.array([c for c in cells if c], dtype=float)
+    except ValueError:
+        return None
+    if not np.all(np.isfinite(vals)):
+        return None
+    out = np.full(len(cells), np.nan)
+    out[~empty] = vals
+    return out
+
+
 def convert_file(path: str | os.PathLike, log_format: str | os.PathLike | LogFormat,
                  *, name: str | None = None) -> ConvertedLog:
     """Read one foreign export with ``log_format`` into schema columns (module docstring)."""
@@ -500,26 +543,12 @@ def convert_file(path: str | os.PathLike, log_format: str | os.PathLike | LogFor
             raise _missing(header, fmt.time.column, fmt, label, header_line, "time.column")
         used.add(i)
         factor, offset = UNITS["time"][fmt.time.unit]
-        cells = []
-        prev = None
-        for r, row in enumerate(rows):
-            try:
-                d = _decimal(row[i], fmt)
-            except ValueError as exc:
-                raise _fail(fmt, label, f"{exc}: {row[i]!r}", int(lines[r]), fmt.time.column,
-                            "time.column") from None
-            if d is None:
-                raise _fail(fmt, label, "empty time cell", int(lines[r]), fmt.time.column,
-                            "time.column")
-            t = d * factor + offset
-            if prev is not None and t <= prev:
-                kind = "duplicate time" if t == prev else "time goes backwards"
-                raise _fail(fmt, label, f"time must be strictly increasing; {kind}: "
-                            f"{row[i].strip()} follows the line above", int(lines[r]),
-                            fmt.time.column, "time.column")
-            prev = t
-            cells.append(row[i].strip() if factor == 1 and offset == 0 and fmt.decimal == "."
-                         else _text(t))
+        cells = [row[i].strip() for row in rows]
+        fast = None
+        if factor == 1 and offset == 0 and fmt.decimal == ".":
+            fast = _fast_float(cells)
+        if fast is None or not np.all(np.diff(fast) > 0.0):
+            cells = _time_cells(rows, i, lines, fmt, label, factor, offset)
         origin[TIME_COLUMN] = (fmt.time.column, "time.column")
     else:
         rate = Decimal(repr(float(fmt.time.sample_rate_hz)))
@@ -547,6 +576,12 @@ def convert_file(path: str | os.PathLike, log_format: str | os.PathLike | LogFor
         negate = spec.sign == "discharge_negative"
         plain = (factor == 1 and offset == 0 and not negate and len(idx) == 1
                  and fmt.decimal == ".")
+        if plain:  # written as read; the schema loader checks every cell
+            cells = [row[idx[0]].strip() for row in rows]
+            columns[out] = cells
+            origin[out] = (spec.columns[0], f"signals.{sig}")
+            empty[out] = cells.count("")
+            continue
         cells = []
         n_empty = 0
         for r, row in enumerate(rows):
@@ -566,9 +601,6 @@ def convert_file(path: str | os.PathLike, log_format: str | os.PathLike | LogFor
                 raise _fail(fmt, label, f"{sig} is the sum of {list(spec.columns)}, but "
                             f"{gone[0]!r} is empty on this row while the others are not",
                             int(lines[r]), gone[0], key)
-            if plain:
-                cells.append(row[idx[0]].strip())
-                continue
             d = sum(vals, Decimal(0)) * factor + offset
             cells.append(_text(-d if negate else d))
         columns[out] = cells
@@ -616,8 +648,11 @@ def to_measured(conv: ConvertedLog, *, max_gap_s: float = 5.0) -> MeasuredLog:
     """Validate a converted log as the schema loader does; errors name the input lines."""
     where = _Where(conv.source, conv.lines, "row", conv.header_line)
     try:
-        return _build_log(conv.name, conv.source, where, dict(conv.columns), dict(conv.meta),
-                          max_gap_s)
+        columns = {}
+        for key, cells in conv.columns.items():
+            fast = _fast_float(cells)
+            columns[key] = cells if fast is None else fast
+        return _build_log(conv.name, conv.source, where, columns, dict(conv.meta), max_gap_s)
     except LogFormatError as exc:
         raise _translate(exc, conv) from None
 

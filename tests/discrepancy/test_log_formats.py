@@ -363,3 +363,26 @@ def test_cli_formats_lists_the_bundled_formats(capsys):
     text = capsys.readouterr().out
     assert text.startswith(f"{BMW}: ")
     assert "batt_current  A, mA, kA  (sign: discharge_positive | discharge_negative)" in text
+
+
+def test_cli_diagnose_reads_foreign_logs_with_log_format(tmp_path, monkeypatch, capsys):
+    import evgym.discrepancy.diagnose as diagnose_module
+
+    seen = {}
+
+    def fake_diagnose(mapping, logs, **kw):
+        seen["logs"] = logs
+        raise ValueError("stop after reading")
+
+    monkeypatch.setattr(diagnose_module, "diagnose", fake_diagnose)
+    assert main(["diagnose", "--vehicle", "bolt", "--log-format", BMW, "--logs",
+                 str(DATA / "real_logs"), "--out", str(tmp_path / "d"), "--quiet"]) == 2
+    assert "stop after reading" in capsys.readouterr().err
+    want = [to_measured(convert_file(p, BMW)) for p in (SUMMER, WINTER)]
+    assert [g.name for g in seen["logs"]] == [w.name for w in want]
+    for got, ref in zip(seen["logs"], want, strict=True):
+        np.testing.assert_array_equal(got.values["batt_current_a"], ref.values["batt_current_a"])
+    # without --log-format the exports are not schema logs: the loader says so
+    assert main(["diagnose", "--vehicle", "bolt", "--logs", str(SUMMER),
+                 "--out", str(tmp_path / "d")]) == 2
+    assert "not UTF-8 text" in capsys.readouterr().err

@@ -732,11 +732,15 @@ PEAK_POWER_W = (500.0, 2.0e6)  # peak battery power while driving (W): a car tha
 # needs more than 500 W at some point; no road vehicle's pack delivers 2 MW
 POWER_RATIO = (0.8, 1.25)  # batt_power / (voltage x current), allowing for filtering
 DISTANCE_RATIO = (0.85, 1.18)  # integral of speed / logged distance
-# spread of d(speed)/dt over that of a logged acceleration, both on 1 s: 0.73-0.93 on the
-# BMW i3 trips we looked at (TripA01, A06, B02, B13; the accelerometer also reads grade
-# and body pitch), a factor 3.6 (km/h read as m/s) gives 2.6-3.4
+# spread of d(speed)/dt over that of a logged acceleration, both on 1 s: 0.75-0.97 on the
+# 29 BMW i3 trips (measured with this code; the accelerometer also reads grade and body
+# pitch), so a factor 3.6 (km/h read as m/s) gives 2.7-3.5
 ACCEL_RATIO = (0.5, 1.8)
 MIN_ACCEL_CORRELATION = 0.5  # below it the two are not the same signal: no verdict
+MIN_MAX_SOC = 0.02  # a log whose SOC never exceeds 2 %: a fraction read as percent
+SOC_SIGN_MIN_CHANGE = 0.02  # SOC change (2 %, four 0.5 % BMS counts) that lets the
+# charge balance judge the current's sign and the capacity it implies
+CAPACITY_AH = (1.0, 2000.0)  # implied capacity: a 1000x current or 100x SOC error leaves it
 
 
 def _on_seconds(log: MeasuredLog, key: str, grid: np.ndarray) -> np.ndarray:
@@ -774,7 +778,10 @@ def check_plausible(log: MeasuredLog, log_format: str | os.PathLike | LogFormat)
       3 m/s, not downhill where a grade is known), net charging on more than
       80 % of them means the sign is inverted; the same for ``batt_power``;
     - ``batt_power`` within 0.8..1.25 of voltage x current (median ratio over
-      |power| > 2 kW).
+      |power| > 2 kW);
+    - SOC: above 2 % somewhere (else a fraction read as percent); where it
+      changes by 2 % or more, the charge the current moved must lower it
+      (else the current's sign is inverted) and imply a pack of 1..2000 Ah.
     """
     fmt = load_log_format(log_format)
     label = log.source
@@ -866,6 +873,35 @@ def check_plausible(log: MeasuredLog, log_format: str | os.PathLike | LogFormat)
                           f"the {int(pushing.sum())} s the car accelerates (> {ACCEL_MPS2:g} "
                           f"m/s^2, not downhill): set `signals.{sig}.sign: {_other_sign(s)}` "
                           f"(now {s.sign})", f"signals.{sig}.sign")
+    if "soc" in log.values:
+        soc = log.values["soc"]
+        checked["max_soc"] = float(soc.max())
+        if soc.max() < MIN_MAX_SOC:
+            raise err(f"soc unit: the state of charge never exceeds {100 * soc.max():.3g} %; "
+                      f"a fraction (0-1) read as percent? is `signals.soc.unit: "
+                      f"{spec['soc'].unit}` right?", "signals.soc.unit")
+    if "soc" in log.values and "batt_current_a" in log.values:
+        t_i, cur = log.times["batt_current_a"], log.values["batt_current_a"]
+        charge_as = float(np.sum(0.5 * (cur[1:] + cur[:-1]) * np.diff(t_i)))
+        d_soc = float(log.values["soc"][-1] - log.values["soc"][0])
+        if abs(d_soc) >= SOC_SIGN_MIN_CHANGE:
+            capacity_ah = -charge_as / d_soc / 3600.0
+            checked["implied_capacity_ah"] = capacity_ah
+            s = spec["batt_current"]
+            if capacity_ah < 0.0:
+                raise err(f"batt_current sign: the SOC goes {'up' if d_soc > 0 else 'down'} by "
+                          f"{100 * abs(d_soc):.1f} % while the current "
+                          f"{'discharges' if charge_as > 0 else 'charges'} "
+                          f"{abs(charge_as) / 3600:.2f} Ah: set `signals.batt_current.sign: "
+                          f"{_other_sign(s)}` (now {s.sign})", "signals.batt_current.sign")
+            lo, hi = CAPACITY_AH
+            if not lo <= capacity_ah <= hi:
+                raise err(f"batt_current or soc unit: {abs(charge_as) / 3600:.4g} Ah moved the "
+                          f"SOC by {100 * abs(d_soc):.3g} %, a {capacity_ah:.4g} Ah pack, "
+                          f"outside {lo:g}..{hi:g} Ah; check `signals.batt_current.unit: "
+                          f"{s.unit}` (1000 is mA vs A) and `signals.soc.unit: "
+                          f"{spec['soc'].unit}` (100 is a fraction read as %)",
+                          "signals.batt_current.unit")
     if p_vi is not None and p_log is not None:
         big = np.abs(p_vi) > 2000.0
         if big.sum() >= 10:

@@ -23,7 +23,7 @@ from evgym.discrepancy.log_formats import (
     to_measured,
     write_converted,
 )
-from evgym.discrepancy.logs import LogFormatError, load_log
+from evgym.discrepancy.logs import LogFormatError, load_log, log_from_arrays
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SUMMER = DATA / "real_logs" / "bmw_i3_TripA03_excerpt.csv"
@@ -386,3 +386,37 @@ def test_cli_diagnose_reads_foreign_logs_with_log_format(tmp_path, monkeypatch, 
     assert main(["diagnose", "--vehicle", "bolt", "--logs", str(SUMMER),
                  "--out", str(tmp_path / "d")]) == 2
     assert "not UTF-8 text" in capsys.readouterr().err
+
+
+def _cruise(current_a, soc_pct, voltage_v=380.0):
+    """A steady 20 m/s cruise (nothing accelerates) with the given current and SOC."""
+    t = np.arange(0.0, 600.0, 1.0)
+    cols = {"speed_mps": np.full(t.size, 20.0), "batt_current_a": np.full(t.size, current_a),
+            "soc_pct": soc_pct(t), "ambient_c": np.full(t.size, 20.0)}
+    if voltage_v is not None:
+        cols["batt_voltage_v"] = np.full(t.size, voltage_v)
+    return log_from_arrays("cruise", cols, t)
+
+
+def test_soc_balance_catches_a_current_sign_without_accelerations():
+    fmt = load_log_format(BMW)  # its current is discharge_negative
+    # 40 A for 600 s is 6.67 Ah; on a 60 Ah pack the SOC falls 11.1 %
+    right = check_plausible(_cruise(40.0, lambda t: 80.0 - t * 40.0 / 3600 / 60 * 100), fmt)
+    assert right["implied_capacity_ah"] == pytest.approx(60.0, rel=0.01)
+    assert right["accelerating_s"] == 0.0
+    with pytest.raises(LogFormatError, match="batt_current sign: the SOC goes down by 11.1 % "
+                                             "while the current charges 6.6.* set `signals."
+                                             "batt_current.sign: discharge_positive`"):
+        check_plausible(_cruise(-40.0, lambda t: 80.0 - t * 40.0 / 3600 / 60 * 100), fmt)
+
+
+def test_soc_balance_catches_current_and_soc_units():
+    fmt = load_log_format(BMW)
+    # mA read as A, in a log without voltage (so no power check sees it first)
+    milli = _cruise(40000.0, lambda t: 80.0 - t * 40.0 / 3600 / 60 * 100, voltage_v=None)
+    with pytest.raises(LogFormatError, match="a 6e\\+04 Ah pack.*1000 is mA vs A"):
+        check_plausible(milli, fmt)
+    fraction = _cruise(40.0, lambda t: 0.8 - t * 40.0 / 3600 / 60)  # 0..1 read as %
+    with pytest.raises(LogFormatError, match="soc unit: the state of charge never exceeds "
+                                             "0.8 %.*`signals.soc.unit: %`"):
+        check_plausible(fraction, fmt)

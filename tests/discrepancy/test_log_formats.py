@@ -420,3 +420,36 @@ def test_soc_balance_catches_current_and_soc_units():
     with pytest.raises(LogFormatError, match="soc unit: the state of charge never exceeds "
                                              "0.8 %.*`signals.soc.unit: %`"):
         check_plausible(fraction, fmt)
+
+
+def test_wrong_encoding_names_the_key():
+    mapping = _bmw_mapping()
+    mapping["encoding"] = "utf-8"
+    with pytest.raises(LogFormatError, match="not utf-8 text .*mapping key 'encoding'"):
+        convert_file(WINTER, log_format_from_mapping(mapping, source="fmt.yaml"))
+
+
+def test_sample_rate_instead_of_a_time_column():
+    mapping = _acme_mapping()
+    mapping["time"] = {"sample_rate_hz": 2}
+    mapping["ignore"] = ["GPS fix", "t"]
+    conv = convert_file(ACME, log_format_from_mapping(mapping, source="fmt.yaml"))
+    ref = convert_file(ACME, ACME_FORMAT)
+    assert [Decimal(t) for t in conv.columns["time_s"]] == \
+        [Decimal(t) for t in ref.columns["time_s"]]
+    assert conv.dropped == ("t", "GPS fix")
+
+
+def test_others_drop_lists_every_column_left_out():
+    mapping = _bmw_mapping()
+    mapping["others"] = "drop"
+    conv = convert_file(SUMMER, log_format_from_mapping(mapping, source="fmt.yaml"))
+    header = [h.strip() for h in SUMMER.read_bytes().decode("cp1252").splitlines()[0].split(";")]
+    mapped = {"Time [s]", "Velocity [km/h]", "Elevation [m]", "Battery Voltage [V]",
+              "Battery Current [A]", "SoC [%]", "Ambient Temperature [°C]",
+              "Longitudinal Acceleration [m/s^2]", "Heating Power CAN [kW]",
+              "AirCon Power [kW]"}
+    assert conv.dropped == tuple(h for h in header if h not in mapped)
+    assert set(conv.columns) == {"time_s", "speed_kph", "altitude_m", "batt_voltage_v",
+                                 "batt_current_a", "soc_pct", "ambient_c", "accel_mps2",
+                                 "hvac_w"}

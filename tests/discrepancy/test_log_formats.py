@@ -453,3 +453,19 @@ def test_others_drop_lists_every_column_left_out():
     assert set(conv.columns) == {"time_s", "speed_kph", "altitude_m", "batt_voltage_v",
                                  "batt_current_a", "soc_pct", "ambient_c", "accel_mps2",
                                  "hvac_w"}
+
+
+def test_bad_cell_in_a_column_written_as_read(tmp_path):
+    lines = SUMMER.read_bytes().split(b"\r\n")
+    cells = lines[49].split(b";")
+    cells[1] = b"12..5"  # Velocity [km/h], a schema unit: passed on as text
+    lines[49] = b";".join(cells)
+    path = tmp_path / "trip.csv"
+    path.write_bytes(b"\r\n".join(lines))
+    conv = convert_file(path, BMW)
+    with pytest.raises(LogFormatError) as err:
+        to_measured(conv)
+    assert err.value.row == 50 and err.value.column == "Velocity [km/h]"
+    assert "not a number: '12..5'" in str(err.value)
+    assert "schema column 'speed_kph'" in str(err.value)
+    assert "mapping key 'signals.speed'" in str(err.value)

@@ -116,3 +116,13 @@ def test_cli_logs_cycle_writes_cycles_that_simulate_reads(tmp_path, capsys):
     assert main(["simulate", "--vehicle", "bolt", "--cycle", str(out / WINTER.name)]) == 0
     assert main(["logs", "cycle", "--log-format", BMW, str(WINTER), "--out", str(out)]) == 2
     assert "exists; pass --overwrite" in capsys.readouterr().err
+
+
+def test_cli_logs_cycle_reads_schema_logs(tmp_path, capsys):
+    schema = write_converted(convert_file(SUMMER, BMW), tmp_path / SUMMER.name)
+    assert main(["logs", "cycle", str(schema), "--out", str(tmp_path / "c"), "--dt", "2"]) == 0
+    assert f"{SUMMER.name}: 118 s, 0.92 km" in capsys.readouterr().out
+    cycle = load_cycle(tmp_path / "c" / SUMMER.name)
+    assert cycle.dt_s == 2.0 and cycle.n_steps == 59
+    assert main(["logs", "cycle", str(schema), "--out", str(tmp_path), "--overwrite"]) == 2
+    assert "is an input log" in capsys.readouterr().err

@@ -469,3 +469,17 @@ def test_bad_cell_in_a_column_written_as_read(tmp_path):
     assert "not a number: '12..5'" in str(err.value)
     assert "schema column 'speed_kph'" in str(err.value)
     assert "mapping key 'signals.speed'" in str(err.value)
+
+
+def test_cli_convert_json_summary(tmp_path, capsys):
+    import json
+
+    assert main(["logs", "convert", "--log-format", str(ACME_FORMAT), str(ACME),
+                 "--out", str(tmp_path), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["log_format"] == "acme-datalog"
+    (row,) = out["logs"]
+    assert row["rows"] == 301 and row["duration_s"] == 150.0
+    assert row["dropped_columns"] == ["GPS fix"] and row["empty_cells"] == {}
+    assert row["check_columns"] == ["batt_power_w", "distance_m"]
+    assert row["out"] == str(tmp_path / "acme_datalog.csv")

@@ -49,6 +49,7 @@ nav:
   - Set-up: setup.md
   - What is there: what-is-there.md
   - Tutorials:
+      - Train PPO on the Volt, compare with DP: tutorials/train-ppo-volt.md
       - Your own speed trace and vehicle: tutorials/own-trace-and-vehicle.md
   - Environments:
       - BoltBEV-v0: envs/BoltBEV-v0.md

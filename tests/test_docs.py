@@ -9,9 +9,13 @@ tutorials' code blocks.
   written, in a fresh folder. A block is skipped only where the line just before its
   opening fence is the marker ``<!-- docs-test: skip REASON -->`` (for installs, the
   full test suite, runs of minutes); the reason is printed with the skip.
-- A tutorial block followed by a ``text`` block that starts with the marker line
-  ``<!-- docs-test: output -->`` (the line just before its fence) must print exactly
-  that text.
+- A tutorial block followed by a ``text`` block marked ``<!-- docs-test: output -->``
+  (the line just before its fence) must print exactly that text. Where a line varies
+  from run to run (a wall time), the marker ``<!-- docs-test: output ... -->`` lets
+  ``...`` in a line of the text stand for any characters within that line; every
+  other character, and the number of lines, must still match.
+- Every page under docs/tutorials/ is such a tutorial: its blocks run top to bottom in
+  one fresh folder (a block sees the files the blocks above it wrote).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 TUTORIALS = sorted((DOCS / "tutorials").glob("*.md"))
 SKIP = re.compile(r"<!--\s*docs-test:\s*skip\s*(.*?)\s*-->")
-OUTPUT = re.compile(r"<!--\s*docs-test:\s*output\s*-->")
+OUTPUT = re.compile(r"<!--\s*docs-test:\s*output\s*(\.\.\.)?\s*-->")
 FENCE = re.compile(r"^```(\w*)\s*$")
 
 
@@ -50,11 +54,28 @@ def code_blocks(path: Path) -> list[dict]:
             j += 1
         before = lines[i - 1] if i > 0 else ""
         skip = SKIP.search(before)
+        output = OUTPUT.search(before)
         blocks.append({"lang": m.group(1), "code": "\n".join(lines[i + 1:j]) + "\n",
                        "line": i + 1, "skip": skip.group(1) if skip else None,
-                       "output": bool(OUTPUT.search(before))})
+                       "output": bool(output),
+                       "ellipsis": bool(output and output.group(1))})
         i = j + 1
     return blocks
+
+
+def output_matches(expected: str, out: str, ellipsis: bool) -> bool:
+    """Whether ``out`` is ``expected``: exactly, or with ``ellipsis`` line by line where
+    ``...`` in an expected line stands for any characters within that line."""
+    if not ellipsis:
+        return out == expected
+    want, got = expected.split("\n"), out.split("\n")
+    if len(want) != len(got):
+        return False
+    for w, g in zip(want, got, strict=True):
+        pattern = ".*".join(re.escape(part) for part in w.split("..."))
+        if re.fullmatch(pattern, g) is None:
+            return False
+    return True
 
 
 def _env() -> dict:
@@ -162,6 +183,21 @@ def test_example_code_block_runs(block, tmp_path):
     run_block(block, tmp_path)
 
 
+def test_an_ellipsis_stands_for_text_within_one_line_only():
+    shown = "train: 2048 steps in ... s\nus06: 590.4 g\n"
+    assert output_matches(shown, "train: 2048 steps in 25 s\nus06: 590.4 g\n", True)
+    assert not output_matches(shown, "train: 2048 steps in 25 s\nus06: 590.5 g\n", True)
+    assert not output_matches(shown, "train: 2048 steps in 25 s\n", True)
+    assert not output_matches(shown, "train: 2048 steps in 25 s\nextra\nus06: 590.4 g\n",
+                              True)
+    assert not output_matches(shown, "train: 2048 steps in 25 s\nus06: 590.4 g\n", False)
+    # without the marker's ellipsis, "..." is literal text
+    assert output_matches("a ... b\n", "a ... b\n", False)
+    blocks = code_blocks(DOCS / "tutorials" / "train-ppo-volt.md")
+    assert any(b["ellipsis"] for b in blocks) and all(b["output"] for b in blocks
+                                                       if b["ellipsis"])
+
+
 def test_code_fences_are_balanced():
     for path in [ROOT / "README.md", *sorted(DOCS.rglob("*.md"))]:
         fences = [k + 1 for k, line in enumerate(path.read_text(encoding="utf-8").splitlines())
@@ -180,6 +216,7 @@ def test_tutorial_runs_and_prints_what_the_page_shows(path, tmp_path):
         ran += 1
         nxt = blocks[k + 1] if k + 1 < len(blocks) else None
         if nxt is not None and nxt["output"]:
-            assert out == nxt["code"], (f"{path.name} line {block['line']}: the page shows\n"
-                                        f"{nxt['code']}\nthe code prints\n{out}")
+            assert output_matches(nxt["code"], out, nxt["ellipsis"]), (
+                f"{path.name} line {block['line']}: the page shows\n{nxt['code']}\n"
+                f"the code prints\n{out}")
     assert ran, f"{path.name} has no runnable block"

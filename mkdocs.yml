@@ -50,6 +50,7 @@ nav:
   - What is there: what-is-there.md
   - Tutorials:
       - Train PPO on the Volt, compare with DP: tutorials/train-ppo-volt.md
+      - Write and register an agent: tutorials/custom-agent.md
       - Your own speed trace and vehicle: tutorials/own-trace-and-vehicle.md
   - Environments:
       - BoltBEV-v0: envs/BoltBEV-v0.md

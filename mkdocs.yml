@@ -53,6 +53,7 @@ nav:
       - Write and register an agent: tutorials/custom-agent.md
       - Your own speed trace and vehicle: tutorials/own-trace-and-vehicle.md
       - Diagnose your own logs: tutorials/diagnose-logs.md
+      - Train the platoon: tutorials/train-platoon.md
   - Environments:
       - BoltBEV-v0: envs/BoltBEV-v0.md
       - Bolt2Speed-v0: envs/Bolt2Speed-v0.md

@@ -89,6 +89,7 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.batching import map_param_leaves, take_param_rows
 from evgym.physics.inverter import InverterParams, inverter_loss_w, inverter_phase_current_a
 from evgym.physics.machine import MachineParams, machine_loss_w, max_torque_nm
 
@@ -416,7 +417,10 @@ def mode_engine_speed_radps(p: DriveUnitParams, mga: MachineParams, mgb: Machine
 
 def _ev2_split(mga, mgb, inverters, v_dc, w_a, w_b, s, j_ac, j_bc, a_lo, a_hi, b_lo, b_hi,
                rule: str, n_grid: int = 33):
-    """MGA torque for EV2 given the generalised torque s = j_ac T_A + j_bc T_B (feasible)."""
+    """MGA torque for EV2 given the generalised torque s = j_ac T_A + j_bc T_B (feasible).
+
+    Every array, the machines' and inverters' batched parameters included, has the
+    rows of the EV2 sub-batch; the loss search adds a grid axis after them."""
     lo = np.maximum(a_lo, (s - j_bc * b_hi) / j_ac)
     hi = np.minimum(a_hi, (s - j_bc * b_lo) / j_ac)
     hi = np.maximum(hi, lo)
@@ -427,6 +431,11 @@ def _ev2_split(mga, mgb, inverters, v_dc, w_a, w_b, s, j_ac, j_bc, a_lo, a_hi, b
         safe = np.where(np.abs(den) > 1e-12, den, 1.0)
         frac = np.where(np.abs(den) > 1e-12, s / safe, 0.0)
         return np.clip(frac * cap_a, lo, hi)
+
+    # batched parameters (one value per row) broadcast against the grid axis
+    mga, mgb = (map_param_leaves(x, lambda a: a[..., None]) for x in (mga, mgb))
+    if inverters is not None:
+        inverters = tuple(map_param_leaves(x, lambda a: a[..., None]) for x in inverters)
 
     def loss(t_a):
         t_b = (s[..., None] - j_ac[..., None] * t_a) / j_bc[..., None]
@@ -491,6 +500,14 @@ def solve_torques(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams, mo
     # work on flat copies (scalars included); outputs get the broadcast shape back
     m, w_ax, t_req, w_e_req, t_e_req, acc_ax, acc_e_req, v_dc, ext = (
         np.array(a, copy=True).reshape(-1) for a in bcast)
+
+    # batched parameters (perturbed per row) get the same flat rows as the inputs
+    def flat(a):
+        return np.broadcast_to(a, shape).reshape(-1)
+
+    p, mga, mgb = (map_param_leaves(x, flat) for x in (p, mga, mgb))
+    if inverters is not None:
+        inverters = tuple(map_param_leaves(x, flat) for x in inverters)
 
     k1, k2 = p.k1, p.k2
     fd, eta = p.final_drive_ratio, p.final_drive_efficiency
@@ -600,8 +617,11 @@ def solve_torques(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams, mo
         s_lo = j.a_c * a_lo + j.b_c * b_lo
         s_hi = j.a_c * a_hi + j.b_c * b_hi
         s = np.clip(t_c_req + m_c, s_lo, s_hi)
-        inv = inverters
-        ta2 = _ev2_split(mga, mgb, inv, v_dc[idx], w_a[idx], w_b[idx], s[idx], j.a_c[idx],
+        n = m.size
+        mga2, mgb2 = take_param_rows(mga, idx, n), take_param_rows(mgb, idx, n)
+        inv = (None if inverters is None
+               else tuple(take_param_rows(x, idx, n) for x in inverters))
+        ta2 = _ev2_split(mga2, mgb2, inv, v_dc[idx], w_a[idx], w_b[idx], s[idx], j.a_c[idx],
                          j.b_c[idx], a_lo[idx], a_hi[idx], b_lo[idx], b_hi[idx], ev2_split)
         tb2 = np.clip((s[idx] - j.a_c[idx] * ta2) / j.b_c[idx], b_lo[idx], b_hi[idx])
         t_a = t_a.copy()

@@ -134,8 +134,11 @@ def feasible_gear(p: BEVParams, requested, v_mps) -> tuple[np.ndarray, np.ndarra
     """
     req = np.clip(np.asarray(requested, dtype=np.int64), 0, p.n_gears - 1)
     ratios = np.asarray(p.gearbox.ratios)
-    speeds = np.asarray(v_mps, dtype=float)[..., None] / p.gearbox.wheel_radius_m * ratios
-    ok = speeds <= p.machine.max_speed_radps * (1.0 + 1e-9)
+    # a gear axis after the batch: batched parameters (one value per row) get one too
+    radius = np.asarray(p.gearbox.wheel_radius_m, dtype=float)[..., None]
+    w_max = np.asarray(p.machine.max_speed_radps, dtype=float)[..., None]
+    speeds = np.asarray(v_mps, dtype=float)[..., None] / radius * ratios
+    ok = speeds <= w_max * (1.0 + 1e-9)
     idx = np.arange(p.n_gears)
     candidates = ok & (idx >= req[..., None])
     first = np.where(candidates.any(axis=-1), np.argmax(candidates, axis=-1), p.n_gears - 1)

@@ -62,6 +62,7 @@ from evgym.physics import engine as eng
 from evgym.physics import planetary as du
 from evgym.physics.aux_pump import AuxPumpParams, advance_switch_timer, aux_pump_power_w
 from evgym.physics.auxiliaries import AuxParams, accessory_power_w, hvac_power_w
+from evgym.physics.batching import take_param_rows
 from evgym.physics.brakes import RegenParams, split_braking
 from evgym.physics.engine_thermal import (
     CatalystParams,
@@ -320,7 +321,10 @@ def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
         prev_p, prev_s = res.engine_power_w.copy(), surplus
         sub = VoltControls(mode=mode[idx], engine_power_w=np.maximum(power - step, 0.0),
                            regen_fraction=regen[idx])
-        r2, n2 = _volt_step_once(p, take_rows(state, idx), take_rows(demand, idx), sub)
+        # the parameters too: a batched leaf (a perturbed parameter set per row) must
+        # come at the same rows as the states
+        r2, n2 = _volt_step_once(take_param_rows(p, idx, n), take_rows(state, idx),
+                                 take_rows(demand, idx), sub)
         res, nxt = scatter_rows(res, idx, r2), scatter_rows(nxt, idx, n2)
     return res, nxt
 

@@ -15,6 +15,13 @@ difference never masquerades as physics:
   maximum the vehicle allows (the fraction is not logged).
 - ``controls="model"``: the vehicle's default controller decides, run once on the
   first (nominal) member of the batch; the others replay its commands.
+
+Heater and A/C power: by default the vehicle's own HVAC model (from the ambient
+temperature) decides, so that the discrepancy workflow can find a missing or
+wrong ``hvac_load``. ``inputs_from_log(..., hvac="log")`` (what ``evgym
+validate`` does for a BEV) drives the replay with the log's measured ``hvac_w``
+instead, where the log has it; the ambient temperature still sets the air density,
+the battery's surroundings and every other temperature effect.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import numpy as np
 
 from evgym.discrepancy.effects import map_batch_leaves, vehicle_kind
 from evgym.discrepancy.schema import COLUMNS
+from evgym.physics.auxiliaries import hvac_power_w
 from evgym.vehicles.bev import BEVControls, BEVParams, StepDemand, bev_step
 from evgym.vehicles.bev import initial_state as bev_initial_state
 
@@ -50,20 +58,24 @@ class ReplayInputs:
     initial: dict[str, float] = field(default_factory=dict)  # soc, coolant_c, catalyst_c...
     controls: dict[str, np.ndarray] = field(default_factory=dict)  # mode, eng_power_w, gear
     name: str = "log"
+    hvac_w: np.ndarray | None = None  # N, measured heater + A/C power (BEV); None: the model's
 
     @property
     def n_steps(self) -> int:
         return len(self.grade)
 
 
-def inputs_from_log(glog, vehicle, controls: str = "auto") -> ReplayInputs:
+def inputs_from_log(glog, vehicle, controls: str = "auto", hvac: str = "model") -> ReplayInputs:
     """Replay inputs from a :class:`~evgym.discrepancy.logs.GriddedLog`.
 
     controls: ``"log"`` (error if the log lacks them), ``"model"``, or ``"auto"``
-    (the log's when it has them).
+    (the log's when it has them). hvac: ``"model"`` (the vehicle's HVAC model) or
+    ``"log"`` (the log's ``hvac_w`` where it has one, else the model's; BEV only).
     """
     if controls not in ("auto", "log", "model"):
         raise ValueError(f"controls must be 'auto', 'log' or 'model', got {controls!r}")
+    if hvac not in ("model", "log"):
+        raise ValueError(f"hvac must be 'model' or 'log', got {hvac!r}")
     sig = glog.signals
     ctrl: dict[str, np.ndarray] = {}
     kind = vehicle_kind(vehicle)
@@ -105,11 +117,17 @@ def inputs_from_log(glog, vehicle, controls: str = "auto") -> ReplayInputs:
     if "soc" not in glog.initial:
         raise ValueError(f"log '{glog.name}' ({glog.source}) has no soc column: the replay "
                          "needs the initial state of charge")
+    hvac_w = None
+    if hvac == "log" and "hvac_w" in sig:
+        if kind != "bev":
+            raise ValueError("hvac='log' drives a BEV's replay; the Volt's heater is "
+                             "part of its engine and coolant model")
+        hvac_w = np.asarray(sig["hvac_w"], dtype=float)
     return ReplayInputs(speed_mps=speed,
                         grade=np.asarray(glog.grade, dtype=float),
                         ambient_c=np.asarray(glog.ambient_c, dtype=float),
                         dt_s=float(glog.dt_s), initial=dict(glog.initial), controls=ctrl,
-                        name=glog.name)
+                        name=glog.name, hvac_w=hvac_w)
 
 
 def _batch_of(params) -> int:
@@ -171,6 +189,12 @@ def run_logs(params, inputs: list[ReplayInputs], members: int,
     speed = np.stack([pad(i.speed_mps, n_max + 1, 0.0) for i in inputs])
     grade = np.stack([pad(i.grade, n_max, 0.0) for i in inputs])
     amb = np.stack([pad(i.ambient_c, n_max, float(i.ambient_c[-1])) for i in inputs])
+    # logged climate power where given (NaN: the vehicle's HVAC model for that row)
+    hvac = (np.stack([pad(i.hvac_w if i.hvac_w is not None else np.full(i.n_steps, np.nan),
+                          n_max, 0.0) for i in inputs])
+            if any(i.hvac_w is not None for i in inputs) else None)
+    if hvac is not None and kind != "bev":
+        raise ValueError("a logged hvac_w drives only a BEV's replay")
     needed = _needed_controls(params)
     have = all(all(k in i.controls for k in needed) for i in inputs)
     if have and needed:
@@ -178,14 +202,15 @@ def run_logs(params, inputs: list[ReplayInputs], members: int,
     elif needed:  # the nominal member decides for every member
         nominal = _member(params, 0) if P > 1 or _batch_of(params) > 1 else params
         run = _bev_run if kind == "bev" else _volt_run
-        _, ctrl = run(nominal, speed, grade, amb, dt, _initial(inputs, 1), None, ())
+        _, ctrl = run(nominal, speed, grade, amb, dt, _initial(inputs, 1), None, (),
+                      **({"hvac": hvac} if hvac is not None else {}))
     else:
         ctrl = {}
     rep = np.repeat(np.arange(L), P)  # row -> log
     run = _bev_run if kind == "bev" else _volt_run
     out, used = run(_tile(params, L, P), speed[rep], grade[rep], amb[rep], dt,
                     _initial(inputs, P), {k: v[rep] for k, v in ctrl.items()} if ctrl else None,
-                    names)
+                    names, **({"hvac": hvac[rep]} if hvac is not None else {}))
     per_log = []
     for li, i in enumerate(inputs):
         rows = slice(li * P, (li + 1) * P)
@@ -225,7 +250,7 @@ def _pick(init, key, default):
     return np.where(np.isfinite(v), v, default)
 
 
-def _bev_run(p: BEVParams, speed, grade, amb, dt, init, ctrl, names):
+def _bev_run(p: BEVParams, speed, grade, amb, dt, init, ctrl, names, hvac=None):
     b, n = grade.shape
     gear0 = ctrl["gear"][:, 0].astype(np.int64) if ctrl else 0
     state = bev_initial_state(p, b, soc=init["soc"],
@@ -239,7 +264,13 @@ def _bev_run(p: BEVParams, speed, grade, amb, dt, init, ctrl, names):
     gears = []
     ones = np.ones(b)
     for k in range(n):
-        d = StepDemand(speed[:, k], speed[:, k + 1], grade[:, k], amb[:, k], dt)
+        h = None
+        if hvac is not None:
+            h = hvac[:, k]
+            missing = np.isnan(h)
+            if missing.any():
+                h = np.where(missing, hvac_power_w(p.aux, amb[:, k]), h)
+        d = StepDemand(speed[:, k], speed[:, k + 1], grade[:, k], amb[:, k], dt, h)
         if controller is None:
             c = BEVControls(gear=ctrl["gear"][:, k].astype(np.int64), regen_fraction=ones)
         else:

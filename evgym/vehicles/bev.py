@@ -44,6 +44,8 @@ class BEVParams:
     aux: AuxParams = param(doc="auxiliary loads")
     description: str = param("", doc="free text")
     source: str = param("", doc="where the parameters came from")
+    fit_logs: tuple[str, ...] = param((), doc="names of the logs the fitted parameters were "
+                                              "fitted on (evgym validate holds the others out)")
 
     @property
     def n_gears(self) -> int:
@@ -64,6 +66,9 @@ class StepDemand(NamedTuple):
     grade: np.ndarray
     ambient_c: np.ndarray
     dt_s: float
+    # heater + A/C electrical power the step is given (W, e.g. a log's measured
+    # climate power); None: the vehicle's ambient-temperature HVAC model decides
+    hvac_w: np.ndarray | None = None
 
     @property
     def v_mean_mps(self):
@@ -189,7 +194,9 @@ def bev_step(p: BEVParams, state: BEVState, demand: StepDemand,
     t_regen = np.maximum(t_regen, -t_max)
     v_dc = batt.pack_ocv_v(p.battery, state.battery.soc, state.battery.temp_c)
     _, p_ch_max = batt.power_limits_w(p.battery, state.battery, dt)
-    loads = accessory_power_w(p.aux, v.shape) + hvac_power_w(p.aux, demand.ambient_c)
+    hvac = (hvac_power_w(p.aux, demand.ambient_c) if demand.hvac_w is None
+            else np.broadcast_to(np.asarray(demand.hvac_w, dtype=float), v.shape))
+    loads = accessory_power_w(p.aux, v.shape) + hvac
     charge_floor = -(p_ch_max + loads + sync)  # most negative traction power the bus takes
     # If the bus cannot take the regenerated power, solve f(x) = loss(-x) - x w - floor = 0
     # for the braking torque x = -T >= 0 by Newton's method. f is convex in x, so
@@ -230,7 +237,6 @@ def bev_step(p: BEVParams, state: BEVState, demand: StepDemand,
     gb_loss = gb_loss + (sync_bus - sync)
     request = elec + loads + sync_bus
     res_b, next_b = batt.battery_step(p.battery, state.battery, request, demand.ambient_c, dt)
-    hvac = hvac_power_w(p.aux, demand.ambient_c)
     result = BEVStepResult(
         wheel_power_w=wheel, rolling_power_w=f.rolling_n * v, aero_power_w=f.aero_n * v,
         grade_power_w=f.grade_n * v, kinetic_power_w=kinetic, friction_brake_w=friction,

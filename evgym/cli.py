@@ -884,7 +884,8 @@ def build_parser() -> argparse.ArgumentParser:
 # Commands that live in their own modules (evgym/commands/NAME.py): each exposes
 # add_parser(subparsers) and run(args) -> int. Imported when the parser is built,
 # so `import evgym.cli` stays light.
-PLUGIN_COMMANDS = ("evaluate", "train", "platoon", "effects", "synth-logs", "diagnose", "logs")
+PLUGIN_COMMANDS = ("evaluate", "train", "platoon", "effects", "synth-logs", "diagnose", "logs",
+                   "validate")
 
 
 def _add_plugin_commands(sub) -> None:

@@ -61,6 +61,7 @@ nav:
   - Studies:
       - Bolt energy, range and its sensitivity: studies/bev-energy.md
       - Volt Gen II: studies/volt.md
+      - BMW i3 on 29 measured trips: studies/bmw-i3.md
       - Agents against DP (ECMS, PPO presets): studies/agents.md
       - Dynamic programming: dp.md
       - Throughput: studies/throughput.md

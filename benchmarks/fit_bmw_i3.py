@@ -14,19 +14,28 @@ Each trip is replayed exactly as ``evgym validate`` replays it
 (:func:`evgym.discrepancy.validate.prepare`: 1 s steps, logged speed, grade,
 ambient, initial SOC, the logged climate power where it passes the standstill
 check, else the vehicle's HVAC model). The residual is the battery power error
-averaged over 60 s windows, in kW, over all fit trips together (so a trip weighs
-by its duration, and the fit sees where in speed and load the energy goes, not
-only the trip totals). Free parameters (bounded least squares, scipy's
-``least_squares``, trust-region reflective; the Jacobian by forward differences,
-all perturbed vehicles of one Jacobian in one batched replay):
+averaged over 300 s windows, in kW, over all fit trips together (so a trip weighs
+by its duration, and the fit sees where along a trip the energy goes, not only
+the trip totals; shorter windows are dominated by the transients of the
+1 s power and let the losses trade against the road load). Free parameters
+(bounded least squares, scipy's ``least_squares``, trust-region reflective;
+the Jacobian by forward differences, all perturbed vehicles of one Jacobian in
+one batched replay):
 
 - road.a_n, road.c_n_per_mps2 (b fixed at 0): road load;
-- machine.loss_scale: the level of the rating-sized machine loss model;
-- aux.accessory_w: 12 V system and standby load;
-- regen.cutoff_speed_mps (full_speed_mps = cutoff + 2 m/s): the regeneration
-  strategy's low-speed end;
-- aux.ac_w_per_c: the A/C trend, used on trips whose logged climate power
-  fails the standstill check.
+- machine.loss_scale: the level of the rating-sized machine loss model,
+  bounded to 0.5..2 (a loss model sized from a rating is not off by more);
+- road.mass_kg: the test car's mass with driver, logging equipment and any
+  passengers, bounded to 1270 (EU mass with driver) .. 1600 kg.
+
+Measured directly rather than fitted: the 12 V / standby load (aux.accessory_w),
+the median over the fit trips of the battery power minus the logged climate
+power at standstill (trips whose climate signal passes the check), set before
+the least squares; the regeneration limit (battery.max_charge_power_w), the fit
+trips' most negative logged power. Tried and left out (see the YAML): the
+regeneration ramp's cut-off speed (not determined by the logs) and, with the
+12 V load, mass and a cold rolling-resistance coefficient free, a fit that ran
+every loss and load parameter to its bound (loss_scale 4, 12 V load 0 W).
 
 Prints the fitted values, their 1-sigma from the Jacobian, and the fit set's
 trip-energy errors (never the held-out trips').
@@ -51,16 +60,14 @@ from evgym.vehicles.loader import read_vehicle_mapping, resolve_vehicle_path, ve
 
 HERE = Path(__file__).resolve().parent
 DEFAULT_LOGS = HERE.parent.parent / "shared" / "data" / "real_logs" / "bmw_i3"
-WINDOW_S = 60
+WINDOW_S = 300
 
 # (dotted key, lower, upper, finite-difference step)
 FREE = [
     ("road.a_n", 20.0, 500.0, 5.0),
     ("road.c_n_per_mps2", 0.1, 1.0, 0.01),
-    ("machine.loss_scale", 0.2, 4.0, 0.05),
-    ("aux.accessory_w", 0.0, 2000.0, 20.0),
-    ("regen.cutoff_speed_mps", 0.0, 5.0, 0.25),
-    ("aux.ac_w_per_c", 0.0, 500.0, 10.0),
+    ("machine.loss_scale", 0.5, 2.0, 0.05),
+    ("road.mass_kg", 1270.0, 1600.0, 10.0),
 ]
 
 
@@ -75,7 +82,6 @@ def _vehicle(base: dict, x) -> object:
     m = copy.deepcopy(base)
     for (key, *_), val in zip(FREE, x, strict=True):
         set_key(m, key, float(val))
-    set_key(m, "regen.full_speed_mps", float(m["regen"]["cutoff_speed_mps"]) + 2.0)
     return vehicle_from_mapping(m, source="fit_bmw_i3")
 
 
@@ -98,6 +104,15 @@ def main(argv=None) -> int:
     nominal = _vehicle(base, [_get(base, k) for k, *_ in FREE])
     grids, measured, checks, inputs = prepare(nominal, logs)
     meas = [m[2] for m in measured]
+    standby = [c[2] - c[1] for c in checks if c[0] == "ok"]
+    accessory = float(np.median(standby))
+    print(f"12 V / standby load: median of (battery - logged climate power) at standstill over "
+          f"the {len(standby)} fit trips whose climate power passes the check: "
+          f"{accessory:.0f} W (range {min(standby):.0f}..{max(standby):.0f} W)")
+    set_key(base, "aux.accessory_w", round(accessory))
+    peak = min((float(np.min(m[1])), g.name) for g, m in zip(grids, measured, strict=True))
+    print(f"most negative logged terminal power (regeneration limit): {peak[0] / 1000:.1f} kW "
+          f"({peak[1]})")
     print(f"read {len(logs)} fit trips in {time.perf_counter() - t0:.1f} s; climate power "
           "check: " + ", ".join(f"{g.name} {c[0]}" for g, c in zip(grids, checks, strict=True)),
           file=sys.stderr)

@@ -16,21 +16,29 @@ type: bev
 name: bmw_i3
 description: BMW i3 (60 Ah), 125 kW, single-speed 9.665:1, fitted on 15 measured trips
 source: public i3 data [i3]; losses sized from the Bolt's [Bolt-scaled]; road load, loss
-  scale, 12 V load and regen cut-off fitted on measured trips [FIT]; see this file
+  scale, mass, 12 V load and regen limit fitted on measured trips [FIT]; see this file
 fit_logs: [TripA01, TripA03, TripA05, TripA07, TripA09, TripA11, TripA13, TripA15,
            TripB03, TripB05, TripB11, TripB13, TripB17, TripB19, TripB21]
 
 road:
-  a_n: 150.0                 # [FIT] placeholder, replaced by benchmarks/fit_bmw_i3.py
+  # [FIT] a_n, c_n_per_mps2, mass_kg and machine.loss_scale together: bounded least
+  # squares of the battery power averaged over 300 s windows, all 15 fit trips
+  # (benchmarks/fit_bmw_i3.py), 1 sigma from its Jacobian. Poorly separated: the
+  # trips do not pin the road load down (see docs/studies/bmw-i3.md).
+  a_n: 163.5                 # [FIT] +- 79 N
   b_n_per_mps: 0.0           # ASSUMPTION: no speed-linear term (A and C are fitted; the
                              # trips' speeds do not separate a third coefficient)
-  c_n_per_mps2: 0.40         # [FIT] placeholder, replaced by benchmarks/fit_bmw_i3.py
+  c_n_per_mps2: 0.2733       # [FIT] +- 0.05 N/(m/s)^2 (Cd 0.29 x 2.38 m^2 [i3] x 1.204/2
+                             # would be 0.415: the fit is low, see docs/studies/bmw-i3.md)
   c_ref_temp_c: 20.0         # C is fitted at 20 degC air density (SAE J1263 reference)
-  mass_kg: 1270.0            # [i3] 1195 kg DIN curb + 75 kg driver = 1270 kg EU; the
-                             # logging equipment and passengers are not known (ASSUMPTION: none)
+  mass_kg: 1419.0            # [FIT] +- 190 kg, bounded to 1270 (the [i3] EU mass: 1195 kg
+                             # DIN curb + 75 kg driver) .. 1600 kg: the logging equipment
+                             # and passengers of the test car are not published
   rotating_mass_fraction: 0.04   # ASSUMPTION: 19-inch wheels and a 11 400 rpm rotor, a
                                  # little above the Bolt's 3 %
   air_density_correction: true
+  rolling_temp_coeff_per_c: 0.0  # ASSUMPTION: none (fitted free it ran to its bound)
+  rolling_ref_temp_c: 20.0
 
 gearbox:
   ratios: [9.665]            # [i3] one-speed reduction 9.665:1 (commonly quoted)
@@ -65,7 +73,9 @@ machine:                     # hybrid synchronous machine, [i3] 125 kW / 250 N*m
   field_weakening_speed_radps: 691.0
   field_weakening_current_a: 174.0
   rotor_inertia_kgm2: 0.028        # ASSUMPTION: the Bolt's 0.04 x 250/360 (torque ~ rotor volume)
-  loss_scale: 1.0                  # [FIT] placeholder, replaced by benchmarks/fit_bmw_i3.py
+  loss_scale: 2.0                  # [FIT] at its upper bound 2 (+- 1.9): the fit wants
+                                   # more loss than a rating-sized model gives (see
+                                   # docs/studies/bmw-i3.md); bounded to 0.5..2
 
 inverter:
   # [Bolt-scaled]: evgym.physics.inverter.sized_igbt_coefficients(278 A, 360 V), the
@@ -87,7 +97,8 @@ battery:
   #   21.3 kWh for 96 x 60 Ah, against the quoted ~360 V / ~22 kWh)
   ocv_temp_coeff_v_per_c: 0.0001   # ASSUMPTION: as the Bolt's
   hysteresis_cell_v: 0.0
-  r0_cell_ohm: 0.0013          # [FIT] placeholder, replaced by benchmarks/fit_bmw_i3.py
+  r0_cell_ohm: 0.0013          # ASSUMPTION: as the Bolt's cells (not fitted: the terminal
+                               # energy compared by evgym validate does not depend on it)
   r1_cell_ohm: 0.0005          # ASSUMPTION: as the Bolt's cells (tau 10 s)
   c1_cell_f: 20000.0
   r2_cell_ohm: 0.0006          # ASSUMPTION: as the Bolt's cells (tau 300 s)
@@ -102,7 +113,9 @@ battery:
   max_discharge_current_a: 450.0   # ASSUMPTION: ~147 kW at 330 V for the 125 kW machine
   max_charge_current_a: 150.0      # ASSUMPTION: 2.5C
   max_discharge_power_w: 147000.0  # ASSUMPTION: 125 kW shaft / ~0.85 drive efficiency
-  max_charge_power_w: 50000.0      # ASSUMPTION: ~50 kW regeneration limit (commonly quoted)
+  max_charge_power_w: 52000.0      # [FIT] the regeneration limit: the most negative logged
+                                   # terminal power of the fit trips is -52.5 kW (TripA07; 8 of
+                                   # the 15 reach -50 +- 2.5 kW, none beyond): a flat cap
   soc_min: 0.05                    # ASSUMPTION usable window
   soc_max: 0.97
   thermal_mass_kg: 230.0           # ASSUMPTION: 96 x ~2 kg prismatic cells + modules
@@ -115,12 +128,20 @@ regen:
   # The i3 regenerates strongly on lifting the accelerator ("one-pedal driving"),
   # down to low speed; the replay regenerates every braking demand the machine and
   # the battery can take (regen_fraction 1), so the strategy is the speed ramp.
-  cutoff_speed_mps: 1.0       # [FIT] placeholder, replaced by benchmarks/fit_bmw_i3.py
-  full_speed_mps: 3.0         # ASSUMPTION: cutoff + 2 m/s ramp
+  # The low-speed end of the ramp is not determined by the logs: fitted together with
+  # the road load (60 s window power, fit trips) it came out 0.74 m/s +- 11 m/s (1
+  # sigma), as little braking energy lies below ~10 km/h. So ASSUMPTION: regeneration
+  # from 1 m/s (3.6 km/h), full from 3 m/s (10.8 km/h), below the generic 5/17 km/h
+  # of the Bolt for the i3's one-pedal regeneration down to crawling speed.
+  cutoff_speed_mps: 1.0
+  full_speed_mps: 3.0
   soc_max: 0.97               # ASSUMPTION: regen up to the usable window's top
 
 aux:
-  accessory_w: 300.0          # [FIT] placeholder, replaced by benchmarks/fit_bmw_i3.py
+  accessory_w: 527.0          # [FIT] 12 V + standby: median over the fit trips of battery
+                              # power minus logged climate power at standstill (10 trips
+                              # whose climate signal passes the check; 260..621 W), measured
+                              # by benchmarks/fit_bmw_i3.py
   # Heater / A/C: ASSUMPTION, an ambient trend for runs without a logged climate
   # power (simulate, envs). `evgym validate` and the discrepancy replay use the
   # logged heater + A/C power instead where the log has it.

@@ -95,7 +95,12 @@ def _windows(err_w: np.ndarray) -> np.ndarray:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--logs", default=str(DEFAULT_LOGS), help="folder of the i3 trips")
+    ap.add_argument("--cold-rolling", action="store_true",
+                    help="free road.rolling_temp_coeff_per_c too (0..0.03 1/K), the test "
+                         "of a cold rolling-resistance rise (docs/studies/bmw-i3.md)")
     args = ap.parse_args(argv)
+    if args.cold_rolling:
+        FREE.append(("road.rolling_temp_coeff_per_c", 0.0, 0.03, 0.001))
     base = read_vehicle_mapping(resolve_vehicle_path("bmw_i3"))
     fit_names = list(base["fit_logs"])
     paths = [str(Path(args.logs) / f"{n}.csv") for n in fit_names]

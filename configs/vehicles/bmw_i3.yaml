@@ -26,34 +26,25 @@ road:
   # (benchmarks/fit_bmw_i3.py), 1 sigma from its Jacobian. Poorly separated: the
   # trips do not pin the road load down (see docs/studies/bmw-i3.md).
   a_n: 163.5                 # [FIT] +- 79 N
-  b_n_per_mps: 0.0           # ASSUMPTION: no speed-linear term (A and C are fitted; the
-                             # trips' speeds do not separate a third coefficient)
-  c_n_per_mps2: 0.2733       # [FIT] +- 0.05 N/(m/s)^2 (Cd 0.29 x 2.38 m^2 [i3] x 1.204/2
-                             # would be 0.415: the fit is low, see docs/studies/bmw-i3.md)
+  b_n_per_mps: 0.0           # ASSUMPTION: no speed-linear term (A and C are fitted; the trips' speeds do not separate a third coefficient)
+  c_n_per_mps2: 0.2733       # [FIT] +- 0.05 N/(m/s)^2 (Cd 0.29 x 2.38 m^2 [i3] x 1.204/2 would be 0.415: the fit is low, see docs/studies/bmw-i3.md)
   c_ref_temp_c: 20.0         # C is fitted at 20 degC air density (SAE J1263 reference)
-  mass_kg: 1419.0            # [FIT] +- 190 kg, bounded to 1270 (the [i3] EU mass: 1195 kg
-                             # DIN curb + 75 kg driver) .. 1600 kg: the logging equipment
-                             # and passengers of the test car are not published
-  rotating_mass_fraction: 0.04   # ASSUMPTION: 19-inch wheels and a 11 400 rpm rotor, a
-                                 # little above the Bolt's 3 %
+  mass_kg: 1419.0            # [FIT] +- 190 kg, bounded to 1270 (the [i3] EU mass: 1195 kg DIN curb + 75 kg driver) .. 1600 kg: the logging equipment and passengers of the test car are not published
+  rotating_mass_fraction: 0.04   # ASSUMPTION: 19-inch wheels and a 11 400 rpm rotor, a little above the Bolt's 3 %
   air_density_correction: true
   rolling_temp_coeff_per_c: 0.0  # ASSUMPTION: none (fitted free it ran to its bound)
   rolling_ref_temp_c: 20.0
 
 gearbox:
   ratios: [9.665]            # [i3] one-speed reduction 9.665:1 (commonly quoted)
-  efficiencies: [0.97]       # ASSUMPTION: two-stage helical reduction + differential;
-                             # unlike the Bolt's, the i3's A/C are not coast-down values
-                             # that already hold the drivetrain drag
+  efficiencies: [0.97]       # ASSUMPTION: two-stage helical reduction + differential; unlike the Bolt's, the i3's A/C are not coast-down values that already hold the drivetrain drag
   extra_mass_kg: 0.0
-  wheel_radius_m: 0.339      # [i3] 155/70 R19: 19 x 25.4 / 2 + 0.70 x 155 = 349.8 mm
-                             # unloaded; ASSUMPTION 3 % tyre deflection -> 0.339 m
+  wheel_radius_m: 0.339      # [i3] 155/70 R19: 19 x 25.4 / 2 + 0.70 x 155 = 349.8 mm unloaded; ASSUMPTION 3 % tyre deflection -> 0.339 m
 
 machine:                     # hybrid synchronous machine, [i3] 125 kW / 250 N*m
   peak_power_w: 125000.0     # [i3]
   peak_torque_nm: 250.0      # [i3]
-  max_speed_radps: 1188.0    # [i3] top speed 150 km/h: 41.67 m/s / 0.339 m x 9.665
-                             # = 1188 rad/s (11 340 rpm; 11 400 rpm is commonly quoted)
+  max_speed_radps: 1188.0    # [i3] top speed 150 km/h: 41.67 m/s / 0.339 m x 9.665 = 1188 rad/s (11 340 rpm; 11 400 rpm is commonly quoted)
   # [Bolt-scaled]: the Bolt's loss model (bolt.yaml, 150 kW / 360 N*m / 400 A) sized
   # to this rating. Rated current at the Bolt's torque per amp (same pack voltage
   # class, ~350 V): 400 A x 250/360 = 278 A. Copper: the same share of peak power
@@ -73,9 +64,7 @@ machine:                     # hybrid synchronous machine, [i3] 125 kW / 250 N*m
   field_weakening_speed_radps: 691.0
   field_weakening_current_a: 174.0
   rotor_inertia_kgm2: 0.028        # ASSUMPTION: the Bolt's 0.04 x 250/360 (torque ~ rotor volume)
-  loss_scale: 2.0                  # [FIT] at its upper bound 2 (+- 1.9): the fit wants
-                                   # more loss than a rating-sized model gives (see
-                                   # docs/studies/bmw-i3.md); bounded to 0.5..2
+  loss_scale: 2.0                  # [FIT] at its upper bound 2 (+- 1.9): the fit wants more loss than a rating-sized model gives (see docs/studies/bmw-i3.md); bounded to 0.5..2
 
 inverter:
   # [Bolt-scaled]: evgym.physics.inverter.sized_igbt_coefficients(278 A, 360 V), the
@@ -97,8 +86,7 @@ battery:
   #   21.3 kWh for 96 x 60 Ah, against the quoted ~360 V / ~22 kWh)
   ocv_temp_coeff_v_per_c: 0.0001   # ASSUMPTION: as the Bolt's
   hysteresis_cell_v: 0.0
-  r0_cell_ohm: 0.0013          # ASSUMPTION: as the Bolt's cells (not fitted: the terminal
-                               # energy compared by evgym validate does not depend on it)
+  r0_cell_ohm: 0.0013          # ASSUMPTION: as the Bolt's cells (not fitted: the terminal energy compared by evgym validate does not depend on it)
   r1_cell_ohm: 0.0005          # ASSUMPTION: as the Bolt's cells (tau 10 s)
   c1_cell_f: 20000.0
   r2_cell_ohm: 0.0006          # ASSUMPTION: as the Bolt's cells (tau 300 s)
@@ -113,9 +101,7 @@ battery:
   max_discharge_current_a: 450.0   # ASSUMPTION: ~147 kW at 330 V for the 125 kW machine
   max_charge_current_a: 150.0      # ASSUMPTION: 2.5C
   max_discharge_power_w: 147000.0  # ASSUMPTION: 125 kW shaft / ~0.85 drive efficiency
-  max_charge_power_w: 52000.0      # [FIT] the regeneration limit: the most negative logged
-                                   # terminal power of the fit trips is -52.5 kW (TripA07; 8 of
-                                   # the 15 reach -50 +- 2.5 kW, none beyond): a flat cap
+  max_charge_power_w: 52000.0      # [FIT] the regeneration limit: the most negative logged terminal power of the fit trips is -52.5 kW (TripA07; 8 of the 15 reach -50 +- 2.5 kW, none beyond): a flat cap
   soc_min: 0.05                    # ASSUMPTION usable window
   soc_max: 0.97
   thermal_mass_kg: 230.0           # ASSUMPTION: 96 x ~2 kg prismatic cells + modules
@@ -138,10 +124,7 @@ regen:
   soc_max: 0.97               # ASSUMPTION: regen up to the usable window's top
 
 aux:
-  accessory_w: 527.0          # [FIT] 12 V + standby: median over the fit trips of battery
-                              # power minus logged climate power at standstill (10 trips
-                              # whose climate signal passes the check; 260..621 W), measured
-                              # by benchmarks/fit_bmw_i3.py
+  accessory_w: 527.0          # [FIT] 12 V + standby: median over the fit trips of battery power minus logged climate power at standstill (10 trips whose climate signal passes the check; 260..621 W), measured by benchmarks/fit_bmw_i3.py
   # Heater / A/C: ASSUMPTION, an ambient trend for runs without a logged climate
   # power (simulate, envs). `evgym validate` and the discrepancy replay use the
   # logged heater + A/C power instead where the log has it.

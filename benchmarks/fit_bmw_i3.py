@@ -2,7 +2,11 @@
 
 Reproduces every value marked [FIT] in configs/vehicles/bmw_i3.yaml::
 
-    python benchmarks/fit_bmw_i3.py [--logs ../shared/data/real_logs/bmw_i3]
+    python benchmarks/fit_bmw_i3.py --shaft --cold-rolling [--logs ../shared/data/real_logs/bmw_i3]
+
+(without ``--shaft`` the residual is the battery power alone, and without
+``--cold-rolling`` the rolling resistance does not depend on temperature: the
+two earlier variants that docs/studies/bmw-i3.md compares).
 
 Data: the 29 measured trips in shared/data/real_logs/bmw_i3 (Steinstraeter,
 Buberger, Trifonov 2020, IEEE DataPort doi:10.21227/6jr9-5235, CC BY 4.0), read
@@ -95,6 +99,9 @@ def _windows(err_w: np.ndarray) -> np.ndarray:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--logs", default=str(DEFAULT_LOGS), help="folder of the i3 trips")
+    ap.add_argument("--shaft", action="store_true",
+                    help="add the logged motor torque x speed (shaft power) to the residual, "
+                         "so that road load and losses separate (docs/studies/bmw-i3.md)")
     ap.add_argument("--cold-rolling", action="store_true",
                     help="free road.rolling_temp_coeff_per_c too (0..0.03 1/K), the test "
                          "of a cold rolling-resistance rise (docs/studies/bmw-i3.md)")
@@ -118,6 +125,21 @@ def main(argv=None) -> int:
     peak = min((float(np.min(m[1])), g.name) for g, m in zip(grids, measured, strict=True))
     print(f"most negative logged terminal power (regeneration limit): {peak[0] / 1000:.1f} kW "
           f"({peak[1]})")
+    shaft = []  # measured shaft power per step (logged motor torque x motor speed), or None
+    if args.shaft:
+        from evgym.discrepancy.logs import _step_means, _time_tol
+
+        for log, g in zip(logs, grids, strict=True):
+            if "Motor Torque [Nm]" not in log.extras:
+                shaft.append(None)
+                continue
+            tt, tq = log.extras["Motor Torque [Nm]"]
+            ok = np.isfinite(tq)
+            tq = _step_means(tt[ok], tq[ok], g.time_s,
+                             _time_tol(float(g.time_s[0]), float(g.time_s[-1])))
+            v = 0.5 * (np.asarray(g.speed_mps)[1:] + np.asarray(g.speed_mps)[:-1])
+            w = v / nominal.gearbox.wheel_radius_m * nominal.gearbox.ratios[0]
+            shaft.append(tq * w)
     print(f"read {len(logs)} fit trips in {time.perf_counter() - t0:.1f} s; climate power "
           "check: " + ", ".join(f"{g.name} {c[0]}" for g, c in zip(grids, checks, strict=True)),
           file=sys.stderr)
@@ -125,11 +147,17 @@ def main(argv=None) -> int:
     def residuals_for(vehicles) -> np.ndarray:
         """(members, R) window residuals in kW for each vehicle."""
         stacked = stack_params(vehicles) if len(vehicles) > 1 else vehicles[0]
-        sims, _ = run_logs(stacked, inputs, len(vehicles), record=("batt_power_w",))
+        sims, _ = run_logs(stacked, inputs, len(vehicles),
+                           record=("batt_power_w", "mot_torque_nm", "mot_speed_radps"))
         rows = []
         for mem in range(len(vehicles)):
-            rows.append(np.concatenate([_windows(s["batt_power_w"][mem] - m) / 1000.0
-                                        for s, m in zip(sims, meas, strict=True)]))
+            parts = [_windows(s["batt_power_w"][mem] - m) / 1000.0
+                     for s, m in zip(sims, meas, strict=True)]
+            for s, sh in zip(sims, shaft, strict=False):
+                if sh is not None:
+                    sim_sh = s["mot_torque_nm"][mem] * s["mot_speed_radps"][mem]
+                    parts.append(_windows(sim_sh - sh) / 1000.0)
+            rows.append(np.concatenate(parts))
         return np.stack(rows)
 
     cache = {}

@@ -21,18 +21,19 @@ fit_logs: [TripA01, TripA03, TripA05, TripA07, TripA09, TripA11, TripA13, TripA1
            TripB03, TripB05, TripB11, TripB13, TripB17, TripB19, TripB21]
 
 road:
-  # [FIT] a_n, c_n_per_mps2, mass_kg and machine.loss_scale together: bounded least
-  # squares of the battery power averaged over 300 s windows, all 15 fit trips
-  # (benchmarks/fit_bmw_i3.py), 1 sigma from its Jacobian. Poorly separated: the
-  # trips do not pin the road load down (see docs/studies/bmw-i3.md).
-  a_n: 163.5                 # [FIT] +- 79 N
+  # [FIT] a_n, c_n_per_mps2, mass_kg, rolling_temp_coeff_per_c and machine.loss_scale
+  # together: bounded least squares of the battery power AND of the logged shaft
+  # power (motor torque x speed) averaged over 300 s windows, all 15 fit trips
+  # (python benchmarks/fit_bmw_i3.py --shaft --cold-rolling), 1 sigma from its
+  # Jacobian. The shaft power separates the road load from the drive losses.
+  a_n: 211.3                 # [FIT] +- 18 N at 20 degC
   b_n_per_mps: 0.0           # ASSUMPTION: no speed-linear term (A and C are fitted; the trips' speeds do not separate a third coefficient)
-  c_n_per_mps2: 0.2733       # [FIT] +- 0.05 N/(m/s)^2 (Cd 0.29 x 2.38 m^2 [i3] x 1.204/2 would be 0.415: the fit is low, see docs/studies/bmw-i3.md)
+  c_n_per_mps2: 0.2781       # [FIT] +- 0.025 N/(m/s)^2 (Cd 0.29 x 2.38 m^2 [i3] x 1.204/2 would be 0.415: the fit is low, see docs/studies/bmw-i3.md)
   c_ref_temp_c: 20.0         # C is fitted at 20 degC air density (SAE J1263 reference)
-  mass_kg: 1419.0            # [FIT] +- 190 kg, bounded to 1270 (the [i3] EU mass: 1195 kg DIN curb + 75 kg driver) .. 1600 kg: the logging equipment and passengers of the test car are not published
+  mass_kg: 1600.0            # [FIT] at its upper bound (+- 120 kg), bounded to 1270 (the [i3] EU mass: 1195 kg DIN curb + 75 kg driver) .. 1600 kg: the logging equipment and passengers of the test car are not published
   rotating_mass_fraction: 0.04   # ASSUMPTION: 19-inch wheels and a 11 400 rpm rotor, a little above the Bolt's 3 %
   air_density_correction: true
-  rolling_temp_coeff_per_c: 0.0  # ASSUMPTION: none (fitted free it ran to its bound)
+  rolling_temp_coeff_per_c: 0.0197  # [FIT] +- 0.0036 1/K: A rises 2 %/K below 20 degC, +32 % at 4 degC; the winter trips (Dec-Jan) on cold, wet roads and likely winter tyres: more than cold tyres alone do (docs/studies/bmw-i3.md)
   rolling_ref_temp_c: 20.0
 
 gearbox:
@@ -64,7 +65,7 @@ machine:                     # hybrid synchronous machine, [i3] 125 kW / 250 N*m
   field_weakening_speed_radps: 691.0
   field_weakening_current_a: 174.0
   rotor_inertia_kgm2: 0.028        # ASSUMPTION: the Bolt's 0.04 x 250/360 (torque ~ rotor volume)
-  loss_scale: 2.0                  # [FIT] at its upper bound 2 (+- 1.9): the fit wants more loss than a rating-sized model gives (see docs/studies/bmw-i3.md); bounded to 0.5..2
+  loss_scale: 0.688                # [FIT] +- 0.26 (see road: the shaft-power fit), bounded to 0.5..2
 
 inverter:
   # [Bolt-scaled]: evgym.physics.inverter.sized_igbt_coefficients(278 A, 360 V), the

@@ -51,3 +51,20 @@ def test_scatter_rows_replaces_rows_and_leaves_the_input_alone(state):
     np.testing.assert_array_equal(out.mode, [0, 2, 0])
     np.testing.assert_array_equal(state.battery.soc, [0.1, 0.2, 0.3])  # not changed
     np.testing.assert_array_equal(state.mode, [0, 2, 4])
+
+
+def test_step_demand_rows_carry_a_given_climate_power():
+    import numpy as np
+
+    from evgym.vehicles.bev import StepDemand
+    from evgym.vehicles.rows import concat_rows, repeat_rows, take_rows
+
+    z = np.zeros(2)
+    d = StepDemand(np.array([1.0, 2.0]), np.array([1.0, 2.0]), z, z, 1.0,
+                   np.array([100.0, 200.0]))
+    np.testing.assert_array_equal(repeat_rows(d, 2).hvac_w, [100.0, 100.0, 200.0, 200.0])
+    np.testing.assert_array_equal(take_rows(d, [1]).hvac_w, [200.0])
+    np.testing.assert_array_equal(concat_rows(d, d).hvac_w, [100.0, 200.0, 100.0, 200.0])
+    assert repeat_rows(d._replace(hvac_w=None), 2).hvac_w is None
+    with pytest.raises(ValueError, match="hvac_w"):
+        concat_rows(d, d._replace(hvac_w=None))

@@ -23,7 +23,8 @@ from evgym.vehicles.bev import StepDemand
 def map_rows(tree, fn: Callable[[np.ndarray], np.ndarray]):
     """``tree`` with ``fn`` applied to every per-row array (``StepDemand.dt_s`` kept)."""
     if isinstance(tree, StepDemand):
-        return StepDemand(*(fn(np.asarray(a)) for a in tree[:4]), tree.dt_s)
+        return StepDemand(*(fn(np.asarray(a)) for a in tree[:4]), tree.dt_s,
+                          None if tree.hvac_w is None else fn(np.asarray(tree.hvac_w)))
     if isinstance(tree, tuple) and hasattr(tree, "_fields"):
         return type(tree)(*(map_rows(a, fn) for a in tree))
     return fn(np.asarray(tree))
@@ -49,8 +50,13 @@ def concat_rows(*trees):
         dts = {float(t.dt_s) for t in trees}
         if len(dts) != 1:
             raise ValueError(f"concat_rows: step demands of different dt_s {sorted(dts)}")
+        given = [t.hvac_w is not None for t in trees]
+        if any(given) and not all(given):
+            raise ValueError("concat_rows: some step demands give hvac_w and some do not")
+        hvac = (np.concatenate([np.asarray(t.hvac_w) for t in trees], axis=0)
+                if all(given) else None)
         return StepDemand(*(np.concatenate([np.asarray(t[i]) for t in trees], axis=0)
-                            for i in range(4)), first.dt_s)
+                            for i in range(4)), first.dt_s, hvac)
     if isinstance(first, tuple) and hasattr(first, "_fields"):
         return type(first)(*(concat_rows(*parts) for parts in zip(*trees, strict=True)))
     return np.concatenate([np.asarray(t) for t in trees], axis=0)

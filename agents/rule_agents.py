@@ -9,7 +9,7 @@ mode the env was built with, so the same agent runs in every variant).
 Registered names
 ----------------
 ``rule-based``
-    Volt: :func:`agents.volt_rules.volt_supervisor` (mode, engine power on the
+    Volt: :func:`evgym.controllers.volt.volt_supervisor` (mode, engine power on the
     optimal line, start/stop hysteresis, rate-limited engine power). Preferred
     action mode ``"mode+power"``: the supervisor's engine power is rounded to the
     nearest power level of the env (0, 7.5, ..., 75 kW by default; its mode is
@@ -39,7 +39,7 @@ from typing import NamedTuple
 import numpy as np
 
 from agents.protocol import Agent, register_agent
-from agents.volt_rules import (
+from evgym.controllers.volt import (
     VoltSupervisorParams,
     _ev_mode,
     _feasible_er_mode,
@@ -124,7 +124,7 @@ def er_mode_by_speed(p: VoltParams, state: VoltState, demand: StepDemand, p_e, e
                      s: VoltSupervisorParams):
     """ER mode as the supervisor picks it: LER at low speed, HER at high speed, FER in
     between where its fixed engine speed can give the power, then the feasibility
-    check of :mod:`agents.volt_rules` (one batched physics call over LER/FER/HER)."""
+    check of :mod:`evgym.controllers.volt` (one batched physics call over LER/FER/HER)."""
     v = demand.v_mean_mps
     w_fer = p.drive_unit.fer_engine_ratio * v / p.drive_unit.wheel_radius_m
     fer_ok = ((w_fer >= p.drive_unit.engine_min_speed_radps)
@@ -317,7 +317,7 @@ def shift_map_gear(p: BEVParams, state: BEVState, demand: StepDemand,
 
 
 class VoltRuleAgent(Agent):
-    """The Volt's rule-based supervisor (:func:`agents.volt_rules.volt_supervisor`)."""
+    """The Volt's rule-based supervisor (:func:`evgym.controllers.volt.volt_supervisor`)."""
 
     name = "rule-based"
     action_mode = None  # adapts; the harness uses PREFERRED_ACTION_MODES

@@ -103,7 +103,7 @@ def time_vector_env(env_id: str, num_envs: int, n_steps: int, seed: int = 0) -> 
 
 def time_simulations(repeats: int) -> list[tuple[str, str, str, int, float]]:
     """(vehicle, agent, cycle, n_steps, best wall time s) of simulate_bev per cycle."""
-    from agents.bev_rules import CONTROLLERS
+    from evgym.controllers.bev import CONTROLLERS
     from evgym.cycles import bundled_cycle_names, load_cycle
     from evgym.simulate import simulate_bev
     from evgym.vehicles.loader import load_vehicle
@@ -130,7 +130,7 @@ def time_batched_physics(n_steps: int) -> tuple[int, list[tuple[int, float]]]:
     The physics-only counterpart of the vector-env rows: one batched bev_step
     call per time step, no env wrapper.
     """
-    from agents.bev_rules import CONTROLLERS
+    from evgym.controllers.bev import CONTROLLERS
     from evgym.cycles import load_cycle
     from evgym.simulate import simulate_bev
     from evgym.vehicles.loader import load_vehicle

@@ -48,7 +48,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 from scipy.interpolate import PchipInterpolator  # noqa: E402
 
-from agents.bev_rules import max_regen  # noqa: E402
+from evgym.controllers.bev import max_regen  # noqa: E402
 from evgym.cycles import load_cycle  # noqa: E402
 from evgym.cycles.cycle import DriveCycle  # noqa: E402
 from evgym.discrepancy.effects import set_key  # noqa: E402

@@ -179,7 +179,7 @@ def default_agent(params) -> str:
 
 
 def _controller(name: str):
-    from agents.bev_rules import CONTROLLERS
+    from evgym.controllers.bev import CONTROLLERS
 
     if name not in CONTROLLERS:
         raise UserError(f"unknown agent '{name}' (one of: {', '.join(CONTROLLERS)})")
@@ -190,14 +190,14 @@ def _volt_controller(name: str):
     if name not in VOLT_AGENTS:
         raise UserError(f"agent '{name}' does not drive the volt (one of: "
                         f"{', '.join(VOLT_AGENTS)})")
-    from agents.volt_rules import volt_supervisor
+    from evgym.controllers.volt import volt_supervisor
 
     return volt_supervisor
 
 
 def _agent_names() -> list[str]:
     # Kept literal so that building the parser imports nothing; checked against
-    # agents.bev_rules.CONTROLLERS in tests/test_cli.py.
+    # evgym.controllers.bev.CONTROLLERS in tests/test_cli.py.
     return ["max-regen", "best-gear"]
 
 

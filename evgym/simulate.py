@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from evgym.controllers.bev import best_gear, max_regen
+from evgym.controllers.volt import volt_supervisor
 from evgym.cycles import DriveCycle
 from evgym.vehicles.bev import BEVControls, BEVParams, StepDemand, bev_step, initial_state
 from evgym.vehicles.volt import (
@@ -457,7 +459,7 @@ def simulate_volt(params, cycle: DriveCycle, controller=None, *, mode: str = "cs
     """Drive ``cycle`` with the Volt: ``controller(params, state, demand) -> VoltControls``.
 
     controller: defaults to the rule-based supervisor
-    (:func:`agents.volt_rules.volt_supervisor`). mode: ``"cs"`` (charge sustaining,
+    (:func:`evgym.controllers.volt.volt_supervisor`). mode: ``"cs"`` (charge sustaining,
     from the target SOC ``params.charge_sustaining.target_soc``) or ``"cd"`` (charge
     depleting, from SOC 0.9); it sets the default ``init_soc`` and labels the run,
     the controller decides what the powertrain does. cold_start: coolant and
@@ -474,7 +476,7 @@ def simulate_volt(params, cycle: DriveCycle, controller=None, *, mode: str = "cs
         raise ValueError(f"batch must be >= 1, got {batch!r}")
     batch = int(batch)
     if controller is None:
-        from agents.volt_rules import volt_supervisor as controller
+        controller = volt_supervisor
     if init_soc is None:
         init_soc = params.charge_sustaining.target_soc if mode == "cs" else CD_INITIAL_SOC
     init_soc = _check_init_soc(init_soc, params)
@@ -504,8 +506,6 @@ def simulate_volt(params, cycle: DriveCycle, controller=None, *, mode: str = "cs
 
 def default_bev_controller(params: BEVParams):
     """best-gear for multi-speed BEVs, max-regen for single-speed ones."""
-    from agents.bev_rules import best_gear, max_regen
-
     return best_gear if params.n_gears > 1 else max_regen
 
 

@@ -112,7 +112,7 @@ def test_adaptive_agents_in_other_action_modes(name, vehicle, action_mode, short
 def test_rule_based_mode_plus_power_is_the_supervisor_rounded(short_cycle):
     """In mode+power the rule-based agent takes the supervisor's mode and the power
     level nearest its engine power."""
-    from agents.volt_rules import volt_supervisor
+    from evgym.controllers.volt import volt_supervisor
 
     env = gym.make("evgym/VoltPHEV-v0", action_mode="mode+power", cycles=[short_cycle])
     agent = make_agent("rule-based", env)

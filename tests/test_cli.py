@@ -71,11 +71,11 @@ def test_import_is_light():
 
 
 def test_agent_choices_match_controllers():
-    from agents.bev_rules import CONTROLLERS
+    from evgym.controllers.bev import CONTROLLERS
     from evgym.cli import VOLT_AGENTS, _agent_names, _volt_controller
 
     assert set(_agent_names()) == set(CONTROLLERS)
-    from agents.volt_rules import volt_supervisor
+    from evgym.controllers.volt import volt_supervisor
 
     assert [_volt_controller(a) for a in VOLT_AGENTS] == [volt_supervisor]
 
@@ -194,7 +194,7 @@ def test_simulate_volt_cd_warm_options(capsys, short_cycle):
 
 
 def test_simulate_takes_the_cycles_ambient_and_resamples_with_dt(capsys, tmp_path):
-    from agents.bev_rules import max_regen
+    from evgym.controllers.bev import max_regen
     from evgym.cycles import load_cycle
     from evgym.simulate import simulate_bev
     from evgym.vehicles.loader import load_vehicle

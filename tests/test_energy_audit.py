@@ -12,7 +12,7 @@ from functools import cache
 import numpy as np
 import pytest
 
-from agents.bev_rules import best_gear, max_regen
+from evgym.controllers.bev import best_gear, max_regen
 from evgym.cycles import load_cycle
 from evgym.simulate import AUDIT_SINKS, simulate_bev
 from evgym.vehicles import load_vehicle

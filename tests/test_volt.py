@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from agents.volt_rules import volt_supervisor
+from evgym.controllers.volt import volt_supervisor
 from evgym.cycles import load_cycle
 from evgym.physics.aux_pump import aux_pump_power_w
 from evgym.physics.engine_thermal import cranking_fuel_g
@@ -544,7 +544,7 @@ def test_simulate_dispatches_and_validates():
     cd = simulate(volt(), c, mode="cd")
     assert cd.initial_soc[0] == 0.9
     bolt = load_vehicle("bolt")
-    from agents.bev_rules import max_regen
+    from evgym.controllers.bev import max_regen
 
     a = simulate(bolt, c).summary()
     b = simulate_bev(bolt, c, max_regen).summary()

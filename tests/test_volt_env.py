@@ -241,7 +241,7 @@ def test_control_action_is_the_dp_control_set():
 
 
 def test_mode_action_uses_supervisor_power():
-    from agents.volt_rules import volt_supervisor
+    from evgym.controllers.volt import volt_supervisor
 
     env = VoltPHEVEnv(action_mode="mode", cycles=["us06"], init_soc=0.155)
     env.reset(seed=0)

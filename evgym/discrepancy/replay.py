@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from evgym.controllers.volt import volt_supervisor
 from evgym.discrepancy.effects import map_batch_leaves, vehicle_kind
 from evgym.discrepancy.schema import COLUMNS
 from evgym.vehicles.bev import BEVControls, BEVParams, StepDemand, bev_step
@@ -263,9 +264,7 @@ def _volt_run(p, speed, grade, amb, dt, init, ctrl, names):
         p, b, soc=init["soc"], temp_c=_pick(init, "batt_temp_c", amb0),
         coolant_c=_pick(init, "coolant_c", amb0), catalyst_c=_pick(init, "catalyst_c", amb0),
         mode=np.asarray(mode0).astype(np.int64))
-    controller = None
-    if ctrl is None:
-        from agents.volt_rules import volt_supervisor as controller
+    controller = volt_supervisor if ctrl is None else None
     rows = {k: [] for k in names}
     modes, powers = [], []
     ones = np.ones(b)

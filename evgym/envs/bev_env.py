@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
+from evgym.controllers.bev import best_gear
 from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, _positive
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
@@ -40,7 +41,7 @@ TIME_IN_GEAR_SCALE_S = 30.0  # time in gear / 30 s, clipped to [0, 1]
 # toggling gears when they are nearly equal. Set it to 0 for pure energy.
 DEFAULT_SHIFT_PENALTY = 0.1
 # Assumption (ours): unmet demand weighs 10x battery energy, as the built-in
-# best_gear rule (agents.bev_rules) counts it.
+# best_gear rule (evgym.controllers.bev) counts it.
 DEFAULT_UNMET_PENALTY = 10.0
 
 RENDER_MODES = (None, "rgb_array")
@@ -94,11 +95,8 @@ class BEVCore(EpisodeCore):
             self._action_space = spaces.Discrete(n)
         else:
             self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self._gear_rule = None
-        if action_mode == "regen" and n > 1:
-            from agents.bev_rules import best_gear  # the built-in rule of `evgym range`
-
-            self._gear_rule = best_gear
+        # the built-in rule of `evgym range` picks the gear of the "regen" action
+        self._gear_rule = best_gear if action_mode == "regen" and n > 1 else None
         super().__init__(num_envs, **core_kwargs)
 
     @staticmethod
@@ -340,7 +338,7 @@ class Bolt2SpeedEnv(_BEVEnv):
         - ``"gear"`` (default): ``Discrete(2)``; 0 = first gear (11.16:1),
           1 = second gear (6.46:1); full regeneration.
         - ``"regen"``: ``Box([0], [1], float32)`` regen fraction; the built-in
-          ``best_gear`` rule (agents.bev_rules) picks the gear each step.
+          ``best_gear`` rule (evgym.controllers.bev) picks the gear each step.
         - ``"gear+regen"``: ``Box([-1, -1], [1, 1], float32)``; ``a[0] < 0`` ->
           gear 0 (first, 11.16:1), ``a[0] >= 0`` -> gear 1; ``a[1]`` maps
           linearly to the regen fraction ``(a[1] + 1) / 2`` (-1 -> none, 1 -> full).

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
+from evgym.controllers.volt import mode_engine_power_w
 from evgym.envs.bev_env import (
     BATT_TEMP_BOUNDS,
     BATT_TEMP_SCALE_C,
@@ -160,13 +161,6 @@ class VoltCore(EpisodeCore):
             self._action_space = spaces.Discrete(LER + (N_MODES - LER) * self.n_power_levels)
         else:
             self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self._supervisor = self._sup_params = self._bus_loads = None
-        if action_mode == "mode":
-            from agents.volt_rules import VoltSupervisorParams, bus_loads_w, volt_supervisor
-
-            self._supervisor = volt_supervisor
-            self._sup_params = VoltSupervisorParams()
-            self._bus_loads = bus_loads_w
         self._resetting = np.zeros(0, dtype=np.int64)
         super().__init__(num_envs, init_soc=self.target_soc if init_soc is None else init_soc,
                          **core_kwargs)
@@ -211,14 +205,10 @@ class VoltCore(EpisodeCore):
     def rule_engine_power_w(self, state, demand) -> np.ndarray:
         """Engine power of the ``"mode"`` action: the supervisor's CS request, else
         the power the demand needs, at least ``mode_engine_min_power_w`` (see
-        :class:`VoltPHEVEnv`, Action)."""
-        p, s = self.params, self._sup_params
-        rule = self._supervisor(p, state, demand, s).engine_power_w
-        need = (np.maximum(self.wheel_demand_w(demand), 0.0) / s.powertrain_efficiency
-                + self._bus_loads(p, demand.ambient_c)
-                + s.soc_gain_w * np.maximum(self.target_soc - state.battery.soc, 0.0))
-        need = np.clip(need, s.engine_min_power_w, self.engine_max_power_w)
-        return np.maximum(np.where(rule > 0.0, rule, need), self.mode_engine_min_power_w)
+        :class:`VoltPHEVEnv`, Action, and
+        :func:`evgym.controllers.volt.mode_engine_power_w`)."""
+        return mode_engine_power_w(self.params, state, demand,
+                                   min_power_w=self.mode_engine_min_power_w)
 
     def controls_from_actions(self, actions, state, demand):
         n = self.num_envs
@@ -397,7 +387,7 @@ class VoltPHEVEnv(CoreEnv):
         speed ramp allow).
 
         - ``"mode"`` (default): ``Discrete(5)``, the mode. The engine power is the
-          built-in supervisor's (``agents.volt_rules.volt_supervisor``,
+          built-in supervisor's (``evgym.controllers.volt.volt_supervisor``,
           called once per step for the batch; its mode is not used) charge-
           sustaining request wherever the rule runs its engine: wheel power /
           0.88 + accessories + HVAC + 400 kW per unit of SOC below the 0.17 target,

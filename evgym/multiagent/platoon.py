@@ -30,8 +30,8 @@ policy can be shared; actions outside it, or NaN, raise ValueError, never clippe
     acceleration command, ``a[0] x accel_max_mps2`` (4 m/s^2) for ``a[0] >= 0`` and
     ``a[0] x decel_max_mps2`` (6 m/s^2) below 0 (0 -> hold speed). Each vehicle's
     powertrain runs its rule-based supervisor: the Volt
-    :func:`agents.volt_rules.volt_supervisor`, the two-speed Bolt
-    :func:`agents.bev_rules.best_gear`, the Bolt full regeneration.
+    :func:`evgym.controllers.volt.volt_supervisor`, the two-speed Bolt
+    :func:`evgym.controllers.bev.best_gear`, the Bolt full regeneration.
 
     ``powertrain="agent"``: ``Box([-1, -1, -1], [1, 1, 1])``, padded to one layout:
 
@@ -141,6 +141,8 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
+from evgym.controllers.bev import best_gear, max_regen
+from evgym.controllers.volt import VoltSupervisorParams, volt_supervisor
 from evgym.envs.bev_env import (
     BATT_TEMP_SCALE_C,
     DEFAULT_SHIFT_PENALTY,
@@ -254,8 +256,6 @@ class _Follower:
         self.length_m = VEHICLE_LENGTHS_M.get(params.name, LEADER_LENGTH_M)
         self.powertrain = powertrain
         if self.is_volt:
-            from agents.volt_rules import VoltSupervisorParams, volt_supervisor
-
             self._supervisor = volt_supervisor
             self._sup = VoltSupervisorParams()
             self.lhv_j_per_g = float(params.engine.fuel_lhv_j_per_kg) * 1e-3
@@ -263,8 +263,6 @@ class _Follower:
             self.batt_nominal_energy_j = float(params.battery.nominal_energy_wh) * 3600.0
             self.engine_max_power_w = float(params.drive_unit.engine_max_power_w)
         else:
-            from agents.bev_rules import best_gear, max_regen
-
             self._gear_rule = best_gear if params.n_gears > 1 else max_regen
             self.lhv_j_per_g = 0.0
         self.soc_min = float(params.battery.soc_min)

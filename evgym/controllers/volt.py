@@ -1,0 +1,183 @@
+"""Rule-based supervisor of the Volt Gen II, at the physics level (batched).
+
+Behaviour reproduced from the thesis's mode analysis (volt_gen2_energy_thesis
+ch. 4.1, its ref. [17]):
+
+- charge depleting while SOC is above the charge-sustaining target (+ band): EV
+  only, EV1 (MGB alone) at light load, EV2 (both machines) when the axle torque or
+  power asked for is more than MGB alone gives comfortably; no fuel;
+- charge sustaining at the bottom of the window: the engine starts when the power
+  asked for is high or SOC falls below the band, and stops when the power is low
+  and SOC is back above target (start/stop hysteresis, with a minimum on time, and
+  never before the catalyst has lit off);
+  while it runs it sits on its optimal operating line at the power the vehicle
+  needs (wheels, 12 V accessories and HVAC) plus a charging term proportional to
+  the SOC error;
+- extended-range mode by speed and load: LER (input split) at low to mid speed,
+  FER (fixed ratio) at mid speed for moderate loads where its fixed engine speed is
+  in range, HER (compound split) at high cruising speed; where that mode would
+  leave demand unmet (a machine at its torque or speed limit), the ER mode that
+  meets it best, found with one batched physics call over the three ER modes.
+
+Every threshold below is an ASSUMPTION (the supervisory calibration is GM's and not
+published); they are set from the speed bands the thesis's mode timelines show,
+not fitted to any fuel result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from evgym.physics import engine as eng
+from evgym.physics import machine
+from evgym.physics.auxiliaries import hvac_power_w
+from evgym.vehicles.bev import StepDemand
+from evgym.vehicles.rows import repeat_rows
+from evgym.vehicles.volt import (
+    EV1,
+    EV2,
+    FER,
+    HER,
+    LER,
+    VoltControls,
+    VoltParams,
+    VoltState,
+    volt_step,
+)
+
+
+@dataclass(frozen=True)
+class VoltSupervisorParams:
+    ev2_torque_fraction: float = 0.8  # EV2 above 80 % of MGB-alone axle torque
+    ev2_power_fraction: float = 0.8  # ... or 80 % of MGB's peak power
+    engine_on_power_w: float = 20e3  # CS: start the engine above this wheel power
+    engine_off_power_w: float = 6e3  # CS: allow a stop below this wheel power
+    min_on_time_s: float = 10.0  # CS: minimum engine run time once started
+    soc_gain_w: float = 400e3  # CS: charging power per unit SOC below target (4 kW per %)
+    engine_min_power_w: float = 4e3  # CS: lowest power asked of a running engine
+    ler_max_speed_mps: float = 11.1  # LER below 40 km/h
+    her_min_speed_mps: float = 19.4  # HER above 70 km/h
+    fer_max_power_w: float = 35e3  # FER for moderate engine power only
+    powertrain_efficiency: float = 0.88  # ASSUMPTION: wheel -> bus, to size the engine request
+    engine_power_rate_w_per_s: float = 3e3  # ASSUMPTION: engine power slew limit
+    unmet_tolerance_w: float = 500.0  # leave the preferred ER mode if it misses more than this
+    soc_floor_margin: float = 0.01  # start the engine at least this far above soc_min
+
+
+def _ev_mode(p: VoltParams, demand: StepDemand, wheel_w, s: VoltSupervisorParams):
+    r = p.drive_unit.wheel_radius_m
+    w_ax = demand.v_mean_mps / r
+    w_b = p.drive_unit.mgb_ratio_ev * w_ax
+    t_axle = np.where(w_ax > 1e-6, wheel_w / np.maximum(w_ax, 1e-6), 0.0)
+    ev1_axle_max = machine.max_torque_nm(p.mgb, w_b) * p.drive_unit.mgb_ratio_ev
+    heavy = (t_axle > s.ev2_torque_fraction * ev1_axle_max) | (
+        wheel_w > s.ev2_power_fraction * p.mgb.peak_power_w)
+    return np.where(heavy, EV2, EV1)
+
+
+def _wheel_power_w(p: VoltParams, demand: StepDemand):
+    from evgym.physics.road_load import road_forces
+
+    f = road_forces(p.road, demand.v_mean_mps, demand.accel_mps2, demand.grade,
+                    demand.ambient_c)
+    return f.total_n * demand.v_mean_mps
+
+
+def bus_loads_w(p: VoltParams, ambient_c):
+    """Bus loads the engine must cover besides traction: the 12 V accessories and the
+    HVAC (the heater draws ~4 kW at -7 degC; zero between 18 and 22 degC)."""
+    return p.aux.accessory_w + hvac_power_w(p.aux, ambient_c)
+
+
+def mode_engine_power_w(params: VoltParams, state: VoltState, demand: StepDemand,
+                        sup: VoltSupervisorParams | None = None,
+                        min_power_w: float = 0.0) -> np.ndarray:
+    """Engine power of the Volt env's ``"mode"`` action, where the agent picks only
+    the mode: the supervisor's charge-sustaining request where it runs the engine,
+    else the power the demand needs (wheels / ``powertrain_efficiency`` + bus loads
+    + the charging term below target SOC) within [``engine_min_power_w``, the
+    engine's maximum], and at least ``min_power_w`` (the env's
+    ``mode_engine_min_power_w``)."""
+    s = sup or VoltSupervisorParams()
+    p = params
+    rule = volt_supervisor(p, state, demand, s).engine_power_w
+    target_soc = float(p.charge_sustaining.target_soc)
+    need = (np.maximum(_wheel_power_w(p, demand), 0.0) / s.powertrain_efficiency
+            + bus_loads_w(p, demand.ambient_c)
+            + s.soc_gain_w * np.maximum(target_soc - state.battery.soc, 0.0))
+    need = np.clip(need, s.engine_min_power_w, float(p.drive_unit.engine_max_power_w))
+    return np.maximum(np.where(rule > 0.0, rule, need), min_power_w)
+
+
+def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
+                    sup: VoltSupervisorParams | None = None) -> VoltControls:
+    """Mode and engine power for a batch (see the module doc)."""
+    s = sup or VoltSupervisorParams()
+    p = params
+    wheel = _wheel_power_w(p, demand)
+    soc = state.battery.soc
+    cs = p.charge_sustaining
+    in_cs = soc < cs.target_soc + cs.band_soc
+    on_time = np.where(state.engine_on, state.time_since_switch_s, 0.0)
+    # start before the battery reaches the bottom of its window, where it can no
+    # longer discharge
+    soc_start = np.maximum(cs.target_soc - cs.band_soc, p.battery.soc_min + s.soc_floor_margin)
+    want_on = (wheel > s.engine_on_power_w) | (soc < soc_start)
+    # a started engine is not stopped before its catalyst has lit off (emissions: the
+    # ECU's catalyst warm-up, volt_gen2_energy_thesis 3.2.1.6)
+    lit = state.catalyst_c >= p.penalties.catalyst_light_off_c
+    may_stop = (wheel < s.engine_off_power_w) & (soc >= cs.target_soc) & (
+        on_time >= s.min_on_time_s) & lit
+    engine_on = in_cs & np.where(state.engine_on, ~may_stop, want_on)
+
+    loads = bus_loads_w(p, demand.ambient_c)
+    p_e = (np.maximum(wheel, 0.0) / s.powertrain_efficiency + loads
+           + s.soc_gain_w * (cs.target_soc - soc))
+    p_e = np.clip(p_e, s.engine_min_power_w, p.drive_unit.engine_max_power_w)
+    # a running engine's power is rate limited (smooth operation: fewer and smaller
+    # transients, the battery buffers the rest); the limit lifts when demand would go
+    # unmet by more than the battery can cover
+    p_prev = state.engine_speed_radps * state.engine_torque_nm
+    step = s.engine_power_rate_w_per_s * demand.dt_s
+    p_lim = np.clip(p_e, p_prev - step, p_prev + step)
+    p_e = np.where(state.engine_on, np.maximum(p_lim, s.engine_min_power_w), p_e)
+
+    v = demand.v_mean_mps
+    w_ax = v / p.drive_unit.wheel_radius_m
+    w_fer = p.drive_unit.fer_engine_ratio * w_ax
+    fer_ok = ((w_fer >= p.drive_unit.engine_min_speed_radps)
+              & (p_e <= np.minimum(s.fer_max_power_w,
+                                   0.9 * eng.max_torque_nm(p.engine, w_fer) * w_fer)))
+    er_mode = np.where(v < s.ler_max_speed_mps, LER,
+                       np.where(v > s.her_min_speed_mps, HER, np.where(fer_ok, FER, LER)))
+    n = soc.shape[0]
+    er_mode = _feasible_er_mode(p, state, demand, er_mode, p_e, engine_on, s)
+    mode = np.where(engine_on, er_mode, _ev_mode(p, demand, wheel, s))
+    return VoltControls(mode=mode.astype(np.int64), engine_power_w=np.where(engine_on, p_e, 0.0),
+                        regen_fraction=np.ones(n))
+
+
+_ER_MODES = np.array([LER, FER, HER])
+
+
+def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
+    """Keep the preferred ER mode unless it leaves demand unmet (a machine or the
+    engine at a limit, e.g. MGB at its top speed in HER at high engine speed); then
+    take the ER mode with the least unmet power, evaluated for the whole batch in one
+    physics call."""
+    if not np.any(engine_on):
+        return preferred
+    n, k = preferred.shape[0], len(_ER_MODES)
+    tiled = repeat_rows(state, k)
+    d = repeat_rows(demand, k)
+    modes = np.tile(_ER_MODES, n)
+    res, _ = volt_step(p, tiled, d, VoltControls(mode=modes, engine_power_w=np.repeat(p_e, k),
+                                                 regen_fraction=np.ones(n * k)))
+    unmet = res.unmet_power_w.reshape(n, k)
+    pref_idx = np.argmax(_ER_MODES[None, :] == preferred[:, None], axis=1)
+    pref_unmet = unmet[np.arange(n), pref_idx]
+    best = _ER_MODES[np.argmin(unmet, axis=1)]
+    switch = pref_unmet > s.unmet_tolerance_w + unmet.min(axis=1)
+    return np.where(engine_on & switch, best, preferred)

@@ -567,7 +567,7 @@ def table_rows(results: Sequence[dict], bev: bool | None = None):
 
 def format_table(results: Sequence[dict]) -> str:
     """Plain-text table of the results (one block per vehicle)."""
-    from evgym.cli import text_table
+    from evgym.tables import text_table
 
     blocks = []
     for vehicle in dict.fromkeys(r["vehicle"] for r in results):
@@ -603,7 +603,7 @@ VOLT_ENERGY_STACK = (
 def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
     """PNGs per (vehicle, run mode): SOC traces, mode/gear timelines, engine operating
     points on the BSFC map (Volt), energy breakdown bars. Returns [(caption, path)]."""
-    from evgym.report import BSFC_LEVELS, MODE_COLORS, _figure, _mode_spans, _save
+    from evgym.report import BSFC_LEVELS, MODE_COLORS, mode_spans, new_figure, save_figure
     from evgym.vehicles.volt import MODE_NAMES
 
     out = Path(out_dir)
@@ -620,7 +620,7 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
         tag = f"{_safe(vehicle)}_{mode}"
 
         # SOC traces
-        fig = _figure(10.0, 2.4 * len(cycles) + 0.6)
+        fig = new_figure(10.0, 2.4 * len(cycles) + 0.6)
         axes = fig.subplots(len(cycles), 1, squeeze=False)[:, 0]
         for ax, cyc in zip(axes, cycles, strict=True):
             for r in rows:
@@ -634,17 +634,17 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
             ax.legend(fontsize=7, loc="best")
         axes[-1].set_xlabel("time [s]")
         made.append((f"SOC traces, {vehicle} {mode.upper()}",
-                     _save(fig, out / f"soc_{tag}.png")))
+                     save_figure(fig, out / f"soc_{tag}.png")))
 
         # mode / gear timelines: one row per (cycle, agent)
         pairs = [(c, r) for c in cycles for r in rows if r["cycle"] == c]
-        fig = _figure(10.0, 0.75 * len(pairs) + 1.2)
+        fig = new_figure(10.0, 0.75 * len(pairs) + 1.2)
         axes = fig.subplots(len(pairs), 1, squeeze=False)[:, 0]
         for ax, (cyc, r) in zip(axes, pairs, strict=True):
             tr = r["trace"]
             t = tr["time_s"][:-1]
             sig = np.asarray(tr["mode"] if volt else tr["gear"], dtype=int)
-            for m, start, dur in _mode_spans(sig, t, tr["dt_s"]):
+            for m, start, dur in mode_spans(sig, t, tr["dt_s"]):
                 c = MODE_COLORS[m % len(MODE_COLORS)] if volt else f"C{m}"
                 ax.broken_barh([(start, dur)], (0, 1), facecolors=c, lw=0)
             ax.set_yticks([])
@@ -665,7 +665,7 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
                        bbox_to_anchor=(0.0, 1.0))
         axes[-1].set_xlabel("time [s] (black: speed)")
         made.append((f"{'Mode' if volt else 'Gear'} timelines, {vehicle} {mode.upper()}",
-                     _save(fig, out / f"modes_{tag}.png")))
+                     save_figure(fig, out / f"modes_{tag}.png")))
 
         # engine operating points on the BSFC map
         if volt:
@@ -677,7 +677,7 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
             except (ValueError, OSError):
                 eng_p = None
             if eng_p is not None:
-                fig = _figure(5.0 * len(cycles), 4.4)
+                fig = new_figure(5.0 * len(cycles), 4.4)
                 axes = fig.subplots(1, len(cycles), squeeze=False)[0]
                 ww, tt, bsfc = bsfc_map(eng_p, 120, 100)
                 rpm = 60.0 / (2.0 * np.pi)
@@ -702,14 +702,14 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
                     ax.set_ylabel("engine torque [N m]")
                     ax.legend(fontsize=7, markerscale=2.5, loc="lower right")
                 made.append((f"Engine operating points, {vehicle} {mode.upper()}",
-                             _save(fig, out / f"engine_{tag}.png")))
+                             save_figure(fig, out / f"engine_{tag}.png")))
 
         # energy breakdown bars
         if volt:
             stack = VOLT_ENERGY_STACK
         else:
             from evgym.report import BREAKDOWN_STACK as stack
-        fig = _figure(max(5.0, 1.2 * len(rows) + 3.0), 4.6)
+        fig = new_figure(max(5.0, 1.2 * len(rows) + 3.0), 4.6)
         ax = fig.subplots()
         labels = [f"{r['agent']}\n{r['cycle']}" for c in cycles for r in rows
                   if r["cycle"] == c]
@@ -728,7 +728,7 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
                      fontsize=9)
         ax.legend(fontsize=7, ncol=2, loc="upper left", bbox_to_anchor=(1.0, 1.0))
         made.append((f"Energy breakdown, {vehicle} {mode.upper()}",
-                     _save(fig, out / f"energy_{tag}.png")))
+                     save_figure(fig, out / f"energy_{tag}.png")))
     return made
 
 

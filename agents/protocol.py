@@ -35,6 +35,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from evgym.vehicles.bev import BEVParams
+from evgym.vehicles.kind import vehicle_kind
+from evgym.vehicles.volt import VoltParams
+
 
 class Agent:
     """Base class: subclasses set ``name``/``action_mode``/``vehicles`` and ``act``."""
@@ -135,12 +139,11 @@ def make_agent(spec: str, env, **kwargs: Any) -> Agent:
 
 def _env_vehicle_kind(env) -> str | None:
     """"volt" or "bev" for an evgym env (its core's vehicle parameters); None when the
-    env does not say (a user's env: the agent is trusted to fit it)."""
+    env does not say (a user's env, or parameters that are not an evgym vehicle's:
+    the agent is trusted to fit it)."""
     params = getattr(getattr(getattr(env, "unwrapped", env), "core", None), "params", None)
-    if params is None:
+    if not isinstance(params, (BEVParams, VoltParams)):
         return None
-    from agents.rule_agents import vehicle_kind
-
     return vehicle_kind(params)
 
 

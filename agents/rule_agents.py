@@ -50,6 +50,7 @@ from evgym.physics import engine as eng
 from evgym.physics.inverter import inverter_loss_w, inverter_phase_current_a
 from evgym.physics.machine import machine_loss_w, max_torque_nm
 from evgym.vehicles.bev import BEVParams, BEVState, StepDemand
+from evgym.vehicles.kind import vehicle_kind
 from evgym.vehicles.volt import FER, HER, LER, N_MODES, VoltControls, VoltParams, VoltState
 
 # (agent name, vehicle kind) -> env action mode the harness should use when the
@@ -59,11 +60,6 @@ from evgym.vehicles.volt import FER, HER, LER, N_MODES, VoltControls, VoltParams
 # apart) the limited request could never leave a level (rounding took it back), and
 # the engine stayed there while the battery emptied (seen on HWFET).
 PREFERRED_ACTION_MODES: dict[tuple[str, str], str] = {("rule-based", "volt"): "continuous"}
-
-
-def vehicle_kind(params) -> str:
-    """"volt" for a Volt-type PHEV, "bev" for a battery-electric vehicle."""
-    return "volt" if isinstance(params, VoltParams) else "bev"
 
 
 # --------------------------------------------------------------------------- actions

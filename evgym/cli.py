@@ -33,6 +33,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from evgym.tables import text_table
+
 PROG = "evgym"
 
 # Vehicles and cycles of ``evgym benchmark`` (bundled names). Rows of the energy
@@ -212,22 +214,6 @@ def _fmt(value, spec: str = ".2f") -> str:
             return "-"
         return format(value, spec)
     return str(value)
-
-
-def text_table(headers: Sequence[str], rows: Sequence[Sequence], *,
-               left: int = 1, indent: str = "") -> str:
-    """Aligned plain-text table: the first ``left`` columns left-aligned, the rest right."""
-    cells = [[str(c) for c in r] for r in rows]
-    widths = [max([len(h)] + [len(r[i]) for r in cells]) for i, h in enumerate(headers)]
-
-    def line(items):
-        parts = [s.ljust(w) if i < left else s.rjust(w)
-                 for i, (s, w) in enumerate(zip(items, widths, strict=True))]
-        return indent + "  ".join(parts).rstrip()
-
-    out = [line(headers), indent + "  ".join("-" * w for w in widths)]
-    out += [line(r) for r in cells]
-    return "\n".join(out)
 
 
 def breakdown_rows(summary: dict) -> list[tuple[str, float, float | None]]:

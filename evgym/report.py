@@ -42,7 +42,9 @@ BREAKDOWN_STACK = (
 NET_TERMS = ("grade_net", "kinetic_net", "shift_sync")
 
 
-def _figure(width_in: float, height_in: float):
+def new_figure(width_in: float, height_in: float):
+    """A matplotlib figure of ``width_in`` x ``height_in`` inches on the Agg canvas
+    (no GUI backend, constrained layout)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -51,7 +53,8 @@ def _figure(width_in: float, height_in: float):
     return fig
 
 
-def _save(fig, path) -> Path:
+def save_figure(fig, path) -> Path:
+    """Write ``fig`` as a PNG (110 dpi) to ``path``, whose folder must exist."""
     path = Path(path)
     if path.parent and not path.parent.exists():
         raise FileNotFoundError(f"{path}: folder {path.parent} does not exist")
@@ -105,7 +108,7 @@ def plot_bev_run(sim, path: str | os.PathLike, params=None, index: int = 0) -> P
     t_step = t_s[1:]
     summary = sim.summary(index)
 
-    fig = _figure(13.0, 7.5)
+    fig = new_figure(13.0, 7.5)
     grid = fig.add_gridspec(3, 2, width_ratios=(1.15, 1.0))
     ax_v = fig.add_subplot(grid[0, 0])
     ax_p = fig.add_subplot(grid[1, 0], sharex=ax_v)
@@ -141,7 +144,7 @@ def plot_bev_run(sim, path: str | os.PathLike, params=None, index: int = 0) -> P
         ax.tick_params(labelbottom=False)
 
     _machine_panel(ax_m, fig, tr, index, params)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _machine_panel(ax, fig, tr, index, params) -> None:
@@ -195,7 +198,7 @@ PENALTY_STACK = (("catalyst", "catalyst heating"), ("cold_start", "cold start"),
                  ("cranking", "cranking"), ("transient", "transient"))
 
 
-def _mode_spans(modes: np.ndarray, t_start: np.ndarray, dt: float):
+def mode_spans(modes: np.ndarray, t_start: np.ndarray, dt: float):
     """[(mode, start, duration)] of the runs of equal mode."""
     spans = []
     if modes.size == 0:
@@ -226,7 +229,7 @@ def plot_volt_run(sim, path: str | os.PathLike, params=None, index: int = 0) -> 
     summary = sim.summary(index)
     modes = np.asarray(tr["mode"][:, index])
 
-    fig = _figure(14.0, 9.0)
+    fig = new_figure(14.0, 9.0)
     grid = fig.add_gridspec(5, 2, width_ratios=(1.2, 1.0), height_ratios=(0.35, 1, 1, 1, 0.9))
     ax_mode = fig.add_subplot(grid[0, 0])
     ax_v = fig.add_subplot(grid[1, 0], sharex=ax_mode)
@@ -242,7 +245,7 @@ def plot_volt_run(sim, path: str | os.PathLike, params=None, index: int = 0) -> 
                  f"{summary['engine_starts']} engine starts, {summary['mode_switches']} mode "
                  "switches", x=0.01, ha="left", fontsize=11)
     for m, name in enumerate(MODE_NAMES):
-        bars = [(a, d) for mm, a, d in _mode_spans(modes, t_start, sim.dt_s) if mm == m]
+        bars = [(a, d) for mm, a, d in mode_spans(modes, t_start, sim.dt_s) if mm == m]
         label = f"{name} {summary['mode_time_s'][name]:.0f} s"
         if bars:
             ax_mode.broken_barh(bars, (0, 1), facecolors=MODE_COLORS[m], label=label)
@@ -328,7 +331,7 @@ def plot_volt_run(sim, path: str | os.PathLike, params=None, index: int = 0) -> 
     ax_e.set_title("engine operating points over the BSFC map", loc="left", fontsize=10)
     ax_e.legend(loc="lower right", fontsize=8, markerscale=2.0)
     ax_e.set_ylim(bottom=0.0)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 # --------------------------------------------------------------------------- benchmark
@@ -346,7 +349,7 @@ def plot_benchmark(rows: Sequence[dict], path: str | os.PathLike, title: str = "
     by_key = {(r["cycle"], r.get("agent", "")): r for r in rows}
     x = np.arange(len(cycles))
 
-    fig = _figure(12.0, 4.8)
+    fig = new_figure(12.0, 4.8)
     ax_c, ax_b = fig.subplots(1, 2, width_ratios=(1.0, 1.35))
     width = 0.8 / max(len(agents), 1)
     for i, agent in enumerate(agents):
@@ -385,7 +388,7 @@ def plot_benchmark(rows: Sequence[dict], path: str | os.PathLike, title: str = "
     ax_b.legend(handles[::-1], labels[::-1], fontsize=7, loc="center left",
                 bbox_to_anchor=(1.0, 0.5))
     ax_b.grid(True, axis="y", lw=0.3, alpha=0.6)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_volt_benchmark(rows: Sequence[dict], path: str | os.PathLike,
@@ -402,7 +405,7 @@ def plot_volt_benchmark(rows: Sequence[dict], path: str | os.PathLike,
     width = 0.8 / max(len(runs), 1)
     colors = ("tab:red", "tab:blue", "tab:green", "tab:orange")
 
-    fig = _figure(13.0, 4.8)
+    fig = new_figure(13.0, 4.8)
     ax_f, ax_p = fig.subplots(1, 2, width_ratios=(1.0, 1.2))
     for i, run in enumerate(runs):
         xs = x + (i - (len(runs) - 1) / 2) * width
@@ -438,7 +441,7 @@ def plot_volt_benchmark(rows: Sequence[dict], path: str | os.PathLike,
     ax_p.set_title(f"{title}: fuel penalties", loc="left", fontsize=10)
     ax_p.legend(fontsize=8)
     ax_p.grid(True, axis="y", lw=0.3, alpha=0.6)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _colormap(name: str):

@@ -44,6 +44,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from evgym.vehicles.kind import vehicle_kind
+
 __all__ = [
     "EFFECTS", "Effect", "EffectParam", "apply_effects", "effect_names", "get_effect",
     "KeyEffect", "map_batch_leaves", "register_effect", "remove_effects", "set_key", "stack_params",
@@ -79,18 +81,6 @@ class EffectParam:
         return {"name": self.name, "unit": self.unit, "lo": self.lo, "hi": self.hi,
                 "typical": self.typical, "kind": self.kind, "neutral": self.neutral,
                 "doc": self.doc}
-
-
-def vehicle_kind(vehicle) -> str:
-    """'bev' or 'volt' for a built vehicle parameter object."""
-    from evgym.vehicles.bev import BEVParams
-    from evgym.vehicles.volt import VoltParams
-
-    if isinstance(vehicle, BEVParams):
-        return "bev"
-    if isinstance(vehicle, VoltParams):
-        return "volt"
-    raise TypeError(f"no effects for {type(vehicle).__name__} (expected BEVParams or VoltParams)")
 
 
 def set_key(mapping: dict, dotted: str, value: Any) -> None:

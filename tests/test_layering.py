@@ -1,0 +1,180 @@
+"""The direction of dependency, read from the source (nothing is imported).
+
+- the library (``evgym/``) never imports the agents layer (``evgym.agents``, the
+  repository's ``agents/`` folder), except the command-line layer (``evgym/cli.py``,
+  ``evgym/commands/``) that drives it;
+- no import circle among the modules of ``evgym/`` and ``agents/``.
+
+Every ``import`` statement counts, also those inside functions (a lazy import is
+still a dependency: it only hides the circle until the function runs).
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# folder -> the package name it is installed as (pyproject.toml, package-dir)
+PACKAGES = {"evgym": "evgym", "agents": "agents"}
+AGENTS_NAMES = ("agents", "evgym.agents")  # the agents layer, under either name
+CLI_LAYER = ("evgym.cli", "evgym.commands")
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    parts[0] = PACKAGES[parts[0]]
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    mods = {}
+    for folder in PACKAGES:
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            mods[_module_name(path)] = path
+    return mods
+
+
+MODULES = _modules()
+
+
+def _imports(name: str, path: Path) -> list[tuple[str, int]]:
+    """(absolute module name, line) of every import in the file, at any depth."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    is_pkg = path.name == "__init__.py"
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(a.name, node.lineno) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = name.split(".")
+                base = base[:len(base) - node.level + (1 if is_pkg else 0)]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module
+            # `from pkg import sub` imports the module pkg.sub where there is one
+            subs = [f"{mod}.{a.name}" for a in node.names if f"{mod}.{a.name}" in MODULES]
+            out += [(s, node.lineno) for s in subs] or [(mod, node.lineno)]
+    return out
+
+
+def _is_under(mod: str, packages) -> bool:
+    return any(mod == p or mod.startswith(p + ".") for p in packages)
+
+
+def _library_to_agents() -> list[str]:
+    bad = []
+    for name, path in MODULES.items():
+        if not name.startswith("evgym.") or _is_under(name, AGENTS_NAMES + CLI_LAYER):
+            continue
+        for mod, line in _imports(name, path):
+            if _is_under(mod, AGENTS_NAMES):
+                bad.append(f"{path.relative_to(ROOT)}:{line} imports {mod}")
+    return bad
+
+
+def _graph() -> dict[str, set[str]]:
+    return {name: {m for m, _ in _imports(name, path) if m in MODULES and m != name}
+            for name, path in MODULES.items()}
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """One circle (a path back to its start) per strongly connected component of
+    more than one module (Tarjan, iterative)."""
+    index, low, on_stack, stack, comps = {}, {}, set(), [], []
+    counter = 0
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph[root])))]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            node, children = work[-1]
+            child = next(children, None)
+            if child is not None:
+                if child not in index:
+                    index[child] = low[child] = counter
+                    counter += 1
+                    stack.append(child)
+                    on_stack.add(child)
+                    work.append((child, iter(sorted(graph[child]))))
+                elif child in on_stack:
+                    low[node] = min(low[node], index[child])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[node])
+            if low[node] == index[node]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on_stack.discard(w)
+                    comp.append(w)
+                    if w == node:
+                        break
+                if len(comp) > 1:
+                    comps.append(set(comp))
+    return [_circle_in(graph, comp) for comp in comps]
+
+
+def _circle_in(graph, comp: set[str]) -> list[str]:
+    """A shortest path from the component's first module back to itself."""
+    start = min(comp)
+    prev, frontier = {start: None}, [start]
+    while frontier:
+        nxt = []
+        for node in frontier:
+            for child in sorted(graph[node] & comp):
+                if child == start:
+                    path = [node]
+                    while prev[path[-1]] is not None:
+                        path.append(prev[path[-1]])
+                    return [start] + path[::-1][1:] + [start]
+                if child not in prev:
+                    prev[child] = node
+                    nxt.append(child)
+        frontier = nxt
+    raise AssertionError(f"no circle in component {sorted(comp)}")
+
+
+def test_the_modules_are_found():
+    # the checks below see the whole tree, not an empty one
+    assert "evgym.envs.volt_env" in MODULES and "evgym.cli" in MODULES
+    assert any(_is_under(m, AGENTS_NAMES) and m.endswith(".harness") for m in MODULES)
+
+
+def test_library_does_not_import_the_agents():
+    bad = _library_to_agents()
+    assert not bad, ("the library imports the agents layer (only evgym/cli.py and "
+                     "evgym/commands/ may):\n" + "\n".join(bad))
+
+
+def test_no_import_circle():
+    circles = _cycles(_graph())
+    assert not circles, "import circles:\n" + "\n".join(" -> ".join(c) for c in circles)
+
+
+@pytest.mark.parametrize("graph, expected", [
+    ({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}, [["a", "b", "c", "a"]]),
+    ({"a": {"b"}, "b": set(), "c": {"b"}}, []),
+    ({"a": {"b"}, "b": {"a"}, "c": {"d"}, "d": {"c"}}, [["a", "b", "a"], ["c", "d", "c"]]),
+])
+def test_cycle_finder(graph, expected):
+    assert sorted(_cycles(graph)) == expected
+
+
+def test_lazy_and_relative_imports_are_read(tmp_path):
+    src = tmp_path / "m.py"
+    src.write_text("def f():\n    from agents.protocol import Agent\n"
+                   "from . import cli\nfrom .envs import core\n")
+    found = sorted(m for m, _ in _imports("evgym.m", src))
+    assert found == ["agents.protocol", "evgym.cli", "evgym.envs.core"]

@@ -137,7 +137,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.protocol import Agent, register_agent
+from evgym.agents.protocol import Agent, register_agent
 from evgym.physics.battery import BatteryState
 from evgym.simulate import soc_corrected_fuel_g, soc_fuel_equivalent_g
 from evgym.vehicles.bev import (
@@ -1205,8 +1205,8 @@ def _dp_factory(env, arg: str | None = None, **kwargs) -> DPAgent:
 register_agent("dp", _dp_factory, action_mode=None, vehicles=("bev", "volt"),
                argument="PRESET")
 
-try:  # tell the harness which action mode to build the env with (see agents.rule_agents)
-    from agents.rule_agents import PREFERRED_ACTION_MODES
+try:  # tell the harness which action mode to build the env with (see evgym.agents.rule_agents)
+    from evgym.agents.rule_agents import PREFERRED_ACTION_MODES
 
     PREFERRED_ACTION_MODES.setdefault(("dp", "volt"), "mode+power")
     PREFERRED_ACTION_MODES.setdefault(("dp", "bev"), "gear+regen")

@@ -146,9 +146,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.dp import CycleDemands
-from agents.protocol import Agent, register_agent
-from agents.rule_agents import volt_action
+from evgym.agents.dp import CycleDemands
+from evgym.agents.protocol import Agent, register_agent
+from evgym.agents.rule_agents import volt_action
 from evgym.physics import planetary as du
 from evgym.physics.engine import transient_penalty_g
 from evgym.vehicles.bev import StepDemand

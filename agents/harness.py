@@ -2,7 +2,7 @@
 
 ::
 
-    from agents.harness import evaluate, write_report
+    from evgym.agents.harness import evaluate, write_report
     rows = evaluate("volt", ["rule-based", "ecms", "power-follower"], ["udds", "hwfet"])
     write_report(rows, "eval-report")
 
@@ -11,7 +11,7 @@ Runs
 For each cycle and agent, a fresh env (``gymnasium.make``) drives the **whole
 cycle** (no random segment) with the agent's action mode (:func:`agent_env_kwargs`:
 its registered one; a trained policy's training mode; for agents that adapt to
-any mode, ``agents.rule_agents.PREFERRED_ACTION_MODES``; else the env's default).
+any mode, ``evgym.agents.rule_agents.PREFERRED_ACTION_MODES``; else the env's default).
 Charge sustaining (``mode="cs"``) starts the Volt at its charge-sustaining target
 SOC (0.17), charge depleting (``"cd"``) at 0.9; BEVs
 start at 0.9 in both (they have no charge-sustaining operation; the label is
@@ -89,7 +89,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.protocol import agent_info, make_agent
+from evgym.agents.protocol import agent_info, make_agent
 
 KWH_PER_GALLON_EQUIVALENT = 33.705  # EPA: 1 US gallon of gasoline = 33.705 kWh
 M_PER_MILE = 1609.344
@@ -146,21 +146,21 @@ def agent_env_kwargs(spec: str, kind: str, env_id: str) -> dict:
 
     In order: the action mode the agent is registered with; for a trained SB3
     policy (``ppo``, ``sac``, ``dqn``), the mode it was trained in and the env
-    kwargs that shaped its spaces (:func:`agents.sb3_agents.policy_env_kwargs`:
+    kwargs that shaped its spaces (:func:`evgym.agents.sb3_agents.policy_env_kwargs`:
     e.g. a ``route_preview_s``); for an agent that adapts to any
-    mode, ``agents.rule_agents.PREFERRED_ACTION_MODES[(name, kind)]`` where the env
+    mode, ``evgym.agents.rule_agents.PREFERRED_ACTION_MODES[(name, kind)]`` where the env
     accepts that mode; else the env's default.
     """
     name, mode, _ = agent_info(spec)
     if mode is not None:
         return {"action_mode": mode}
     try:
-        from agents import sb3_agents
+        from evgym.agents import sb3_agents
     except ImportError:  # the rl extra is not installed
         sb3_agents = None
     if sb3_agents is not None and name in getattr(sb3_agents, "SB3_ALGOS", ()):
         return dict(sb3_agents.policy_env_kwargs(spec, env_id))
-    from agents.rule_agents import PREFERRED_ACTION_MODES
+    from evgym.agents.rule_agents import PREFERRED_ACTION_MODES
 
     preferred = PREFERRED_ACTION_MODES.get((name, kind))
     if preferred is not None and preferred in _env_action_modes(env_id):
@@ -184,7 +184,7 @@ def check_agents(agents: Sequence[str], kind: str, vehicle: str,
                  env_id: str | None = None, mode: str = "cs", params=None) -> None:
     """Raise ValueError for unknown agents, agents that do not drive ``kind``, the
     Volt's DP from a start its default grid cannot serve (charge depleting; the
-    rule of :func:`agents.dp.default_grid_problem`, checked before any run) and,
+    rule of :func:`evgym.agents.dp.default_grid_problem`, checked before any run) and,
     with ``env_id``, agents whose env settings cannot be resolved (e.g. a policy
     file that is missing). ``params``: the vehicle's (loaded from ``vehicle`` if
     needed)."""
@@ -194,7 +194,7 @@ def check_agents(agents: Sequence[str], kind: str, vehicle: str,
             raise ValueError(f"agent '{spec}' does not drive the {vehicle} "
                              f"(it supports: {', '.join(vehicles)})")
         if kind == "volt" and _is_dp(spec):
-            from agents.dp import DPAgent, default_grid_problem, dp_settings
+            from evgym.agents.dp import DPAgent, default_grid_problem, dp_settings
 
             if params is None:
                 params = resolve_vehicle(vehicle)[1]
@@ -204,7 +204,7 @@ def check_agents(agents: Sequence[str], kind: str, vehicle: str,
             problem = default_grid_problem(params, initial_soc(kind, mode, params), n_soc=n_soc)
             if problem is not None:
                 raise ValueError(f"agent '{spec}' is the Volt's charge-sustaining optimum "
-                                 f"(agents.dp.dp_volt_cs): in mode {mode!r}, {problem}; run "
+                                 f"(evgym.agents.dp.dp_volt_cs): in mode {mode!r}, {problem}; run "
                                  "it with mode 'cs'")
         if env_id is not None:
             agent_env_kwargs(spec, kind, env_id)

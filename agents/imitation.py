@@ -1,7 +1,7 @@
 """Imitation of the Volt DP (DAgger), and the start it gives a PPO training.
 
-The DP (``agents.dp.dp_volt_cs``) is solved on windows of the training cycle, each
-charge sustaining from the 0.17 target; :class:`agents.dp.VoltDPPolicy` then
+The DP (``evgym.agents.dp.dp_volt_cs``) is solved on windows of the training cycle, each
+charge sustaining from the 0.17 target; :class:`evgym.agents.dp.VoltDPPolicy` then
 prices each of the DP's controls (EV1, EV2, LER/FER/HER x power level) from any
 state the env reaches in a window: stage cost through the physics plus the DP's
 cost-to-go. DAgger: envs drive the windows, the expert prices every state they
@@ -119,7 +119,7 @@ def solve_experts(params, cycles: Sequence[DriveCycle], window_s: int, stride_s:
                   ambient_c: float = DEFAULT_AMBIENT_C) -> tuple[list, list[DriveCycle]]:
     """(experts, windows): the DP on every window of every cycle (at ``ambient_c``),
     with its tables."""
-    from agents.dp import VoltDPPolicy, dp_volt_cs
+    from evgym.agents.dp import VoltDPPolicy, dp_volt_cs
 
     wins = [w for c in cycles for w in windows(c, window_s, stride_s)]
     if not wins:

@@ -1,7 +1,7 @@
 """Controllers and the episode harness of the ``platoon_v0`` multi-agent env.
 
 A platoon controller acts for every live follower at once, with the shape of the
-single-agent agents (:mod:`agents.protocol`) lifted to PettingZoo dicts::
+single-agent agents (:mod:`evgym.agents.protocol`) lifted to PettingZoo dicts::
 
     ctrl = make_platoon_controller("idm", env)       # or a trained model's path
     summary = rollout(env, ctrl, seed=0)              # one episode -> report dict
@@ -160,13 +160,15 @@ class PolicyController(PlatoonController):
     def load(cls, env, path: str | Path) -> PolicyController:
         from stable_baselines3 import PPO
 
+        from evgym.agents.sb3_agents import load_sb3_model
+
         path = Path(path)
         if not path.exists() and not Path(str(path) + ".zip").exists():
             raise FileNotFoundError(f"{path}: no such file; a platoon controller is 'idm' or "
                                     "the path of a trained platoon model (train one with "
                                     "examples/train_platoon_ppo.py)")
         meta = load_sidecar(path)
-        model = PPO.load(str(path), device="cpu")
+        model = load_sb3_model(PPO, path)
         return cls(env, model, residual=meta.get("residual", False),
                    idm=IDMParams(**meta["idm"]) if "idm" in meta else None,
                    residual_scale=meta.get("residual_scale", 1.0),

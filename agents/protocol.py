@@ -152,8 +152,8 @@ def registered_agents() -> list[str]:
     return sorted(_REGISTRY)
 
 
-BUILTIN_AGENT_MODULES = ("agents.rule_agents", "agents.ecms", "agents.dp",
-                         "agents.sb3_agents")
+BUILTIN_AGENT_MODULES = ("evgym.agents.rule_agents", "evgym.agents.ecms", "evgym.agents.dp",
+                         "evgym.agents.sb3_agents")
 
 
 def _load_builtin_agents() -> None:

@@ -1,6 +1,6 @@
 """Rule-based agents: the Volt supervisor, a power-follower, BEV max-regen and best-gear.
 
-Every agent here is a thin :class:`~agents.protocol.Agent` around a batched
+Every agent here is a thin :class:`~evgym.agents.protocol.Agent` around a batched
 physics-level rule: ``act`` reads the physics state of env 0 (``self.core.state``)
 and the demand of the coming step (``self.core.demand_at()``), asks the rule for
 controls, and turns them into an action of the env's action space (any action
@@ -38,7 +38,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.protocol import Agent, register_agent
+from evgym.agents.protocol import Agent, register_agent
 from evgym.controllers.volt import (
     VoltSupervisorParams,
     _ev_mode,

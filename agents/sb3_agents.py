@@ -1,6 +1,6 @@
 """Trained stable-baselines3 policies as agents: ``ppo``, ``sac``, ``dqn``.
 
-Specs (:func:`agents.protocol.make_agent`)::
+Specs (:func:`evgym.agents.protocol.make_agent`)::
 
     make_agent("ppo:runs/volt-ppo-mode-s0", env)          # a training output folder
     make_agent("ppo:runs/volt-ppo-mode-s0/best_model.zip", env)  # or a model file
@@ -32,7 +32,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from agents.protocol import Agent, register_agent
+from evgym.agents.protocol import Agent, register_agent
 
 SB3_ALGOS = ("ppo", "sac", "dqn")
 
@@ -41,6 +41,51 @@ def _algo_class(algo: str):
     import stable_baselines3 as sb3
 
     return {"ppo": sb3.PPO, "sac": sb3.SAC, "dqn": sb3.DQN}[algo]
+
+
+class _RenamedAgentsUnpickler(pickle.Unpickler):
+    """Reads a pickle written when the agents layer was the top-level package
+    ``agents`` (before it was installed as ``evgym.agents``): ``agents.X`` is looked
+    up as ``evgym.agents.X`` (e.g. the feature extractor
+    ``agents.imitation.Standardize`` of the policies started from imitation)."""
+
+    def find_class(self, module: str, name: str):
+        if module == "agents" or module.startswith("agents."):
+            module = "evgym." + module
+        return super().find_class(module, name)
+
+
+def load_sb3_model(algo_class, path: str | Path):
+    """``algo_class.load(path, device="cpu")`` for a saved SB3 model, also one saved
+    when the agents layer was the top-level package ``agents``: the entries of the
+    zip's ``data`` that name it are unpickled with :class:`_RenamedAgentsUnpickler`
+    and handed to SB3 as ``custom_objects``. An entry that does not unpickle that
+    way, or a file that is no zip, is left to SB3 (and its own errors)."""
+    import base64
+    import io
+    import zipfile
+
+    zpath = Path(path)
+    if not zpath.is_file():
+        zpath = Path(f"{path}.zip")  # SB3's own rule: the suffix may be left off
+    try:
+        with zipfile.ZipFile(zpath) as zf:
+            data = json.loads(zf.read("data"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        data = {}
+    custom = {}
+    for key, value in data.items() if isinstance(data, dict) else ():
+        raw = value.get(":serialized:") if isinstance(value, dict) else None
+        if not isinstance(raw, str):
+            continue
+        blob = base64.b64decode(raw)
+        if b"agents" not in blob:
+            continue
+        try:
+            custom[key] = _RenamedAgentsUnpickler(io.BytesIO(blob)).load()
+        except Exception:  # noqa: BLE001 - SB3 deserialises (or warns about) it as before
+            continue
+    return algo_class.load(str(path), device="cpu", custom_objects=custom or None)
 
 
 def env_id_of(env) -> str | None:
@@ -60,7 +105,7 @@ def env_id_of(env) -> str | None:
 
 def _pretrained_dir(algo: str, env_id: str | None) -> tuple[Path | None, str | None]:
     """(folder, preset name) of the bundled policy for ``algo`` on ``env_id``."""
-    from agents.train import PRETRAINED_DIR, presets
+    from evgym.agents.train import PRETRAINED_DIR, presets
 
     for name, preset in presets().items():
         if preset["algo"] == algo and preset["env"] == env_id:
@@ -70,7 +115,7 @@ def _pretrained_dir(algo: str, env_id: str | None) -> tuple[Path | None, str | N
 
 def resolve_model_path(algo: str, path: str | None, env_id: str | None) -> Path:
     """The model file of ``algo:path`` (a .zip, or a folder with model.zip)."""
-    from agents.train import MODEL_FILE
+    from evgym.agents.train import MODEL_FILE
 
     if path is None:
         folder, preset = _pretrained_dir(algo, env_id)
@@ -115,7 +160,7 @@ def check_trained_algo(report: Mapping, algo: str, path: Path) -> None:
 
 def _training_report(model_path: Path) -> dict:
     """report.json of the training folder of ``model_path`` (its folder or the parent)."""
-    from agents.train import REPORT_FILE
+    from evgym.agents.train import REPORT_FILE
 
     for folder in (model_path.parent, model_path.parent.parent):
         f = folder / REPORT_FILE
@@ -180,7 +225,7 @@ class SB3Agent(Agent):
         self.report = _training_report(self.model_path)
         check_trained_algo(self.report, self.algo, self.model_path)
         try:
-            self.model = _algo_class(self.algo).load(str(self.model_path), device="cpu")
+            self.model = load_sb3_model(_algo_class(self.algo), self.model_path)
         except Exception as exc:  # a zip of another algorithm, a corrupt file, ...
             raise ValueError(f"cannot load {self.model_path} as a {self.algo.upper()} model "
                              f"({type(exc).__name__}: {exc})") from exc
@@ -213,13 +258,13 @@ class SB3Agent(Agent):
                              f"{env.observation_space.shape} ({hint})")
 
     def _load_normalizer(self):
-        from agents.train import VECNORMALIZE_FILE
+        from evgym.agents.train import VECNORMALIZE_FILE
 
         f = self.model_path.parent / VECNORMALIZE_FILE
         if not f.is_file():
             return None
         with open(f, "rb") as fh:
-            vecnorm = pickle.load(fh)
+            vecnorm = _RenamedAgentsUnpickler(fh).load()
         return vecnorm if getattr(vecnorm, "norm_obs", False) else None
 
     def act(self, obs: np.ndarray, info: dict):

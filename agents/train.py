@@ -380,7 +380,7 @@ class SocCostateReward(SocDenseReward):
     SOC 0.40 within 400 k steps. Here the battery at SOC ``s`` is worth
     ``lambda x (s - target) x (1 + band)`` below the target and ``x (1 - band)``
     above it, where ``lambda`` is the DP's costate (marginal fuel per unit SOC of
-    ``agents.dp.dp_volt_cs``, warm, charge sustaining, at the env's ambient
+    ``evgym.agents.dp.dp_volt_cs``, warm, charge sustaining, at the env's ambient
     temperature) averaged over the training cycles, and ``band`` the DP's own
     ``COSTATE_BAND`` (0.25): the terminal cost the DP optimises, spread over the
     trip as the SOC changes. Summed over an episode the reward is ``-(fuel + switch
@@ -390,7 +390,7 @@ class SocCostateReward(SocDenseReward):
 
     def __init__(self, core):
         super().__init__(core)
-        from agents.dp import COSTATE_BAND, dp_volt_cs
+        from evgym.agents.dp import COSTATE_BAND, dp_volt_cs
         from evgym.envs.bev_env import ENERGY_UNIT_J
 
         lo, hi = core.ambient_c if core.ambient_c is not None else (None, None)
@@ -429,7 +429,7 @@ SECTION_KEYS = {
     "reward": "training reward: env (the env's own), soc-dense or soc-costate (Volt, see "
               "SocDenseReward, SocCostateReward)",
     "pretrain": "Volt PPO in action mode 'control' only: DAgger imitation of the DP before "
-                "PPO, a mapping of agents.imitation.PRETRAIN_DEFAULTS' keys (or true)",
+                "PPO, a mapping of evgym.agents.imitation.PRETRAIN_DEFAULTS' keys (or true)",
     "bootstrap_on_terminate": "treat terminations as truncations when bootstrapping "
                               "(see SB3VecEnv)",
     "terminal_penalty": "reward units subtracted on a terminating step (see SB3VecEnv)",
@@ -1282,7 +1282,7 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
 
     pre = {}
     if cfg.get("pretrain") not in (None, False):
-        from agents import imitation
+        from evgym.agents import imitation
 
         norm = _normalize_kwargs(cfg.get("normalize"))
         pre = imitation.check_pretrain(cfg.get("pretrain"), cfg.env_id, cfg.algo,

@@ -6,11 +6,11 @@
                                     [--lookahead-s 0,20]
                                     [--rank j1711-valid|costate|j1711] [--json]
 
-The defaults of :class:`agents.ecms.ECMSParams` (s0 2.8, k_p 15, no extra start
+The defaults of :class:`evgym.agents.ecms.ECMSParams` (s0 2.8, k_p 15, no extra start
 penalty, terminal horizon 120 s, regen reserve 0.7, look-ahead 20 s) are the first
 row of this script's default run on WLTC 3b, a cycle ``evgym benchmark`` does not
 score (the reserve is the physics' share, not swept: ``agents/ecms.py``); a row
-with the instantaneous A-ECMS's weights (``agents.ecms.INSTANTANEOUS``: s0 2.9, k_p
+with the instantaneous A-ECMS's weights (``evgym.agents.ecms.INSTANTANEOUS``: s0 2.9, k_p
 120, 10 kJ, reserve 0.3, no look-ahead) is marked when the grid holds it. It runs
 the A-ECMS over the grid of equivalence factor ``s0``, SOC gain ``k_p`` (and integral gain ``k_i``,
 default 0 only), extra engine-start penalty, terminal horizon ``H`` (k_p x (1 + H /
@@ -40,9 +40,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agents import harness  # noqa: E402
-from agents.ecms import INSTANTANEOUS, ECMSAgent, ECMSParams  # noqa: E402
-from agents.protocol import register_agent  # noqa: E402
+from evgym.agents import harness  # noqa: E402
+from evgym.agents.ecms import INSTANTANEOUS, ECMSAgent, ECMSParams  # noqa: E402
+from evgym.agents.protocol import register_agent  # noqa: E402
 
 
 def floats(text: str) -> list[float]:

@@ -7,12 +7,12 @@ other side: learn the DP's own decisions, in the env's ``"mode+power"`` action a
 from the env's observation, on the training cycle, and see what is left on the
 held-out ones.
 
-1. The DP (``agents.dp.dp_volt_cs``, default grid, costate terminal) on windows of
+1. The DP (``evgym.agents.dp.dp_volt_cs``, default grid, costate terminal) on windows of
    WLTC 3b (``--window`` s every ``--stride`` s), each charge sustaining from 0.17:
    the labels are the optimum of a CS trip of that length, not of one long trip
    whose end lies far ahead.
 2. DAgger: episodes on those windows (32 envs, initial SOC 0.151-0.195, warm
-   engine, 22 degC); at every step the expert (``agents.dp.VoltDPPolicy``) prices
+   engine, 22 degC); at every step the expert (``evgym.agents.dp.VoltDPPolicy``) prices
    each of the DP's 35 controls from the state the env is in: stage cost through
    the physics + the DP's cost-to-go. Round 0 drives with the expert, later
    rounds with the learned policy, so the labels cover the states the policy
@@ -54,8 +54,8 @@ import time
 
 import numpy as np
 
-from agents.dp import BIG_G, VoltDPPolicy, dp_volt_cs
-from agents.imitation import (
+from evgym.agents.dp import BIG_G, VoltDPPolicy, dp_volt_cs
+from evgym.agents.imitation import (
     INIT_SOC,
     UNLABELLED_TAIL_STEPS,
     collect,

@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
 
-from agents.dp import dp_settings, dp_volt_cs  # noqa: E402
+from evgym.agents.dp import dp_settings, dp_volt_cs  # noqa: E402
 from evgym.cycles import cycle_from_arrays, load_cycle  # noqa: E402
 from evgym.simulate import simulate_volt  # noqa: E402
 from evgym.vehicles import load_vehicle  # noqa: E402

@@ -7,10 +7,10 @@
 The ``"mode"`` action of ``evgym/VoltPHEV-v0`` (the bundled ``volt-ppo-mode``
 policy's) picks the drive-unit mode; the engine power comes from the env's
 built-in charge-sustaining request (wheel demand plus accessories plus an SOC
-gain). ``mode-ecms`` below is the A-ECMS of ``agents.ecms`` restricted to that
+gain). ``mode-ecms`` below is the A-ECMS of ``evgym.agents.ecms`` restricted to that
 action: each step it tries the five modes at the built-in engine power, in one
 batched physics call, and keeps the least equivalent-fuel one (the instantaneous
-A-ECMS's weights, ``agents.ecms.INSTANTANEOUS``, no look-ahead). Beside it run the
+A-ECMS's weights, ``evgym.agents.ecms.INSTANTANEOUS``, no look-ahead). Beside it run the
 full A-ECMS (mode x 11 engine power levels, with its look-ahead), the rule-based
 supervisor and the DP optimum, all through the evaluation harness on the same warm
 charge-sustaining runs. A greedy controller is not the optimum of its action set,
@@ -36,15 +36,15 @@ import time
 
 import numpy as np
 
-from agents import harness
-from agents.ecms import INSTANTANEOUS, ECMSAgent, ECMSParams
-from agents.protocol import register_agent
+from evgym.agents import harness
+from evgym.agents.ecms import INSTANTANEOUS, ECMSAgent, ECMSParams
+from evgym.agents.protocol import register_agent
 from evgym.vehicles.rows import repeat_rows, take_rows
 
 
 class ModeOnlyECMS(ECMSAgent):
     """A-ECMS over the five modes at the env's built-in engine power request, with
-    the instantaneous A-ECMS's weights (``agents.ecms.INSTANTANEOUS``: no look-ahead)
+    the instantaneous A-ECMS's weights (``evgym.agents.ecms.INSTANTANEOUS``: no look-ahead)
     unless given others (``--lookahead-s``: the full agent's weights with that
     look-ahead, the built-in request priced in each future step)."""
 

@@ -591,8 +591,8 @@ def table_cells(rows: Sequence[dict], columns) -> tuple[list[str], list[list[str
 def pretrained_agents(vehicle: str) -> tuple[list[str], list[str]]:
     """(specs, notes): the bundled SB3 policies that can drive ``vehicle`` ("ppo",
     "sac"), and a note for each one that is defined but cannot run here."""
-    from agents.harness import VEHICLE_ENVS
-    from agents.train import presets
+    from evgym.agents.harness import VEHICLE_ENVS
+    from evgym.agents.train import presets
 
     env_id = VEHICLE_ENVS.get(vehicle)
     specs, notes = [], []
@@ -601,7 +601,7 @@ def pretrained_agents(vehicle: str) -> tuple[list[str], list[str]]:
             continue
         algo = preset["algo"]
         try:
-            from agents.sb3_agents import resolve_model_path
+            from evgym.agents.sb3_agents import resolve_model_path
 
             resolve_model_path(algo, None, env_id)
         except ValueError:
@@ -622,7 +622,7 @@ def pretrained_agents(vehicle: str) -> tuple[list[str], list[str]]:
 def benchmark_agents(vehicles: Sequence[str], cycles: Sequence[str]) -> tuple[list, list]:
     """(results, notes): the evaluation harness for every benchmark agent of each
     vehicle (``BENCHMARK_AGENTS`` plus the bundled policies) on ``cycles``."""
-    from agents import harness
+    from evgym.agents import harness
 
     results, notes = [], []
     for vehicle in vehicles:
@@ -729,7 +729,7 @@ def cmd_benchmark(args) -> int:
     agent_results, agent_notes = [], []
     agent_cycles = [c for c in cycles if c in BENCHMARK_AGENT_CYCLES]
     if not args.skip_agents and agent_cycles:
-        from agents import harness
+        from evgym.agents import harness
 
         agent_results, agent_notes = benchmark_agents(vehicles, agent_cycles)
         for vehicle in dict.fromkeys(r["vehicle"] for r in agent_results):
@@ -760,7 +760,7 @@ def cmd_benchmark(args) -> int:
                                             images=images, command=command)
     _progress(f"{PROG}: wrote {md_path}")
     if args.json:
-        from agents.harness import json_rows
+        from evgym.agents.harness import json_rows
 
         _print_json({"runs": [{k: v for k, v in r.items() if k != "vehicle_key"}
                               for r in runs],
@@ -779,7 +779,7 @@ def cmd_benchmark(args) -> int:
             print("EPA two-cycle range")
             print(text_table(r_head, r_cells, left=2))
         if agent_results:
-            from agents import harness
+            from evgym.agents import harness
 
             print()
             print("Agents against the DP optimum (gap to DP: cost above DP's)")

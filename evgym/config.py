@@ -21,7 +21,6 @@ import os
 import types
 import typing
 from collections.abc import Mapping
-from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -165,14 +164,13 @@ def to_mapping(obj: Any) -> Any:
 
 def configs_dir() -> Path:
     """Folder of the bundled configs: ``configs/`` in a checkout, ``evgym/configs`` installed."""
-    try:
-        root = resources.files("evgym.configs")
-        path = Path(str(root))
-        if (path / "vehicles").is_dir():
-            return path
-    except ModuleNotFoundError:
-        pass
-    return Path(__file__).resolve().parent.parent / "configs"
+    # evgym.configs is a namespace package (no __init__.py): importlib.resources gives
+    # a MultiplexedPath for it, whose str() is not a path, so look for the folder
+    here = Path(__file__).resolve().parent
+    installed = here / "configs"
+    if (installed / "vehicles").is_dir():
+        return installed
+    return here.parent / "configs"
 
 
 def read_yaml(path: str | os.PathLike) -> dict:

@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.platoon import (
+from evgym.agents.platoon import (
     IDMController,
     IDMParams,
     PolicyController,

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 import evgym.envs  # noqa: F401  (registers the ids)
-from agents import harness
-from agents.ecms import ECMSAgent, candidate_controls
-from agents.protocol import make_agent, registered_agents
-from agents.rule_agents import shift_map
+from evgym.agents import harness
+from evgym.agents.ecms import ECMSAgent, candidate_controls
+from evgym.agents.protocol import make_agent, registered_agents
+from evgym.agents.rule_agents import shift_map
 from evgym.commands import evaluate as evaluate_cmd
 from evgym.simulate import soc_fuel_equivalent_g
 from evgym.vehicles.loader import load_vehicle
@@ -74,7 +74,7 @@ def _episode(agent_spec, vehicle, cycle, **env_overrides):
 def _protocol_cases():
     cases = []
     for name in registered_agents():
-        from agents.protocol import agent_info
+        from evgym.agents.protocol import agent_info
 
         _, _, kinds = agent_info(name)
         for vehicle, kind in VEHICLE_KINDS.items():
@@ -134,8 +134,8 @@ def test_rule_based_mode_plus_power_is_the_supervisor_rounded(short_cycle):
 
 @pytest.mark.parametrize("lookahead_s", [0.0, 5.0])
 def test_ecms_one_batched_physics_call_per_step(short_cycle, monkeypatch, lookahead_s):
-    import agents.ecms as ecms_module
-    from agents.ecms import ECMSParams
+    import evgym.agents.ecms as ecms_module
+    from evgym.agents.ecms import ECMSParams
 
     calls = []
     real = ecms_module.volt_step
@@ -161,7 +161,7 @@ def test_ecms_one_batched_physics_call_per_step(short_cycle, monkeypatch, lookah
 def test_ecms_cost_to_go_matches_brute_force():
     import itertools
 
-    from agents.ecms import cost_to_go
+    from evgym.agents.ecms import cost_to_go
 
     rng = np.random.default_rng(3)
     k, m = 3, 4
@@ -183,7 +183,7 @@ def test_ecms_cost_to_go_matches_brute_force():
 
 
 def test_ecms_transition_costs_by_hand():
-    from agents.ecms import ECMSParams, transition_costs
+    from evgym.agents.ecms import ECMSParams, transition_costs
     from evgym.physics.engine import transient_penalty_g
     from evgym.vehicles.volt import EV1, FER, HER
 
@@ -213,7 +213,7 @@ def test_ecms_transition_costs_by_hand():
 
 
 def test_ecms_without_lookahead_is_the_instantaneous_minimum(short_cycle):
-    from agents.ecms import ECMSParams, ecms_costs
+    from evgym.agents.ecms import ECMSParams, ecms_costs
 
     env = gym.make("evgym/VoltPHEV-v0", action_mode="mode+power", cycles=[short_cycle])
     agent = ECMSAgent(env, params=ECMSParams(lookahead_s=0.0))
@@ -248,7 +248,7 @@ def test_ecms_without_lookahead_is_the_instantaneous_minimum(short_cycle):
 
 
 def _ecms_on(short_cycle, **params):
-    from agents.ecms import ECMSParams
+    from evgym.agents.ecms import ECMSParams
 
     env = gym.make("evgym/VoltPHEV-v0", action_mode="mode+power", cycles=[short_cycle])
     env.reset(seed=0)
@@ -288,14 +288,14 @@ def test_ecms_soc_reference_leaves_room_for_the_kinetic_energy(short_cycle):
 @pytest.mark.parametrize(("name", "value"), [("lookahead_s", -1.0), ("kp", float("nan")),
                                            ("regen_reserve_fraction", -0.1)])
 def test_ecms_params_reject_bad_weights(name, value):
-    from agents.ecms import ECMSParams
+    from evgym.agents.ecms import ECMSParams
 
     with pytest.raises(ValueError, match=f"ECMSParams.{name} must be a finite number"):
         ECMSParams(**{name: value})
 
 
 def test_ecms_regen_reserve_is_the_share_a_stop_brings_back():
-    from agents.ecms import ECMSParams, regen_share_of_kinetic_energy
+    from evgym.agents.ecms import ECMSParams, regen_share_of_kinetic_energy
 
     p = load_vehicle("volt")
     share = regen_share_of_kinetic_energy(p, np.array([50.0, 80.0, 110.0]) / 3.6, 1.0)
@@ -463,7 +463,7 @@ def test_an_argument_to_an_agent_that_takes_none_is_an_error(vehicle, spec):
 
 
 def test_register_agent_names_are_case_insensitive_and_checked():
-    from agents import protocol
+    from evgym.agents import protocol
 
     protocol.register_agent("Rule-Copy[X=1]", protocol._REGISTRY["rule-based"][0],
                             vehicles=("volt",))
@@ -478,7 +478,7 @@ def test_register_agent_names_are_case_insensitive_and_checked():
 
 
 def test_register_agent_does_not_silently_replace_an_agent():
-    from agents import protocol
+    from evgym.agents import protocol
 
     before = dict(protocol._REGISTRY)
     for taken in ("dp", "ECMS", " rule-based "):
@@ -490,7 +490,7 @@ def test_register_agent_does_not_silently_replace_an_agent():
     import subprocess
     import sys
 
-    code = ("from agents.protocol import register_agent, make_agent\n"
+    code = ("from evgym.agents.protocol import register_agent, make_agent\n"
             "try:\n    register_agent('dp', object)\n"
             "except ValueError as exc:\n    print('refused:', exc)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -505,8 +505,8 @@ def test_register_agent_does_not_silently_replace_an_agent():
 
 
 def test_a_run_that_empties_the_battery_gets_no_gap_and_is_flagged(tmp_path):
-    from agents import protocol
-    from agents.protocol import Agent
+    from evgym.agents import protocol
+    from evgym.agents.protocol import Agent
 
     class ElectricOnly(Agent):
         """EV1 all the way: charge sustaining from SOC 0.17 it reaches soc_min."""
@@ -656,9 +656,9 @@ def test_policy_of_another_env_or_algorithm_is_refused_before_any_run(capsys, po
     pytest.importorskip("stable_baselines3")
     from pathlib import Path
 
-    import agents
+    import evgym.agents
 
-    folder = Path(agents.__file__).parent / "pretrained" / policy
+    folder = Path(evgym.agents.__file__).parent / "pretrained" / policy
     rc = evaluate_cmd.run(_parser().parse_args(
         ["evaluate", "--vehicle", "bolt2", "--agents", f"best-gear,{spec}:{folder}",
          "--cycles", "udds"]))
@@ -679,6 +679,30 @@ def test_a_file_that_is_not_a_model_is_refused(capsys, tmp_path):
     assert rc == 2 and "is not a saved SB3 model (a .zip)" in err
 
 
+def test_a_policy_saved_under_the_old_package_name_loads_from_evgym_agents():
+    # volt-ppo-dp was saved when the agents layer was the top-level package `agents`:
+    # its feature extractor is pickled as agents.imitation.Standardize. It must come
+    # back as evgym.agents' class (not a second copy imported from a checkout's
+    # agents/ folder, nor an error where no top-level agents exists)
+    pytest.importorskip("stable_baselines3")
+    import sys
+    import zipfile
+    from pathlib import Path
+
+    from stable_baselines3 import PPO
+
+    import evgym.agents
+    from evgym.agents.imitation import Standardize
+    from evgym.agents.sb3_agents import load_sb3_model
+
+    path = Path(evgym.agents.__file__).parent / "pretrained" / "volt-ppo-dp" / "model.zip"
+    with zipfile.ZipFile(path) as zf:
+        assert b"agents.imitation" in zf.read("data")  # the old name is what is stored
+    model = load_sb3_model(PPO, path)
+    assert type(model.policy.features_extractor) is Standardize
+    assert "agents" not in sys.modules and "agents.imitation" not in sys.modules
+
+
 def test_make_agent_refuses_an_agent_of_another_vehicle():
     volt = gym.make("evgym/VoltPHEV-v0")
     bolt2 = gym.make("evgym/Bolt2Speed-v0")
@@ -689,8 +713,8 @@ def test_make_agent_refuses_an_agent_of_another_vehicle():
 
 
 def test_register_agent_takes_the_class_attributes_and_dp_presets_ignore_case():
-    from agents import protocol
-    from agents.dp import DPAgent
+    from evgym.agents import protocol
+    from evgym.agents.dp import DPAgent
 
     class Coast(protocol.Agent):
         name, action_mode, vehicles = "coast", "regen", ("bev",)

@@ -61,18 +61,19 @@ def short_cycle(tmp_path):
 
 
 def test_import_is_light():
-    """evgym.cli adds only standard-library modules to what ``import evgym`` loads."""
+    """evgym.cli adds only standard-library modules to what ``import evgym`` loads
+    (and evgym.tables, its text tables, which imports nothing else)."""
     code = ("import sys, evgym; before = set(sys.modules); import evgym.cli; "
             "new = sorted(m for m in set(sys.modules) - before "
             "if m.split('.')[0] in ('evgym', 'agents', 'matplotlib', 'numpy', 'scipy')); "
-            "assert new == ['evgym.cli'], new; "
+            "assert new == ['evgym.cli', 'evgym.tables'], new; "
             "assert 'matplotlib' not in sys.modules, 'matplotlib imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_agent_choices_match_controllers():
-    from evgym.controllers.bev import CONTROLLERS
     from evgym.cli import VOLT_AGENTS, _agent_names, _volt_controller
+    from evgym.controllers.bev import CONTROLLERS
 
     assert set(_agent_names()) == set(CONTROLLERS)
     from evgym.controllers.volt import volt_supervisor

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import evgym  # noqa: F401  (registers the ids)
-from agents.dp import (
+from evgym.agents.dp import (
     BIG_G,
     CycleDemands,
     DPAgent,
@@ -33,7 +33,7 @@ from agents.dp import (
     dp_settings,
     dp_volt_cs,
 )
-from agents.protocol import make_agent, registered_agents
+from evgym.agents.protocol import make_agent, registered_agents
 from evgym.cycles import cycle_from_arrays, load_cycle
 from evgym.simulate import simulate_bev, simulate_volt
 from evgym.vehicles.bev import BEVControls, bev_step, feasible_gear
@@ -354,7 +354,7 @@ def test_bolt2_replay_through_env_and_beats_best_gear():
     assert -ret * 1e4 == pytest.approx(r.forward_cost_j, rel=1e-9)
     assert -ret * 1e4 == pytest.approx(r.cost_j, rel=0.01)
     # the DP ranks below the best-gear rule (same cost: energy + 1 kJ per shift)
-    from agents.rule_agents import shift_map_gear
+    from evgym.agents.rule_agents import shift_map_gear
 
     def rule(p, state, demand):
         return BEVControls(shift_map_gear(p, state, demand), np.ones(state.gear.shape[0]))

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents.dp import VoltControlSet
+from evgym.agents.dp import VoltControlSet
 from evgym.vehicles.loader import load_vehicle
 
 pytest.importorskip("torch")

@@ -8,9 +8,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from agents import imitation  # noqa: E402
-from agents import train as tr  # noqa: E402
-from agents.dp import COSTATE_BAND, dp_volt_cs  # noqa: E402
+from evgym.agents import imitation  # noqa: E402
+from evgym.agents import train as tr  # noqa: E402
+from evgym.agents.dp import COSTATE_BAND, dp_volt_cs  # noqa: E402
 from evgym.config import ConfigError  # noqa: E402
 from evgym.cycles import load_cycle  # noqa: E402
 from evgym.envs.bev_env import ENERGY_UNIT_J  # noqa: E402
@@ -164,7 +164,7 @@ def test_critic_warmup_freezes_the_actor_only(wltc_head_csv):
 
 
 def test_train_with_pretrain_smoke(tmp_path, wltc_head_csv):
-    from agents import harness
+    from evgym.agents import harness
 
     cfg = tr.resolve_config(preset="volt-ppo-route")  # the bundled default's recipe
     assert cfg.env_kwargs["route_preview_s"] == [60, 300]

@@ -3,7 +3,9 @@
 - the library (``evgym/``) never imports the agents layer (``evgym.agents``, the
   repository's ``agents/`` folder), except the command-line layer (``evgym/cli.py``,
   ``evgym/commands/``) that drives it;
-- no import circle among the modules of ``evgym/`` and ``agents/``.
+- no import circle among the modules of ``evgym/`` and ``agents/``;
+- every module imports only its own layer or the layers below it
+  (:data:`LAYERS`, as docs/design.md lists them).
 
 Every ``import`` statement counts, also those inside functions (a lazy import is
 still a dependency: it only hides the circle until the function runs).
@@ -18,9 +20,23 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # folder -> the package name it is installed as (pyproject.toml, package-dir)
-PACKAGES = {"evgym": "evgym", "agents": "agents"}
+PACKAGES = {"evgym": "evgym", "agents": "evgym.agents"}
 AGENTS_NAMES = ("agents", "evgym.agents")  # the agents layer, under either name
 CLI_LAYER = ("evgym.cli", "evgym.commands")
+# bottom to top (docs/design.md, Layers); the package face `evgym` registers the envs
+LAYERS = (
+    ("evgym.config",),
+    ("evgym.cycles",),
+    ("evgym.physics",),
+    ("evgym.vehicles",),
+    ("evgym.controllers",),
+    ("evgym.simulate",),
+    ("evgym.envs", "evgym"),
+    ("evgym.multiagent",),
+    ("evgym.report", "evgym.tables", "evgym.testing", "evgym.discrepancy"),
+    ("evgym.agents",),
+    CLI_LAYER,
+)
 
 
 def _module_name(path: Path) -> str:
@@ -146,6 +162,18 @@ def _circle_in(graph, comp: set[str]) -> list[str]:
     raise AssertionError(f"no circle in component {sorted(comp)}")
 
 
+def _layer(mod: str) -> int:
+    """Index in LAYERS of the longest package prefix of ``mod``."""
+    best, best_len = None, -1
+    for i, names in enumerate(LAYERS):
+        for p in names:
+            if (mod == p or mod.startswith(p + ".")) and len(p) > best_len:
+                best, best_len = i, len(p)
+    if best is None:
+        raise AssertionError(f"module {mod} is in no layer of LAYERS")
+    return best
+
+
 def test_the_modules_are_found():
     # the checks below see the whole tree, not an empty one
     assert "evgym.envs.volt_env" in MODULES and "evgym.cli" in MODULES
@@ -158,9 +186,28 @@ def test_library_does_not_import_the_agents():
                      "evgym/commands/ may):\n" + "\n".join(bad))
 
 
+def test_nothing_imports_a_top_level_agents():
+    # agents/ is installed as evgym.agents; a top-level `agents` exists only in a
+    # checkout's working directory, so an import of it would break once installed
+    bad = []
+    for folder in ("evgym", "agents", "tests", "benchmarks", "examples"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            name = _module_name(path) if folder in PACKAGES else path.stem
+            bad += [f"{path.relative_to(ROOT)}:{line} imports {mod}"
+                    for mod, line in _imports(name, path) if _is_under(mod, ("agents",))]
+    assert not bad, "imports of a top-level agents package:\n" + "\n".join(bad)
+
+
 def test_no_import_circle():
     circles = _cycles(_graph())
     assert not circles, "import circles:\n" + "\n".join(" -> ".join(c) for c in circles)
+
+
+def test_imports_point_down_the_layers():
+    up = [f"{a} (layer {_layer(a)}) imports {b} (layer {_layer(b)})"
+          for a, targets in sorted(_graph().items()) for b in sorted(targets)
+          if _layer(b) > _layer(a)]
+    assert not up, "imports that point up the layers:\n" + "\n".join(up)
 
 
 @pytest.mark.parametrize("graph, expected", [
@@ -178,3 +225,20 @@ def test_lazy_and_relative_imports_are_read(tmp_path):
                    "from . import cli\nfrom .envs import core\n")
     found = sorted(m for m, _ in _imports("evgym.m", src))
     assert found == ["agents.protocol", "evgym.cli", "evgym.envs.core"]
+
+
+def test_moved_names_keep_working():
+    # the built-in controllers and vehicle_kind moved into the library; the agents
+    # layer and the CLI re-export the same objects
+    import evgym.agents.bev_rules as bev_rules
+    import evgym.agents.rule_agents as rule_agents
+    import evgym.agents.volt_rules as volt_rules
+    import evgym.cli as cli
+    from evgym import controllers, tables
+    from evgym.vehicles.kind import vehicle_kind
+
+    assert volt_rules.volt_supervisor is controllers.volt_supervisor
+    assert volt_rules.VoltSupervisorParams is controllers.VoltSupervisorParams
+    assert bev_rules.CONTROLLERS is controllers.CONTROLLERS
+    assert rule_agents.vehicle_kind is vehicle_kind
+    assert cli.text_table is tables.text_table

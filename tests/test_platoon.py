@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, seed_test
 
-from agents.platoon import IDMController, IDMParams, PlatoonController, idm_accel, rollout
+from evgym.agents.platoon import IDMController, IDMParams, PlatoonController, idm_accel, rollout
 from evgym.cli import main
 from evgym.cycles import cycle_from_arrays, load_cycle
 from evgym.multiagent import platoon_v0
@@ -175,7 +175,7 @@ def test_idm_formula_free_road_and_standstill():
 
 
 def test_residual_shield_keeps_gap_bounds():
-    from agents.platoon import residual_accel
+    from evgym.agents.platoon import residual_accel
 
     env = platoon_v0.parallel_env(vehicles=("bolt", "bolt", "bolt"), cycles=[short_cycle()])
     env.reset(seed=0)

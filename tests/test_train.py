@@ -12,8 +12,8 @@ import gymnasium as gym  # noqa: E402
 from gymnasium.vector import AutoresetMode  # noqa: E402
 
 import evgym  # noqa: E402, F401
-from agents import train as tr  # noqa: E402
-from agents.protocol import make_agent  # noqa: E402
+from evgym.agents import train as tr  # noqa: E402
+from evgym.agents.protocol import make_agent  # noqa: E402
 from evgym.config import ConfigError  # noqa: E402
 
 BOLT2 = "evgym/Bolt2Speed-v0"
@@ -328,8 +328,8 @@ def test_train_volt_ppo_save_load_act(tmp_path, short_cycle_csv, monkeypatch):
 
 def test_train_bolt2_ppo_gear_regen_load_act(tmp_path, short_cycle_csv):
     """Trained with a route preview: the harness makes the policy's env with it."""
-    from agents.harness import run_episode
-    from agents.sb3_agents import policy_env_kwargs
+    from evgym.agents.harness import run_episode
+    from evgym.agents.sb3_agents import policy_env_kwargs
 
     cfg = _tiny(tr.resolve_config(preset="bolt2-ppo"), short_cycle_csv, route_preview_s=[10.0])
     cfg.section["checkpoint_freq"] = 0
@@ -362,7 +362,7 @@ def test_train_bolt2_ppo_gear_regen_load_act(tmp_path, short_cycle_csv):
 def test_policy_env_kwargs_carry_what_the_action_means():
     """The mode action's engine power floor changes what an action does, so a
     policy's env is made with the floor it was trained with (other kwargs not)."""
-    from agents.sb3_agents import _space_kwargs
+    from evgym.agents.sb3_agents import _space_kwargs
 
     report = {"training": {"env_kwargs": {"mode_engine_min_power_w": 20000.0,
                                           "cycles": ["wltc3b"], "random_segment": True}}}

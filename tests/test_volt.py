@@ -186,7 +186,7 @@ def test_cs_sustains_with_the_hvac_load(ambient_c):
     the heater draws 4.25 kW; while the request counted only the 12 V accessories,
     the rule-based agent in the env (engine power on the env's 7.5 kW levels)
     emptied the battery within 300 s of a cold UDDS."""
-    from agents import harness
+    from evgym.agents import harness
 
     p = volt()
     row = harness.evaluate("volt", ["rule-based"], [cycle("udds", 600.0)], warm=False,

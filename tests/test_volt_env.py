@@ -217,7 +217,7 @@ def test_mode_power_levels():
 def test_control_action_is_the_dp_control_set():
     """Each "control" index asks for the mode and engine power of the DP's control
     of that index, and the same as the "mode+power" action (mode, level) would."""
-    from agents.dp import VoltControlSet
+    from evgym.agents.dp import VoltControlSet
 
     ctrl = VoltControlSet.build(load_vehicle("volt"), 6)
     assert ctrl.size == 2 + 3 * 6

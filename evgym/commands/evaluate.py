@@ -6,7 +6,7 @@ Usage::
                    --cycles udds,hwfet,us06,my_trace.csv [--mode cs|cd] [--seeds N]
                    [--cold-start] [--ambient-c T] [--json] [--out DIR]
 
-Every agent drives every cycle on a fresh env (see :mod:`agents.harness` for
+Every agent drives every cycle on a fresh env (see :mod:`evgym.agents.harness` for
 what is run and how each figure is defined). The table goes to stdout; with
 ``--json`` stdout is exactly one JSON object ``{"results": [...]}`` (plus
 ``"report"`` with ``--out``), one object per agent x cycle; ``--out DIR`` writes
@@ -86,7 +86,7 @@ def _progress(message: str) -> None:
 
 def run(args) -> int:
     """Run ``evgym evaluate``; returns the exit status (2 for bad input)."""
-    from agents import harness
+    from evgym.agents import harness
     from evgym.cycles import load_cycle
 
     agents = _split(args.agents or DEFAULT_AGENTS[args.vehicle])

@@ -62,7 +62,7 @@ def _vehicles(text: str) -> list[str]:
 
 
 def run(args) -> int:
-    from agents.platoon import env_kwargs_of, make_platoon_controller, rollout
+    from evgym.agents.platoon import env_kwargs_of, make_platoon_controller, rollout
     from evgym.multiagent import platoon_v0
 
     kwargs = {}

@@ -11,7 +11,7 @@ Usage::
     evgym train --list-presets
 
 Hyperparameters come from ``configs/agents/sb3.yaml`` (or ``--config``): one
-section per env id and algorithm, RL Zoo style (see :func:`agents.train.load_config`);
+section per env id and algorithm, RL Zoo style (see :func:`evgym.agents.train.load_config`);
 ``--steps``, ``--seed``, ``--num-envs`` and ``--max-minutes`` override them.
 Training runs on WLTC 3b (random segments) and is evaluated on whole UDDS,
 HWFET and US06 unless the config says otherwise; the output folder holds the
@@ -80,7 +80,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args) -> int:
-    from agents import train as tr
+    from evgym.agents import train as tr
 
     if args.list_presets:
         presets = tr.presets(args.config) if args.config else tr.presets()

@@ -84,7 +84,7 @@ ACTION_MODE_DOCS = {
 def control_mode_level(index, n_power_levels: int) -> tuple[np.ndarray, np.ndarray]:
     """(mode, power level) of ``"control"`` actions: 0 EV1, 1 EV2, and index
     ``2 + k`` is ER mode ``LER + k // n_power_levels`` at level ``k % n_power_levels``
-    (an EV mode's level is 0). The order is ``agents.dp.VoltControlSet``'s."""
+    (an EV mode's level is 0). The order is ``evgym.agents.dp.VoltControlSet``'s."""
     index = np.asarray(index, dtype=np.int64)
     k = np.maximum(index - LER, 0)
     ev = index < LER
@@ -407,7 +407,7 @@ class VoltPHEVEnv(CoreEnv):
         - ``"control"``: ``Discrete(2 + 3 n_power_levels)`` (35 by default), one joint
           control: 0 EV1, 1 EV2, then ``2 + i x n_power_levels + j`` for ER mode
           LER / FER / HER (``i`` = 0 / 1 / 2) at power level ``j`` (as in
-          ``"mode+power"``). This is the DP's control set (``agents.dp.VoltControlSet``,
+          ``"mode+power"``). This is the DP's control set (``evgym.agents.dp.VoltControlSet``,
           same order), with no EV mode repeated at every level: a policy over it (PPO,
           or DQN, which needs a ``Discrete`` space) picks mode and power together.
         - ``"continuous"`` (for SAC): ``Box([-1, -1], [1, 1], float32)``: ``a[0]``

@@ -116,11 +116,10 @@ TRACE_SIGNALS_BEV = ("soc", "gear", "batt_power_w", "mot_speed_radps", "mot_torq
 
 def resolve_vehicle(vehicle: str):
     """(name, params, env id, kind) for a bundled vehicle name or a vehicle YAML."""
-    from evgym.vehicles.loader import load_vehicle
-    from evgym.vehicles.volt import VoltParams
+    from evgym.vehicles.kind import vehicle_kind, vehicle_params
 
-    params = load_vehicle(vehicle)
-    if isinstance(params, VoltParams):
+    params = vehicle_params(vehicle)
+    if vehicle_kind(params) == "volt":
         return str(vehicle), params, VEHICLE_ENVS["volt"], "volt"
     env_id = VEHICLE_ENVS["bolt2"] if params.n_gears > 1 else VEHICLE_ENVS["bolt"]
     return str(vehicle), params, env_id, "bev"

@@ -20,13 +20,12 @@ from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import (
     BEVControls,
-    BEVParams,
     StepDemand,
     bev_step,
     feasible_gear,
     initial_state,
 )
-from evgym.vehicles.loader import load_vehicle
+from evgym.vehicles.kind import vehicle_params
 
 ENERGY_UNIT_J = 1.0e4  # reward unit: 10 kJ of battery terminal energy
 POWER_SCALE_W = 150.0e3  # wheel demand power scale of the observation
@@ -73,13 +72,7 @@ class BEVCore(EpisodeCore):
     def __init__(self, num_envs: int = 1, *, vehicle="bolt", action_mode: str = "regen",
                  action_modes=tuple(ACTION_MODE_DOCS), shift_penalty=DEFAULT_SHIFT_PENALTY,
                  unmet_penalty=DEFAULT_UNMET_PENALTY, **core_kwargs):
-        if isinstance(vehicle, BEVParams):
-            params = vehicle
-        else:
-            params = load_vehicle(vehicle)
-            if not isinstance(params, BEVParams):
-                raise ValueError(f"vehicle {vehicle!r} is a {type(params).__name__}, "
-                                 "not a battery-electric vehicle (BEVParams)")
+        params = vehicle_params(vehicle, kinds=("bev",))
         self.params = params
         _check_choice(action_mode, "action_mode", action_modes)
         if action_mode in ("gear", "gear+regen") and params.n_gears < 2:

@@ -30,14 +30,13 @@ from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, _positive
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import StepDemand
-from evgym.vehicles.loader import load_vehicle
+from evgym.vehicles.kind import vehicle_params
 from evgym.vehicles.volt import (
     ENGINE_TO_BATTERY_EFFICIENCY,
     LER,
     MODE_NAMES,
     N_MODES,
     VoltControls,
-    VoltParams,
     initial_state,
     volt_step,
     warm_state,
@@ -118,13 +117,7 @@ class VoltCore(EpisodeCore):
                  switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
                  soc_correction: bool = True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
                  mode_engine_min_power_w=0.0, init_soc=None, **core_kwargs):
-        if isinstance(vehicle, VoltParams):
-            params = vehicle
-        else:
-            params = load_vehicle(vehicle)
-            if not isinstance(params, VoltParams):
-                raise ValueError(f"vehicle {vehicle!r} is a {type(params).__name__}, "
-                                 "not a Volt-type plug-in hybrid (VoltParams)")
+        params = vehicle_params(vehicle, kinds=("volt",))
         self.params = params
         _check_choice(action_mode, "action_mode", tuple(ACTION_MODE_DOCS))
         self.action_mode = action_mode

@@ -162,7 +162,7 @@ from evgym.multiagent.drafting import DEFAULT_DRAFTING, NO_DRAFTING, DraftingMod
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import BEVControls, BEVParams, StepDemand, bev_step, feasible_gear
 from evgym.vehicles.bev import initial_state as bev_initial_state
-from evgym.vehicles.loader import load_vehicle
+from evgym.vehicles.kind import vehicle_params
 from evgym.vehicles.volt import (
     LER,
     MODE_NAMES,
@@ -243,10 +243,7 @@ class _Follower:
     """One follower's vehicle: its parameters, controls mapping, physics and features."""
 
     def __init__(self, spec, powertrain: str):
-        params = spec if isinstance(spec, (BEVParams, VoltParams)) else load_vehicle(spec)
-        if not isinstance(params, (BEVParams, VoltParams)):
-            raise ValueError(f"vehicle {spec!r} is a {type(params).__name__}, not a BEV or "
-                             "Volt-type PHEV")
+        params = vehicle_params(spec)
         self.params = params
         self.name = params.name
         self.is_volt = isinstance(params, VoltParams)

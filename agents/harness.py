@@ -2,7 +2,7 @@
 
 ::
 
-    from agents.harness import evaluate, write_report
+    from evgym.agents.harness import evaluate, write_report
     rows = evaluate("volt", ["rule-based", "ecms", "power-follower"], ["udds", "hwfet"])
     write_report(rows, "eval-report")
 
@@ -11,7 +11,7 @@ Runs
 For each cycle and agent, a fresh env (``gymnasium.make``) drives the **whole
 cycle** (no random segment) with the agent's action mode (:func:`agent_env_kwargs`:
 its registered one; a trained policy's training mode; for agents that adapt to
-any mode, ``agents.rule_agents.PREFERRED_ACTION_MODES``; else the env's default).
+any mode, ``evgym.agents.rule_agents.PREFERRED_ACTION_MODES``; else the env's default).
 Charge sustaining (``mode="cs"``) starts the Volt at its charge-sustaining target
 SOC (0.17), charge depleting (``"cd"``) at 0.9; BEVs
 start at 0.9 in both (they have no charge-sustaining operation; the label is
@@ -89,7 +89,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.protocol import agent_info, make_agent
+from evgym.agents.protocol import agent_info, make_agent
 
 KWH_PER_GALLON_EQUIVALENT = 33.705  # EPA: 1 US gallon of gasoline = 33.705 kWh
 M_PER_MILE = 1609.344
@@ -116,11 +116,10 @@ TRACE_SIGNALS_BEV = ("soc", "gear", "batt_power_w", "mot_speed_radps", "mot_torq
 
 def resolve_vehicle(vehicle: str):
     """(name, params, env id, kind) for a bundled vehicle name or a vehicle YAML."""
-    from evgym.vehicles.loader import load_vehicle
-    from evgym.vehicles.volt import VoltParams
+    from evgym.vehicles.kind import vehicle_kind, vehicle_params
 
-    params = load_vehicle(vehicle)
-    if isinstance(params, VoltParams):
+    params = vehicle_params(vehicle)
+    if vehicle_kind(params) == "volt":
         return str(vehicle), params, VEHICLE_ENVS["volt"], "volt"
     env_id = VEHICLE_ENVS["bolt2"] if params.n_gears > 1 else VEHICLE_ENVS["bolt"]
     return str(vehicle), params, env_id, "bev"
@@ -146,21 +145,21 @@ def agent_env_kwargs(spec: str, kind: str, env_id: str) -> dict:
 
     In order: the action mode the agent is registered with; for a trained SB3
     policy (``ppo``, ``sac``, ``dqn``), the mode it was trained in and the env
-    kwargs that shaped its spaces (:func:`agents.sb3_agents.policy_env_kwargs`:
+    kwargs that shaped its spaces (:func:`evgym.agents.sb3_agents.policy_env_kwargs`:
     e.g. a ``route_preview_s``); for an agent that adapts to any
-    mode, ``agents.rule_agents.PREFERRED_ACTION_MODES[(name, kind)]`` where the env
+    mode, ``evgym.agents.rule_agents.PREFERRED_ACTION_MODES[(name, kind)]`` where the env
     accepts that mode; else the env's default.
     """
     name, mode, _ = agent_info(spec)
     if mode is not None:
         return {"action_mode": mode}
     try:
-        from agents import sb3_agents
+        from evgym.agents import sb3_agents
     except ImportError:  # the rl extra is not installed
         sb3_agents = None
     if sb3_agents is not None and name in getattr(sb3_agents, "SB3_ALGOS", ()):
         return dict(sb3_agents.policy_env_kwargs(spec, env_id))
-    from agents.rule_agents import PREFERRED_ACTION_MODES
+    from evgym.agents.rule_agents import PREFERRED_ACTION_MODES
 
     preferred = PREFERRED_ACTION_MODES.get((name, kind))
     if preferred is not None and preferred in _env_action_modes(env_id):
@@ -184,7 +183,7 @@ def check_agents(agents: Sequence[str], kind: str, vehicle: str,
                  env_id: str | None = None, mode: str = "cs", params=None) -> None:
     """Raise ValueError for unknown agents, agents that do not drive ``kind``, the
     Volt's DP from a start its default grid cannot serve (charge depleting; the
-    rule of :func:`agents.dp.default_grid_problem`, checked before any run) and,
+    rule of :func:`evgym.agents.dp.default_grid_problem`, checked before any run) and,
     with ``env_id``, agents whose env settings cannot be resolved (e.g. a policy
     file that is missing). ``params``: the vehicle's (loaded from ``vehicle`` if
     needed)."""
@@ -194,7 +193,7 @@ def check_agents(agents: Sequence[str], kind: str, vehicle: str,
             raise ValueError(f"agent '{spec}' does not drive the {vehicle} "
                              f"(it supports: {', '.join(vehicles)})")
         if kind == "volt" and _is_dp(spec):
-            from agents.dp import DPAgent, default_grid_problem, dp_settings
+            from evgym.agents.dp import DPAgent, default_grid_problem, dp_settings
 
             if params is None:
                 params = resolve_vehicle(vehicle)[1]
@@ -204,7 +203,7 @@ def check_agents(agents: Sequence[str], kind: str, vehicle: str,
             problem = default_grid_problem(params, initial_soc(kind, mode, params), n_soc=n_soc)
             if problem is not None:
                 raise ValueError(f"agent '{spec}' is the Volt's charge-sustaining optimum "
-                                 f"(agents.dp.dp_volt_cs): in mode {mode!r}, {problem}; run "
+                                 f"(evgym.agents.dp.dp_volt_cs): in mode {mode!r}, {problem}; run "
                                  "it with mode 'cs'")
         if env_id is not None:
             agent_env_kwargs(spec, kind, env_id)
@@ -567,7 +566,7 @@ def table_rows(results: Sequence[dict], bev: bool | None = None):
 
 def format_table(results: Sequence[dict]) -> str:
     """Plain-text table of the results (one block per vehicle)."""
-    from evgym.cli import text_table
+    from evgym.tables import text_table
 
     blocks = []
     for vehicle in dict.fromkeys(r["vehicle"] for r in results):
@@ -603,7 +602,7 @@ VOLT_ENERGY_STACK = (
 def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
     """PNGs per (vehicle, run mode): SOC traces, mode/gear timelines, engine operating
     points on the BSFC map (Volt), energy breakdown bars. Returns [(caption, path)]."""
-    from evgym.report import BSFC_LEVELS, MODE_COLORS, _figure, _mode_spans, _save
+    from evgym.report import BSFC_LEVELS, MODE_COLORS, mode_spans, new_figure, save_figure
     from evgym.vehicles.volt import MODE_NAMES
 
     out = Path(out_dir)
@@ -620,7 +619,7 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
         tag = f"{_safe(vehicle)}_{mode}"
 
         # SOC traces
-        fig = _figure(10.0, 2.4 * len(cycles) + 0.6)
+        fig = new_figure(10.0, 2.4 * len(cycles) + 0.6)
         axes = fig.subplots(len(cycles), 1, squeeze=False)[:, 0]
         for ax, cyc in zip(axes, cycles, strict=True):
             for r in rows:
@@ -634,17 +633,17 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
             ax.legend(fontsize=7, loc="best")
         axes[-1].set_xlabel("time [s]")
         made.append((f"SOC traces, {vehicle} {mode.upper()}",
-                     _save(fig, out / f"soc_{tag}.png")))
+                     save_figure(fig, out / f"soc_{tag}.png")))
 
         # mode / gear timelines: one row per (cycle, agent)
         pairs = [(c, r) for c in cycles for r in rows if r["cycle"] == c]
-        fig = _figure(10.0, 0.75 * len(pairs) + 1.2)
+        fig = new_figure(10.0, 0.75 * len(pairs) + 1.2)
         axes = fig.subplots(len(pairs), 1, squeeze=False)[:, 0]
         for ax, (cyc, r) in zip(axes, pairs, strict=True):
             tr = r["trace"]
             t = tr["time_s"][:-1]
             sig = np.asarray(tr["mode"] if volt else tr["gear"], dtype=int)
-            for m, start, dur in _mode_spans(sig, t, tr["dt_s"]):
+            for m, start, dur in mode_spans(sig, t, tr["dt_s"]):
                 c = MODE_COLORS[m % len(MODE_COLORS)] if volt else f"C{m}"
                 ax.broken_barh([(start, dur)], (0, 1), facecolors=c, lw=0)
             ax.set_yticks([])
@@ -665,7 +664,7 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
                        bbox_to_anchor=(0.0, 1.0))
         axes[-1].set_xlabel("time [s] (black: speed)")
         made.append((f"{'Mode' if volt else 'Gear'} timelines, {vehicle} {mode.upper()}",
-                     _save(fig, out / f"modes_{tag}.png")))
+                     save_figure(fig, out / f"modes_{tag}.png")))
 
         # engine operating points on the BSFC map
         if volt:
@@ -677,7 +676,7 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
             except (ValueError, OSError):
                 eng_p = None
             if eng_p is not None:
-                fig = _figure(5.0 * len(cycles), 4.4)
+                fig = new_figure(5.0 * len(cycles), 4.4)
                 axes = fig.subplots(1, len(cycles), squeeze=False)[0]
                 ww, tt, bsfc = bsfc_map(eng_p, 120, 100)
                 rpm = 60.0 / (2.0 * np.pi)
@@ -702,14 +701,14 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
                     ax.set_ylabel("engine torque [N m]")
                     ax.legend(fontsize=7, markerscale=2.5, loc="lower right")
                 made.append((f"Engine operating points, {vehicle} {mode.upper()}",
-                             _save(fig, out / f"engine_{tag}.png")))
+                             save_figure(fig, out / f"engine_{tag}.png")))
 
         # energy breakdown bars
         if volt:
             stack = VOLT_ENERGY_STACK
         else:
             from evgym.report import BREAKDOWN_STACK as stack
-        fig = _figure(max(5.0, 1.2 * len(rows) + 3.0), 4.6)
+        fig = new_figure(max(5.0, 1.2 * len(rows) + 3.0), 4.6)
         ax = fig.subplots()
         labels = [f"{r['agent']}\n{r['cycle']}" for c in cycles for r in rows
                   if r["cycle"] == c]
@@ -728,7 +727,7 @@ def plots(results: Sequence[dict], out_dir) -> list[tuple[str, Path]]:
                      fontsize=9)
         ax.legend(fontsize=7, ncol=2, loc="upper left", bbox_to_anchor=(1.0, 1.0))
         made.append((f"Energy breakdown, {vehicle} {mode.upper()}",
-                     _save(fig, out / f"energy_{tag}.png")))
+                     save_figure(fig, out / f"energy_{tag}.png")))
     return made
 
 

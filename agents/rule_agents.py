@@ -1,6 +1,6 @@
 """Rule-based agents: the Volt supervisor, a power-follower, BEV max-regen and best-gear.
 
-Every agent here is a thin :class:`~agents.protocol.Agent` around a batched
+Every agent here is a thin :class:`~evgym.agents.protocol.Agent` around a batched
 physics-level rule: ``act`` reads the physics state of env 0 (``self.core.state``)
 and the demand of the coming step (``self.core.demand_at()``), asks the rule for
 controls, and turns them into an action of the env's action space (any action
@@ -9,7 +9,7 @@ mode the env was built with, so the same agent runs in every variant).
 Registered names
 ----------------
 ``rule-based``
-    Volt: :func:`agents.volt_rules.volt_supervisor` (mode, engine power on the
+    Volt: :func:`evgym.controllers.volt.volt_supervisor` (mode, engine power on the
     optimal line, start/stop hysteresis, rate-limited engine power). Preferred
     action mode ``"mode+power"``: the supervisor's engine power is rounded to the
     nearest power level of the env (0, 7.5, ..., 75 kW by default; its mode is
@@ -38,8 +38,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from agents.protocol import Agent, register_agent
-from agents.volt_rules import (
+from evgym.agents.protocol import Agent, register_agent
+from evgym.controllers.volt import (
     VoltSupervisorParams,
     _ev_mode,
     _feasible_er_mode,
@@ -50,6 +50,7 @@ from evgym.physics import engine as eng
 from evgym.physics.inverter import inverter_loss_w, inverter_phase_current_a
 from evgym.physics.machine import machine_loss_w, max_torque_nm
 from evgym.vehicles.bev import BEVParams, BEVState, StepDemand
+from evgym.vehicles.kind import vehicle_kind
 from evgym.vehicles.volt import FER, HER, LER, N_MODES, VoltControls, VoltParams, VoltState
 
 # (agent name, vehicle kind) -> env action mode the harness should use when the
@@ -59,11 +60,6 @@ from evgym.vehicles.volt import FER, HER, LER, N_MODES, VoltControls, VoltParams
 # apart) the limited request could never leave a level (rounding took it back), and
 # the engine stayed there while the battery emptied (seen on HWFET).
 PREFERRED_ACTION_MODES: dict[tuple[str, str], str] = {("rule-based", "volt"): "continuous"}
-
-
-def vehicle_kind(params) -> str:
-    """"volt" for a Volt-type PHEV, "bev" for a battery-electric vehicle."""
-    return "volt" if isinstance(params, VoltParams) else "bev"
 
 
 # --------------------------------------------------------------------------- actions
@@ -124,7 +120,7 @@ def er_mode_by_speed(p: VoltParams, state: VoltState, demand: StepDemand, p_e, e
                      s: VoltSupervisorParams):
     """ER mode as the supervisor picks it: LER at low speed, HER at high speed, FER in
     between where its fixed engine speed can give the power, then the feasibility
-    check of :mod:`agents.volt_rules` (one batched physics call over LER/FER/HER)."""
+    check of :mod:`evgym.controllers.volt` (one batched physics call over LER/FER/HER)."""
     v = demand.v_mean_mps
     w_fer = p.drive_unit.fer_engine_ratio * v / p.drive_unit.wheel_radius_m
     fer_ok = ((w_fer >= p.drive_unit.engine_min_speed_radps)
@@ -317,7 +313,7 @@ def shift_map_gear(p: BEVParams, state: BEVState, demand: StepDemand,
 
 
 class VoltRuleAgent(Agent):
-    """The Volt's rule-based supervisor (:func:`agents.volt_rules.volt_supervisor`)."""
+    """The Volt's rule-based supervisor (:func:`evgym.controllers.volt.volt_supervisor`)."""
 
     name = "rule-based"
     action_mode = None  # adapts; the harness uses PREFERRED_ACTION_MODES

@@ -33,6 +33,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from evgym.tables import text_table
+
 PROG = "evgym"
 
 # Vehicles and cycles of ``evgym benchmark`` (bundled names). Rows of the energy
@@ -179,7 +181,7 @@ def default_agent(params) -> str:
 
 
 def _controller(name: str):
-    from agents.bev_rules import CONTROLLERS
+    from evgym.controllers.bev import CONTROLLERS
 
     if name not in CONTROLLERS:
         raise UserError(f"unknown agent '{name}' (one of: {', '.join(CONTROLLERS)})")
@@ -190,14 +192,14 @@ def _volt_controller(name: str):
     if name not in VOLT_AGENTS:
         raise UserError(f"agent '{name}' does not drive the volt (one of: "
                         f"{', '.join(VOLT_AGENTS)})")
-    from agents.volt_rules import volt_supervisor
+    from evgym.controllers.volt import volt_supervisor
 
     return volt_supervisor
 
 
 def _agent_names() -> list[str]:
     # Kept literal so that building the parser imports nothing; checked against
-    # agents.bev_rules.CONTROLLERS in tests/test_cli.py.
+    # evgym.controllers.bev.CONTROLLERS in tests/test_cli.py.
     return ["max-regen", "best-gear"]
 
 
@@ -212,22 +214,6 @@ def _fmt(value, spec: str = ".2f") -> str:
             return "-"
         return format(value, spec)
     return str(value)
-
-
-def text_table(headers: Sequence[str], rows: Sequence[Sequence], *,
-               left: int = 1, indent: str = "") -> str:
-    """Aligned plain-text table: the first ``left`` columns left-aligned, the rest right."""
-    cells = [[str(c) for c in r] for r in rows]
-    widths = [max([len(h)] + [len(r[i]) for r in cells]) for i, h in enumerate(headers)]
-
-    def line(items):
-        parts = [s.ljust(w) if i < left else s.rjust(w)
-                 for i, (s, w) in enumerate(zip(items, widths, strict=True))]
-        return indent + "  ".join(parts).rstrip()
-
-    out = [line(headers), indent + "  ".join("-" * w for w in widths)]
-    out += [line(r) for r in cells]
-    return "\n".join(out)
 
 
 def breakdown_rows(summary: dict) -> list[tuple[str, float, float | None]]:
@@ -605,8 +591,8 @@ def table_cells(rows: Sequence[dict], columns) -> tuple[list[str], list[list[str
 def pretrained_agents(vehicle: str) -> tuple[list[str], list[str]]:
     """(specs, notes): the bundled SB3 policies that can drive ``vehicle`` ("ppo",
     "sac"), and a note for each one that is defined but cannot run here."""
-    from agents.harness import VEHICLE_ENVS
-    from agents.train import presets
+    from evgym.agents.harness import VEHICLE_ENVS
+    from evgym.agents.train import presets
 
     env_id = VEHICLE_ENVS.get(vehicle)
     specs, notes = [], []
@@ -615,7 +601,7 @@ def pretrained_agents(vehicle: str) -> tuple[list[str], list[str]]:
             continue
         algo = preset["algo"]
         try:
-            from agents.sb3_agents import resolve_model_path
+            from evgym.agents.sb3_agents import resolve_model_path
 
             resolve_model_path(algo, None, env_id)
         except ValueError:
@@ -636,7 +622,7 @@ def pretrained_agents(vehicle: str) -> tuple[list[str], list[str]]:
 def benchmark_agents(vehicles: Sequence[str], cycles: Sequence[str]) -> tuple[list, list]:
     """(results, notes): the evaluation harness for every benchmark agent of each
     vehicle (``BENCHMARK_AGENTS`` plus the bundled policies) on ``cycles``."""
-    from agents import harness
+    from evgym.agents import harness
 
     results, notes = [], []
     for vehicle in vehicles:
@@ -743,7 +729,7 @@ def cmd_benchmark(args) -> int:
     agent_results, agent_notes = [], []
     agent_cycles = [c for c in cycles if c in BENCHMARK_AGENT_CYCLES]
     if not args.skip_agents and agent_cycles:
-        from agents import harness
+        from evgym.agents import harness
 
         agent_results, agent_notes = benchmark_agents(vehicles, agent_cycles)
         for vehicle in dict.fromkeys(r["vehicle"] for r in agent_results):
@@ -774,7 +760,7 @@ def cmd_benchmark(args) -> int:
                                             images=images, command=command)
     _progress(f"{PROG}: wrote {md_path}")
     if args.json:
-        from agents.harness import json_rows
+        from evgym.agents.harness import json_rows
 
         _print_json({"runs": [{k: v for k, v in r.items() if k != "vehicle_key"}
                               for r in runs],
@@ -793,7 +779,7 @@ def cmd_benchmark(args) -> int:
             print("EPA two-cycle range")
             print(text_table(r_head, r_cells, left=2))
         if agent_results:
-            from agents import harness
+            from evgym.agents import harness
 
             print()
             print("Agents against the DP optimum (gap to DP: cost above DP's)")

@@ -193,7 +193,7 @@ def test_volt_step_without_surplus_limit_batch_equals_rows(name, data):
 
 @cache
 def _dp_setup():
-    from agents.dp import CycleDemands, VoltControlSet, VoltFill, _VoltStageModel
+    from evgym.agents.dp import CycleDemands, VoltControlSet, VoltFill, _VoltStageModel
 
     p = vehicle("volt_gen2")
     rng = np.random.default_rng(26)
@@ -213,7 +213,7 @@ def _dp_setup():
 @given(data=st.data())
 def test_dp_price_controls_batch_equals_rows(data):
     """The forward pass / policy's pricing of every control from B states at once."""
-    from agents.dp import _price_controls
+    from evgym.agents.dp import _price_controls
 
     p, d, ctrl, grid, model, j_next = _dp_setup()
     rows = data.draw(step_rows(p, min_rows=2, max_rows=5))

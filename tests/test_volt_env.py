@@ -217,7 +217,7 @@ def test_mode_power_levels():
 def test_control_action_is_the_dp_control_set():
     """Each "control" index asks for the mode and engine power of the DP's control
     of that index, and the same as the "mode+power" action (mode, level) would."""
-    from agents.dp import VoltControlSet
+    from evgym.agents.dp import VoltControlSet
 
     ctrl = VoltControlSet.build(load_vehicle("volt"), 6)
     assert ctrl.size == 2 + 3 * 6
@@ -241,7 +241,7 @@ def test_control_action_is_the_dp_control_set():
 
 
 def test_mode_action_uses_supervisor_power():
-    from agents.volt_rules import volt_supervisor
+    from evgym.controllers.volt import volt_supervisor
 
     env = VoltPHEVEnv(action_mode="mode", cycles=["us06"], init_soc=0.155)
     env.reset(seed=0)

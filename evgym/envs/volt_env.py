@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
+from evgym.controllers.volt import mode_engine_power_w
 from evgym.envs.bev_env import (
     BATT_TEMP_BOUNDS,
     BATT_TEMP_SCALE_C,
@@ -29,14 +30,13 @@ from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, _positive
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import StepDemand
-from evgym.vehicles.loader import load_vehicle
+from evgym.vehicles.kind import vehicle_params
 from evgym.vehicles.volt import (
     ENGINE_TO_BATTERY_EFFICIENCY,
     LER,
     MODE_NAMES,
     N_MODES,
     VoltControls,
-    VoltParams,
     initial_state,
     volt_step,
     warm_state,
@@ -83,7 +83,7 @@ ACTION_MODE_DOCS = {
 def control_mode_level(index, n_power_levels: int) -> tuple[np.ndarray, np.ndarray]:
     """(mode, power level) of ``"control"`` actions: 0 EV1, 1 EV2, and index
     ``2 + k`` is ER mode ``LER + k // n_power_levels`` at level ``k % n_power_levels``
-    (an EV mode's level is 0). The order is ``agents.dp.VoltControlSet``'s."""
+    (an EV mode's level is 0). The order is ``evgym.agents.dp.VoltControlSet``'s."""
     index = np.asarray(index, dtype=np.int64)
     k = np.maximum(index - LER, 0)
     ev = index < LER
@@ -117,13 +117,7 @@ class VoltCore(EpisodeCore):
                  switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
                  soc_correction: bool = True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
                  mode_engine_min_power_w=0.0, init_soc=None, **core_kwargs):
-        if isinstance(vehicle, VoltParams):
-            params = vehicle
-        else:
-            params = load_vehicle(vehicle)
-            if not isinstance(params, VoltParams):
-                raise ValueError(f"vehicle {vehicle!r} is a {type(params).__name__}, "
-                                 "not a Volt-type plug-in hybrid (VoltParams)")
+        params = vehicle_params(vehicle, kinds=("volt",))
         self.params = params
         _check_choice(action_mode, "action_mode", tuple(ACTION_MODE_DOCS))
         self.action_mode = action_mode
@@ -160,13 +154,6 @@ class VoltCore(EpisodeCore):
             self._action_space = spaces.Discrete(LER + (N_MODES - LER) * self.n_power_levels)
         else:
             self._action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self._supervisor = self._sup_params = self._bus_loads = None
-        if action_mode == "mode":
-            from agents.volt_rules import VoltSupervisorParams, bus_loads_w, volt_supervisor
-
-            self._supervisor = volt_supervisor
-            self._sup_params = VoltSupervisorParams()
-            self._bus_loads = bus_loads_w
         self._resetting = np.zeros(0, dtype=np.int64)
         super().__init__(num_envs, init_soc=self.target_soc if init_soc is None else init_soc,
                          **core_kwargs)
@@ -211,14 +198,10 @@ class VoltCore(EpisodeCore):
     def rule_engine_power_w(self, state, demand) -> np.ndarray:
         """Engine power of the ``"mode"`` action: the supervisor's CS request, else
         the power the demand needs, at least ``mode_engine_min_power_w`` (see
-        :class:`VoltPHEVEnv`, Action)."""
-        p, s = self.params, self._sup_params
-        rule = self._supervisor(p, state, demand, s).engine_power_w
-        need = (np.maximum(self.wheel_demand_w(demand), 0.0) / s.powertrain_efficiency
-                + self._bus_loads(p, demand.ambient_c)
-                + s.soc_gain_w * np.maximum(self.target_soc - state.battery.soc, 0.0))
-        need = np.clip(need, s.engine_min_power_w, self.engine_max_power_w)
-        return np.maximum(np.where(rule > 0.0, rule, need), self.mode_engine_min_power_w)
+        :class:`VoltPHEVEnv`, Action, and
+        :func:`evgym.controllers.volt.mode_engine_power_w`)."""
+        return mode_engine_power_w(self.params, state, demand,
+                                   min_power_w=self.mode_engine_min_power_w)
 
     def controls_from_actions(self, actions, state, demand):
         n = self.num_envs
@@ -397,7 +380,7 @@ class VoltPHEVEnv(CoreEnv):
         speed ramp allow).
 
         - ``"mode"`` (default): ``Discrete(5)``, the mode. The engine power is the
-          built-in supervisor's (``agents.volt_rules.volt_supervisor``,
+          built-in supervisor's (``evgym.controllers.volt.volt_supervisor``,
           called once per step for the batch; its mode is not used) charge-
           sustaining request wherever the rule runs its engine: wheel power /
           0.88 + accessories + HVAC + 400 kW per unit of SOC below the 0.17 target,
@@ -417,7 +400,7 @@ class VoltPHEVEnv(CoreEnv):
         - ``"control"``: ``Discrete(2 + 3 n_power_levels)`` (35 by default), one joint
           control: 0 EV1, 1 EV2, then ``2 + i x n_power_levels + j`` for ER mode
           LER / FER / HER (``i`` = 0 / 1 / 2) at power level ``j`` (as in
-          ``"mode+power"``). This is the DP's control set (``agents.dp.VoltControlSet``,
+          ``"mode+power"``). This is the DP's control set (``evgym.agents.dp.VoltControlSet``,
           same order), with no EV mode repeated at every level: a policy over it (PPO,
           or DQN, which needs a ``Discrete`` space) picks mode and power together.
         - ``"continuous"`` (for SAC): ``Box([-1, -1], [1, 1], float32)``: ``a[0]``

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import evgym  # noqa: F401  (registers the environments)
-from agents.bev_rules import max_regen
+from evgym.controllers.bev import max_regen
 from evgym.cli import main
 from evgym.cycles import load_cycle
 from evgym.discrepancy.log_cycles import cycle_from_log, load_log_cycle

@@ -36,6 +36,8 @@ LAYERS = (
     ("evgym.report", "evgym.tables", "evgym.testing", "evgym.discrepancy"),
     ("evgym.agents",),
     CLI_LAYER,
+    # the docs generator describes the envs, the platoon and the CLI's parsers
+    ("evgym.docgen",),
 )
 
 

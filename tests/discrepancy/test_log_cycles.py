@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import evgym  # noqa: F401  (registers the environments)
-from evgym.controllers.bev import max_regen
 from evgym.cli import main
+from evgym.controllers.bev import max_regen
 from evgym.cycles import load_cycle
 from evgym.discrepancy.log_cycles import cycle_from_log, load_log_cycle
 from evgym.discrepancy.log_formats import convert_file, to_measured, write_converted

@@ -15,8 +15,13 @@ Conventions:
 - ``--json`` prints exactly one JSON object on stdout and nothing else; progress
   messages always go to stderr.
 - Bad user input (an unknown vehicle or cycle, a malformed cycle file or
-  vehicle YAML, a value out of range) prints ``evgym: error: <message>`` on
-  stderr and returns exit status 2, without a traceback.
+  vehicle YAML, a value out of range: the :mod:`evgym.errors` family, and a
+  file that cannot be read or written) prints ``evgym: error: <message>`` on
+  stderr and returns exit status 2, without a traceback (``--debug`` adds it).
+- Any other exception is a bug in evgym, never dressed as the user's mistake:
+  ``evgym: internal error ...`` with the traceback on stderr, exit status 3.
+- An option value may start with a minus sign (``--ambient-c -5,10,25``), as
+  well as be glued with ``=`` (``--ambient-c=-5,10,25``).
 - Units are converted here, at the edge: the library is SI (J, W, m/s); the
   CLI reports Wh, kWh, km, km/h.
 
@@ -29,9 +34,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+
+from evgym.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, EXIT_USER, REPORT_TO, EvgymUserError
 
 PROG = "evgym"
 
@@ -83,16 +91,89 @@ BREAKDOWN_ROWS = (
 BREAKDOWN_OUTSIDE_TERMINAL = ("regenerated", "battery_loss")
 
 
-class UserError(ValueError):
+class UserError(EvgymUserError):
     """A problem with what the user asked for; reported as ``evgym: error: ...``."""
 
 
+# A value that starts with a minus sign but is not an option: a negative number or a
+# comma list that starts with one (-5, -.5, -5e1, -5,10,25). argparse alone takes
+# "-5,10" for an unknown option ("expected one argument").
+_NEGATIVE_VALUE = re.compile(r"-\.?\d")
+
+
 class _Parser(argparse.ArgumentParser):
-    """ArgumentParser whose errors read ``evgym: error: ...`` after the usage line."""
+    """ArgumentParser whose errors read ``evgym: error: ...`` after the usage line,
+    and whose options that take one value accept one that starts with a minus sign
+    (``--ambient-c -5,10``): see :meth:`glue_negative_values`."""
+
+    def __init__(self, *args, **kwargs):
+        # set before super().__init__, which adds -h through add_argument
+        self._value_options: set[str] = set()  # option strings that take one value
+        self._all_options: set[str] = set()
+        self._commands: dict[str, _Parser] = {}  # sub-command name -> its parser
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D401 - argparse API
         self.print_usage(sys.stderr)
-        self.exit(2, f"{PROG}: error: {message}\n")
+        self.exit(EXIT_USER, f"{PROG}: error: {message}\n")
+
+    def add_argument(self, *args, **kwargs):
+        action = super().add_argument(*args, **kwargs)
+        self._all_options.update(action.option_strings)
+        if action.option_strings and action.nargs is None:  # store / append: one value
+            self._value_options.update(action.option_strings)
+        return action
+
+    def add_subparsers(self, **kwargs):
+        action = super().add_subparsers(**kwargs)
+        parser_of = action.add_parser
+
+        def add_parser(name, **kw):
+            p = parser_of(name, **kw)
+            self._commands[name] = p
+            for alias in kw.get("aliases", ()):
+                self._commands[alias] = p
+            return p
+
+        action.add_parser = add_parser
+        return action
+
+    def _value_option(self, token: str) -> bool:
+        """``token`` names an option that takes one value (exactly, or as the one
+        option it abbreviates, as argparse allows)."""
+        if token in self._value_options:
+            return True
+        if not token.startswith("--") or token in self._all_options:
+            return False
+        hits = [o for o in self._all_options if o.startswith(token)]
+        return len(hits) == 1 and hits[0] in self._value_options
+
+    def glue_negative_values(self, args: Sequence[str]) -> list[str]:
+        """``--opt -5,10`` -> ``--opt=-5,10`` where ``--opt`` takes one value and the
+        next token reads as a negative number or number list (not as an option of
+        this parser); tokens after the sub-command follow its parser's options;
+        nothing after ``--``."""
+        out: list[str] = []
+        parser, i, args = self, 0, list(args)
+        while i < len(args):
+            tok = args[i]
+            if tok == "--":
+                return out + args[i:]
+            nxt = args[i + 1] if i + 1 < len(args) else None
+            if (nxt is not None and parser._value_option(tok) and _NEGATIVE_VALUE.match(nxt)
+                    and nxt not in parser._all_options):
+                out.append(f"{tok}={nxt}")
+                i += 2
+                continue
+            if tok in parser._commands:
+                parser = parser._commands[tok]
+            out.append(tok)
+            i += 1
+        return out
+
+    def parse_known_args(self, args=None, namespace=None):
+        args = sys.argv[1:] if args is None else args
+        return super().parse_known_args(self.glue_negative_values(args), namespace)
 
 
 # --------------------------------------------------------------------------- helpers
@@ -244,6 +325,11 @@ def breakdown_rows(summary: dict) -> list[tuple[str, float, float | None]]:
     return rows
 
 
+def _unmet_seconds(summary: dict) -> str:
+    miss = summary.get("unmet_demand")
+    return f" over {miss['seconds']:g} s" if miss and miss["steps"] else ""
+
+
 def format_summary(summary: dict) -> str:
     s = summary
     title = (f"{s['vehicle']} on {s['cycle']}"
@@ -255,7 +341,7 @@ def format_summary(summary: dict) -> str:
         ("consumption", f"{_fmt(s['wh_per_km'])} Wh/km"),
         ("SOC", f"{s['initial_soc']:.4f} -> {s['final_soc']:.4f}"),
         ("shifts", str(s["shifts"])),
-        ("unmet energy", f"{_clean(s['unmet_energy_wh']):.2f} Wh"),
+        ("unmet energy", f"{_clean(s['unmet_energy_wh']):.2f} Wh" + _unmet_seconds(s)),
         ("energy audit error", f"{s['energy_audit_error']:.2e} (relative)"),
     ]
     width = max(len(k) for k, _ in kv)
@@ -336,7 +422,7 @@ def format_volt_summary(summary: dict) -> str:
                             f"{pen['cold_start']:.2f} g, cranking {pen['cranking']:.2f} g, "
                             f"transient {pen['transient']:.2f} g")),
         ("steps at a limit", str(s["limit_steps"])),
-        ("unmet energy", f"{_clean(s['unmet_energy_wh']):.2f} Wh"),
+        ("unmet energy", f"{_clean(s['unmet_energy_wh']):.2f} Wh" + _unmet_seconds(s)),
         ("energy audit error", f"{s['energy_audit_error']:.2e} (relative)"),
     ]
     width = max(len(k) for k, _ in kv)
@@ -439,10 +525,47 @@ def _simulate_volt(args, params) -> int:
     return _emit_run(args, sim, agent, params, "plot_volt_run", format_volt_summary)
 
 
+# A step counts as unmet demand where the powertrain fell short of the trace (wheel
+# traction or battery power it could not deliver) by more than this. ASSUMPTION (ours):
+# 1 W, far above the float noise of the per-step power balance (about 1e-12 W at the
+# 10 kW scale of driving) and far below any shortfall that matters.
+UNMET_DEMAND_W = 1.0
+
+
+def unmet_demand(sim) -> dict:
+    """Where the vehicle could not follow the trace: ``seconds`` (steps whose unmet
+    wheel or battery power exceeds :data:`UNMET_DEMAND_W`, times the step), ``steps``,
+    ``first_s`` (start of the first such step, s from the cycle start, or None) and
+    ``peak_kw`` (the largest shortfall)."""
+    import numpy as np
+
+    t = sim.trace
+    short = (np.maximum(np.asarray(t["unmet_wheel_w"])[:, 0], 0.0)
+             + np.maximum(np.asarray(t["unmet_batt_w"])[:, 0], 0.0))
+    hit = np.flatnonzero(short > UNMET_DEMAND_W)
+    return {"seconds": float(hit.size * sim.dt_s), "steps": int(hit.size),
+            "first_s": float(sim.step_time_s[hit[0]]) if hit.size else None,
+            "peak_kw": float(short.max() / 1000.0) if short.size else 0.0}
+
+
+def _warn_unmet(sim, summary: dict) -> None:
+    miss = summary["unmet_demand"]
+    if not miss["steps"]:
+        return
+    _progress(f"{PROG} simulate: warning: {summary['vehicle']} could not follow the trace "
+              f"{summary['cycle']} for {miss['seconds']:g} s of {sim.cycle.duration_s:g} s "
+              f"({miss['steps']} steps from t = {miss['first_s']:g} s; unmet demand "
+              f"{summary['unmet_energy_wh']:.1f} Wh, at most {miss['peak_kw']:.1f} kW): the "
+              "figures are for the trace as demanded, which this vehicle cannot drive")
+
+
 def _emit_run(args, sim, agent: str, params, plot: str, fmt) -> int:
-    """Plot (``--plot``, with ``evgym.report.<plot>``) and print one simulated run."""
+    """Plot (``--plot``, with ``evgym.report.<plot>``) and print one simulated run;
+    warn on stderr where the vehicle could not follow the trace."""
     sim.meta["agent"] = agent
     summary = sim.summary()
+    summary["unmet_demand"] = unmet_demand(sim)
+    _warn_unmet(sim, summary)
     if args.plot:
         from evgym import report
 
@@ -811,7 +934,10 @@ def cmd_benchmark(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     from evgym.commands import ambient_arg, float_arg
 
-    parser = _Parser(prog=PROG, description="evgym: vehicle energy simulation and benchmarks")
+    parser = _Parser(prog=PROG, description="evgym: vehicle energy simulation and benchmarks",
+                     epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--debug", action="store_true",
+                        help="print the traceback of user errors too (also after COMMAND)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -878,6 +1004,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the results as one JSON object")
     p.set_defaults(func=cmd_benchmark)
     _add_plugin_commands(sub)
+    for command in set(parser._commands.values()):
+        # SUPPRESS: a sub-command without --debug keeps the top level's value
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                             help="print the traceback of user errors too")
     return parser
 
 
@@ -903,12 +1033,52 @@ def _add_plugin_commands(sub) -> None:
             p.set_defaults(func=module.run)
 
 
+EPILOG = f"""\
+exit status:
+  0    success
+  {EXIT_USER}    bad input (an argument, a vehicle YAML, a cycle or log file, a file that
+       cannot be read or written): one line "{PROG}: error: ..." on stderr
+  {EXIT_INTERNAL}    internal error (a bug in evgym): "{PROG}: internal error ..." and the
+       traceback on stderr; please report it to {REPORT_TO}
+  {EXIT_INTERRUPTED}  interrupted (Ctrl-C)
+
+option values may start with a minus sign: --ambient-c -5,10,25 (or --ambient-c=-5,10,25)
+"""
+
+
+def _os_error_message(exc: OSError) -> str:
+    """``PATH: reason`` for an error the OS raised about a file, else the message."""
+    if exc.filename is None or not exc.strerror:
+        return str(exc) or type(exc).__name__
+    target = f" -> {exc.filename2}" if exc.filename2 is not None else ""
+    return f"{exc.filename}{target}: {exc.strerror}"
+
+
+def _report_internal_error(exc: BaseException) -> int:
+    import traceback
+
+    traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+    detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    print(f"{PROG}: internal error (a bug in evgym, not in your input), please report it "
+          f"to {REPORT_TO} with the command and the traceback above: {detail}",
+          file=sys.stderr)
+    return EXIT_INTERNAL
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``evgym``; returns the exit status (see ``EPILOG``).
+
+    User errors (the :class:`evgym.errors.EvgymUserError` family, and
+    :class:`OSError` from a file) print one line; anything else is an internal
+    error, printed with its traceback. ``--debug`` prints the traceback of user
+    errors too.
+    """
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2), already printed
-        return exc.code if isinstance(exc.code, int) else 2
+        return exc.code if isinstance(exc.code, int) else EXIT_USER
+    debug = getattr(args, "debug", False)
     try:
         return args.func(args)
     except BrokenPipeError:  # the reader stopped early (`evgym ... | head`): not an error
@@ -917,13 +1087,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)  # no second error at interpreter exit
         os.dup2(devnull, sys.stdout.fileno())
         return 0
-    except (ValueError, OSError) as exc:  # ConfigError, CycleFormatError are ValueErrors
-        msg = str(exc) or type(exc).__name__
-        print(f"{PROG}: error: {msg}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except (EvgymUserError, OSError) as exc:
+        if debug:
+            import traceback
+
+            traceback.print_exception(type(exc), exc, exc.__traceback__, file=sys.stderr)
+        msg = (_os_error_message(exc) if isinstance(exc, OSError)
+               else str(exc) or type(exc).__name__)
+        print(f"{PROG}: error: {msg}", file=sys.stderr)
+        return EXIT_USER
+    except Exception as exc:  # a bug: never reported as the user's mistake
+        return _report_internal_error(exc)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -27,10 +27,12 @@ from typing import Any, TypeVar
 
 import yaml
 
+from evgym.errors import EvgymUserError
+
 T = TypeVar("T")
 
 
-class ConfigError(ValueError):
+class ConfigError(EvgymUserError):
     """A configuration file or mapping is invalid; the message names file and key."""
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from evgym.cycles import DriveCycle
+from evgym.errors import EvgymUserError
 from evgym.vehicles.bev import BEVControls, BEVParams, StepDemand, bev_step, initial_state
 from evgym.vehicles.volt import (
     ENGINE_TO_BATTERY_EFFICIENCY,
@@ -179,7 +180,7 @@ def cycle_demands(cycle: DriveCycle, batch: int, ambient_c: float | None):
     if not np.allclose(steps["dt_s"], dt):
         d = np.asarray(steps["dt_s"])
         k = int(np.argmax(~np.isclose(d, dt)))
-        raise ValueError(
+        raise EvgymUserError(
             f"cycle '{cycle.name}' ({cycle.source}) is not uniformly sampled: steps from "
             f"{d.min():g} to {d.max():g} s, the first uneven one of {d[k]:g} s at "
             f"t = {float(cycle.time_s[k]):g} s; resample it (cycle.resample(dt_s), "
@@ -200,14 +201,14 @@ def _check_init_soc(init_soc, params) -> float:
     try:
         x = float(init_soc)
     except (TypeError, ValueError):
-        raise ValueError(f"init_soc is a fraction in [0, 1], got {init_soc!r}") from None
+        raise EvgymUserError(f"init_soc is a fraction in [0, 1], got {init_soc!r}") from None
     if isinstance(init_soc, bool) or not (np.isfinite(x) and 0.0 <= x <= 1.0):
-        raise ValueError(f"init_soc is a fraction in [0, 1], got {init_soc!r}")
+        raise EvgymUserError(f"init_soc is a fraction in [0, 1], got {init_soc!r}")
     soc_min = params.battery.soc_min
     if x <= soc_min:
-        raise ValueError(f"init_soc {x:g} is at or below {params.name}'s soc_min "
-                         f"({soc_min:g}): the battery could not discharge, so every traction "
-                         "demand would go unmet; start above it")
+        raise EvgymUserError(f"init_soc {x:g} is at or below {params.name}'s soc_min "
+                             f"({soc_min:g}): the battery could not discharge, so every traction "
+                             "demand would go unmet; start above it")
     return x
 
 

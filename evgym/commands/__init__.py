@@ -1,6 +1,9 @@
 """CLI subcommands that live in their own modules: add_parser(subparsers), run(args)."""
 
+import contextlib
 import math
+
+from evgym.errors import EvgymUserError
 
 
 def json_safe(x):
@@ -60,3 +63,21 @@ def ambient_arg():
     from evgym.cycles.cycle import AMBIENT_RANGE_C
 
     return float_arg(*AMBIENT_RANGE_C, "an ambient temperature in degC")
+
+
+@contextlib.contextmanager
+def agent_spec_errors(flag: str):
+    """Report the agents layer's check of an agent spec as a user error.
+
+    The agents package (``agents.protocol.agent_info``, ``agents.harness.check_agents``,
+    ``agents.platoon`` policy loading) raises plain ``ValueError`` for an unknown
+    agent, one that does not drive the vehicle or a policy that does not fit the
+    env: the user's ``flag`` was wrong. Wrap only those checks, never a run, so
+    that a bug elsewhere stays an internal error.
+    """
+    try:
+        yield
+    except EvgymUserError:
+        raise
+    except ValueError as exc:
+        raise EvgymUserError(f"{flag}: {exc}") from exc

@@ -23,7 +23,8 @@ import argparse
 import json
 import sys
 
-from evgym.commands import ambient_arg, int_arg
+from evgym.commands import agent_spec_errors, ambient_arg, int_arg
+from evgym.errors import EvgymUserError
 
 VEHICLES = ("volt", "bolt", "bolt2")
 DEFAULT_CYCLES = "udds,hwfet,us06"
@@ -75,44 +76,40 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _error(message: str) -> int:
-    print(f"evgym: error: {message}", file=sys.stderr)
-    return 2
-
-
 def _progress(message: str) -> None:
     print(f"evgym: {message}", file=sys.stderr, flush=True)
 
 
 def run(args) -> int:
-    """Run ``evgym evaluate``; returns the exit status (2 for bad input)."""
+    """Run ``evgym evaluate``; returns the exit status (bad input raises the
+    :class:`evgym.errors.EvgymUserError` family, which ``evgym`` reports with
+    status 2)."""
     from agents import harness
     from evgym.cycles import load_cycle
 
     agents = _split(args.agents or DEFAULT_AGENTS[args.vehicle])
     cycles = _split(args.cycles)
     if not agents:
-        return _error("--agents names no agent")
+        raise EvgymUserError("--agents names no agent")
     if not cycles:
-        return _error("--cycles names no cycle")
-    try:
-        _, params, env_id, kind = harness.resolve_vehicle(args.vehicle)
+        raise EvgymUserError("--cycles names no cycle")
+    _, params, env_id, kind = harness.resolve_vehicle(args.vehicle)
+    with agent_spec_errors("--agents"):  # before any run
         harness.check_agents(agents, kind, args.vehicle, env_id, mode=args.mode,
                              params=params)
-        for c in cycles:
-            load_cycle(c)
-    except (ValueError, OSError) as exc:
-        return _error(str(exc) or type(exc).__name__)
-    try:
-        results = harness.evaluate(args.vehicle, agents, cycles, mode=args.mode,
-                                   seeds=args.seeds, warm=not args.cold_start,
-                                   ambient_c=args.ambient_c, progress=_progress)
-        report = None
-        if args.out:
-            report = harness.write_report(results, args.out)
-            _progress(f"wrote {report}")
-    except (ValueError, OSError) as exc:
-        return _error(str(exc) or type(exc).__name__)
+    names = [load_cycle(c).name for c in cycles]  # unknown or malformed: a user error
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise EvgymUserError(f"--cycles: {', '.join(repr(n) for n in repeated)} more than "
+                             "once (results and gaps to DP are keyed by cycle name); give "
+                             "each cycle once, each with its own name")
+    results = harness.evaluate(args.vehicle, agents, cycles, mode=args.mode,
+                               seeds=args.seeds, warm=not args.cold_start,
+                               ambient_c=args.ambient_c, progress=_progress)
+    report = None
+    if args.out:
+        report = harness.write_report(results, args.out)
+        _progress(f"wrote {report}")
     if args.json:
         obj = {"results": harness.json_rows(results)}
         if report is not None:

@@ -28,7 +28,8 @@ from __future__ import annotations
 import json
 import sys
 
-from evgym.commands import ambient_arg, json_safe
+from evgym.commands import agent_spec_errors, ambient_arg, int_arg, json_safe
+from evgym.errors import EvgymUserError
 
 DEFAULT_VEHICLES = "volt,bolt2,bolt"
 
@@ -47,7 +48,7 @@ def add_parser(subparsers):
                    help="ambient temperature in degC (default: the cycle's, else 20)")
     p.add_argument("--no-drafting", dest="drafting", action="store_false",
                    help="followers' aero drag as if alone on the road")
-    p.add_argument("--seed", type=int, default=0, help="episode seed (default 0)")
+    p.add_argument("--seed", type=int_arg(0), default=0, help="episode seed (default 0)")
     p.add_argument("--json", action="store_true", help="print the report as one JSON object")
     p.add_argument("--plot", metavar="FILE.png", help="write a PNG of speeds and gaps")
     p.set_defaults(func=run)
@@ -57,7 +58,7 @@ def add_parser(subparsers):
 def _vehicles(text: str) -> list[str]:
     names = [v.strip() for v in text.split(",") if v.strip()]
     if not names:
-        raise ValueError(f"--vehicles must name at least one follower, got {text!r}")
+        raise EvgymUserError(f"--vehicles must name at least one follower, got {text!r}")
     return names
 
 
@@ -67,7 +68,8 @@ def run(args) -> int:
 
     kwargs = {}
     if args.agents.strip().lower() != "idm":
-        kwargs = env_kwargs_of(args.agents)
+        with agent_spec_errors("--agents"):
+            kwargs = env_kwargs_of(args.agents)
     if args.vehicles is not None:
         kwargs["vehicles"] = _vehicles(args.vehicles)
     elif "vehicles" not in kwargs:
@@ -76,7 +78,8 @@ def run(args) -> int:
     if args.agents.strip().lower() == "idm":
         kwargs["powertrain"] = "rule"
     env = platoon_v0.parallel_env(**kwargs)
-    controller = make_platoon_controller(args.agents, env)
+    with agent_spec_errors("--agents"):
+        controller = make_platoon_controller(args.agents, env)
     report = rollout(env, controller, seed=args.seed, record=bool(args.plot))
     trace = report.pop("trace", None)
     report["agents"] = args.agents

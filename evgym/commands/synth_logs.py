@@ -18,6 +18,7 @@ logs its truth.json lists, and truth.json), and nothing else.
 from __future__ import annotations
 
 from evgym.commands import int_arg
+from evgym.errors import EvgymUserError
 
 
 def add_parser(subparsers):
@@ -61,14 +62,14 @@ def _floats(text: str, flag: str, lo: float, hi: float, unit: str) -> list[float
         try:
             value = float(item)
         except ValueError:
-            raise ValueError(f"{flag}: {item!r} is not a number") from None
+            raise EvgymUserError(f"{flag}: {item!r} is not a number") from None
         if not lo <= value <= hi:  # NaN fails too
-            raise ValueError(f"{flag}: {item} is not a number in [{lo:g}, {hi:g}] {unit}")
+            raise EvgymUserError(f"{flag}: {item} is not a number in [{lo:g}, {hi:g}] {unit}")
         if value in out:
-            raise ValueError(f"{flag}: {item} is given twice")
+            raise EvgymUserError(f"{flag}: {item} is given twice")
         out.append(value)
     if not out:
-        raise ValueError(f"{flag} needs at least one value")
+        raise EvgymUserError(f"{flag} needs at least one value")
     return out
 
 
@@ -77,7 +78,7 @@ def vehicle_mapping(vehicle: str | None, config: str | None):
     from evgym.vehicles.loader import read_vehicle_mapping, resolve_vehicle_path
 
     if bool(vehicle) == bool(config):
-        raise ValueError("give exactly one of --vehicle NAME or --config YAML")
+        raise EvgymUserError("give exactly one of --vehicle NAME or --config YAML")
     path = resolve_vehicle_path(vehicle or config)
     return read_vehicle_mapping(path), (vehicle or str(path))
 
@@ -87,41 +88,50 @@ def run(args) -> int:
 
     from evgym.discrepancy.effects import get_effect
     from evgym.discrepancy.logs import AMBIENT_RANGE_C
-    from evgym.discrepancy.synth import parse_effect_spec, synth_logs
+    from evgym.discrepancy.synth import inert_effects, parse_effect_spec, synth_logs
 
     hidden: dict[str, dict[str, float]] = {}
     for spec in args.effect:
         effect, values = parse_effect_spec(spec)
         if effect in hidden:
-            raise ValueError(f"--effect: {effect} is given twice; give each effect once, "
-                             "with all its values")
+            raise EvgymUserError(f"--effect: {effect} is given twice; give each effect once, "
+                                 "with all its values")
         hidden[effect] = values
     removed: list[str] = []
     for item in args.remove:
         effect = get_effect(item.strip()).name
         if effect in hidden:
-            raise ValueError(f"--effect {effect} and --remove {effect}: an effect is either "
-                             "hidden or removed; give one of them")
+            raise EvgymUserError(f"--effect {effect} and --remove {effect}: an effect is either "
+                                 "hidden or removed; give one of them")
         if effect in removed:
-            raise ValueError(f"--remove: {effect} is given twice")
+            raise EvgymUserError(f"--remove: {effect} is given twice")
         removed.append(effect)
     cycles = []
     for c in args.cycles.split(","):
         c = c.strip()
         if c in cycles:
-            raise ValueError(f"--cycles: {c!r} is given twice")
+            raise EvgymUserError(f"--cycles: {c!r} is given twice")
         if c:
             cycles.append(c)
     if not cycles:
-        raise ValueError("--cycles needs at least one cycle")
+        raise EvgymUserError("--cycles needs at least one cycle")
     # the range the log loader accepts, so that every log written can be read back
     ambients = _floats(args.ambient_c, "--ambient-c", *AMBIENT_RANGE_C, "degC")
     mapping, name = vehicle_mapping(args.vehicle, args.config)
+    inert = inert_effects(mapping, hidden, removed)
+    for effect, values in inert.items():
+        shown = ", ".join(f"{k}={v:g}" for k, v in values.items())
+        print(f"evgym synth-logs: warning: --effect {effect} hides nothing: its values "
+              f"({shown}) are the vehicle's own, so the logs match the nominal model there; "
+              f"to test the diagnosis on {effect}, diagnose the model without it: evgym "
+              f"diagnose --without {effect} ...", file=sys.stderr)
+    hidden_now = [e for e in hidden if e not in inert]
     logs = synth_logs(mapping, hidden=hidden, removed=removed, cycles=cycles,
                       ambients_c=ambients, seed=args.seed, out=args.out, exact=args.exact,
                       fmt=args.format, vehicle_name=name, overwrite=args.overwrite)
     print(f"wrote {len(logs)} logs to {args.out} (hidden: "
-          f"{', '.join(hidden) or 'nothing'}"
+          f"{', '.join(hidden_now) or 'nothing'}"
+          + (f"; not hidden, as the model's own: {', '.join(inert)}" if inert else "")
           + (f"; removed: {', '.join(removed)}" if removed else "")
           + f"; truth in {args.out}/truth.json)",
           file=sys.stderr)

@@ -42,6 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
+from evgym.errors import EvgymUserError
+
 __all__ = [
     "CycleFormatError",
     "DriveCycle",
@@ -64,6 +66,22 @@ ARRAYS_LABEL = "<arrays>"
 # streets are about 35-37 %. A larger |grade| almost certainly means percent
 # was passed where rise/run was expected.
 MAX_ABS_GRADE = 1.0
+# Speed and acceleration of a cycle file (read_cycle_csv; DriveCycle arrays are not
+# held to them, so that synthetic step traces stay possible from Python). Guards
+# against unit mistakes, as the log loader's limits (evgym/discrepancy/logs.py):
+# ASSUMPTION (ours): no road drive cycle exceeds 250 km/h (about 69 m/s). The bundled
+# cycles peak at 91 (UDDS), 96 (HWFET), 129 (US06) and 131 km/h (WLTC 3b); the
+# vehicles modelled are road cars, and 250 km/h is the speed at which fast production
+# cars are commonly limited. A km/h trace read as m/s exceeds it as soon as the trace
+# passes 69 km/h (every bundled cycle would).
+MAX_SPEED_MPS = 250.0 / 3.6
+# ASSUMPTION (ours): |acceleration| between two samples of at most 15 m/s^2 (about
+# 1.5 g). A road tyre transmits about mu * g with a tyre-road friction coefficient mu
+# of about 1 on dry asphalt (common vehicle-dynamics figure), so a road vehicle cannot
+# follow a trace much beyond 1 g either way; 1.5 g leaves margin for sensor noise in
+# recorded traces. The bundled cycles stay within 3.8 m/s^2 (US06). A time column in
+# minutes, or speed in the wrong unit, lands far above it.
+MAX_ABS_ACCEL_MPS2 = 15.0
 # Ambient temperature: the range the vehicle models are offered for, shared by the
 # cycle files, the envs' options and every command's --ambient-c. ASSUMPTION (ours):
 # the usual automotive operating range, -40..55 degC (the papers validate their
@@ -100,7 +118,7 @@ _ALIASES = {"wltc_3b": "wltc3b", "wltc": "wltc3b"}
 # --------------------------------------------------------------------------- errors
 
 
-class CycleFormatError(ValueError):
+class CycleFormatError(EvgymUserError):
     """A drive cycle (file or arrays) is malformed.
 
     The message starts with the file (or ``"<arrays>"``), then the row (as
@@ -366,7 +384,7 @@ class DriveCycle:
         if abs(grid[-1] - t1) <= tol:
             grid[-1] = t1
         if grid.size < 2:
-            raise ValueError(
+            raise EvgymUserError(
                 f"dt_s={dt:g} is longer than the cycle {self.name!r} ({self.duration_s:g} s); "
                 "resampling would leave fewer than 2 samples"
             )
@@ -798,6 +816,7 @@ def _build_cycle(values, rows, columns, *, label, name, source) -> DriveCycle:
     if i is not None:
         raw = speed[i] / columns["speed_mps"].scale  # as written in the file
         raise where.error(f"speed must be >= 0, got {raw:g}", "speed_mps", i)
+    _check_plausible_motion(time_s, speed, columns["speed_mps"].scale, where)
     if "altitude_m" in values:
         grade = grade_from_altitude(time_s, speed, np.asarray(values["altitude_m"]))
     elif "grade" in values:
@@ -807,6 +826,28 @@ def _build_cycle(values, rows, columns, *, label, name, source) -> DriveCycle:
     ambient = np.asarray(values["ambient_c"], dtype=float) if "ambient_c" in values else None
     _check_cycle_arrays(time_s, speed, grade, ambient, where)
     return DriveCycle(name, time_s, speed, grade, ambient, source)
+
+
+def _check_plausible_motion(time_s: np.ndarray, speed_mps: np.ndarray, scale: float,
+                            where: _Where) -> None:
+    """Raise CycleFormatError at the first sample above :data:`MAX_SPEED_MPS`, or the
+    first step whose acceleration exceeds :data:`MAX_ABS_ACCEL_MPS2` (the row named is
+    the step's end); ``scale`` converts the file's speed unit to m/s."""
+    i = _first(speed_mps > MAX_SPEED_MPS)
+    if i is not None:
+        raise where.error(
+            f"speed {speed_mps[i] / scale:g} ({speed_mps[i] * KPH_PER_MPS:g} km/h) at t = "
+            f"{time_s[i]:g} s is above {MAX_SPEED_MPS * KPH_PER_MPS:g} km/h, faster than a "
+            "road drive cycle goes; is the speed in the unit its column name says?",
+            "speed_mps", i)
+    accel = np.diff(speed_mps) / np.diff(time_s)
+    k = _first(np.abs(accel) > MAX_ABS_ACCEL_MPS2)
+    if k is not None:
+        raise where.error(
+            f"acceleration {accel[k]:g} m/s^2 ({accel[k] / 9.80665:.1f} g) from t = "
+            f"{time_s[k]:g} s to {time_s[k + 1]:g} s is beyond +-{MAX_ABS_ACCEL_MPS2:g} "
+            "m/s^2, more than road tyres can transmit; are time in s and speed in the unit "
+            "its column name says?", "speed_mps", k + 1)
 
 
 # --------------------------------------------------------------------------- bundled cycles
@@ -869,7 +910,7 @@ def load_cycle(name_or_path: str | os.PathLike, *, dt_s: float | None = None) ->
     if cycle is None:
         path = Path(name_or_path)
         if not path.is_file():
-            raise ValueError(_unknown_cycle_message(name_or_path, path))
+            raise EvgymUserError(_unknown_cycle_message(name_or_path, path))
         cycle = read_cycle_csv(path)
     return cycle if dt_s is None else cycle.resample(dt_s)
 

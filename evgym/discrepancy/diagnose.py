@@ -47,6 +47,7 @@ from evgym.discrepancy.effects import (
 )
 from evgym.discrepancy.replay import ReplayInputs, inputs_from_log, run_logs
 from evgym.discrepancy.schema import COLUMNS
+from evgym.errors import EvgymUserError
 
 __all__ = ["Diagnosis", "FittedEffect", "PreparedLog", "diagnose", "prepare_logs",
            "binned_residuals", "energy_errors", "DIAGNOSIS_SIGNALS", "REGIME_BINS"]
@@ -165,7 +166,7 @@ def prepare_logs(logs, vehicle, *, dt_s: float = 1.0, controls: str = "auto",
     except (TypeError, ValueError):
         dt = math.nan
     if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt_s must be a number > 0, got {dt_s!r}")
+        raise EvgymUserError(f"dt_s must be a number > 0, got {dt_s!r}")
     kind = vehicle_kind(vehicle)
     need = ENERGY_INPUTS[kind]
     seen: dict[str, str] = {}
@@ -173,21 +174,21 @@ def prepare_logs(logs, vehicle, *, dt_s: float = 1.0, controls: str = "auto",
         where = f"{log.source}: log {log.name!r}"
         missing = [s for s in need if not log.has(s)]
         if missing:
-            raise ValueError(
+            raise EvgymUserError(
                 f"{where} has no {' or '.join(missing)} column: a {kind} diagnosis needs "
                 f"{', '.join(need)} in every log (its gap is the {ENERGY_LABEL[kind]} error)"
                 + ("; is this a log of another vehicle?" if kind == "volt" else ""))
         steps = math.floor((log.end_s - log.start_s) / dt + 1e-9)  # as on_grid
         if steps < MIN_STEPS:
-            raise ValueError(
+            raise EvgymUserError(
                 f"{where} is too short: its speed trace spans {log.end_s - log.start_s:g} s, "
                 f"{steps} step(s) of dt_s={dt:g} s; the diagnosis needs at least "
                 f"{MIN_STEPS} steps ({MIN_STEPS * dt:g} s), as it takes each signal's "
                 "noise level from step-to-step differences")
         if log.name in seen:
-            raise ValueError(f"logs must have distinct names: {seen[log.name]} and "
-                             f"{log.source} are both named {log.name!r} (metadata 'name', "
-                             "else the file name); rename one")
+            raise EvgymUserError(f"logs must have distinct names: {seen[log.name]} and "
+                                 f"{log.source} are both named {log.name!r} (metadata 'name', "
+                                 "else the file name); rename one")
         seen[log.name] = log.source
     out = []
     for log in logs:
@@ -213,11 +214,11 @@ def prepare_logs(logs, vehicle, *, dt_s: float = 1.0, controls: str = "auto",
         wanted = {s.strip() for s in holdout.split(",") if s.strip()}
         missing = wanted - set(names)
         if missing:
-            raise ValueError(f"holdout names unknown logs: {', '.join(sorted(missing))}")
+            raise EvgymUserError(f"holdout names unknown logs: {', '.join(sorted(missing))}")
         for p in out:
             p.held_out = p.name in wanted
         if all(p.held_out for p in out):
-            raise ValueError("holdout leaves no log to fit on")
+            raise EvgymUserError("holdout leaves no log to fit on")
     return out
 
 
@@ -499,17 +500,17 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
     say = progress or (lambda msg: None)
     if isinstance(max_effects, bool) or not isinstance(max_effects, (int, np.integer)) \
             or max_effects < 1:
-        raise ValueError(f"max_effects must be an integer >= 1, got {max_effects!r}")
+        raise EvgymUserError(f"max_effects must be an integer >= 1, got {max_effects!r}")
     base = vehicle_from_mapping(mapping, "<model>")
     kind = vehicle_kind(base)
     names = list(effects) if effects is not None else effect_names(base)
     for n in names:
         eff = get_effect(n)
         if not eff.applies_to(base):
-            raise ValueError(f"effect '{n}' does not apply to a {kind} vehicle")
+            raise EvgymUserError(f"effect '{n}' does not apply to a {kind} vehicle")
     logs = list(logs)
     if not logs:
-        raise ValueError("diagnose needs at least one log")
+        raise EvgymUserError("diagnose needs at least one log")
     prepared = prepare_logs(logs, base, dt_s=dt_s, controls=controls, holdout=holdout)
     fit_idx = [i for i, p in enumerate(prepared) if not p.held_out] or list(
         range(len(prepared)))
@@ -517,8 +518,8 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
     signals = tuple(s for s in DIAGNOSIS_SIGNALS[kind]
                     if any(s in p.measured for p in fit_logs))
     if not signals:
-        raise ValueError("the logs have none of the signals the diagnosis compares: "
-                         f"{', '.join(DIAGNOSIS_SIGNALS[kind])}")
+        raise EvgymUserError("the logs have none of the signals the diagnosis compares: "
+                             f"{', '.join(DIAGNOSIS_SIGNALS[kind])}")
 
     # nominal residuals and noise levels
     say(f"replaying {len(prepared)} logs with the nominal model")

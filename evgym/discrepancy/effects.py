@@ -44,6 +44,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
+from evgym.errors import EvgymUserError
+
 __all__ = [
     "EFFECTS", "Effect", "EffectParam", "apply_effects", "effect_names", "get_effect",
     "KeyEffect", "map_batch_leaves", "register_effect", "remove_effects", "set_key", "stack_params",
@@ -133,15 +135,16 @@ class Effect(ABC):
         names = [p.name for p in self.params]
         unknown = sorted(set(values) - set(names))
         if unknown:
-            raise ValueError(f"{where}effect '{self.name}' has no parameter "
-                             f"{', '.join(map(repr, unknown))} (parameters: {', '.join(names)})")
+            raise EvgymUserError(f"{where}effect '{self.name}' has no parameter "
+                                 f"{', '.join(map(repr, unknown))} "
+                                 f"(parameters: {', '.join(names)})")
         out = self.typical()
         for p in self.params:
             if p.name in values:
                 v = float(values[p.name])
                 if not (p.lo <= v <= p.hi):
-                    raise ValueError(f"{where}effect '{self.name}': {p.name} = {v} {p.unit} "
-                                     f"is outside its bounds [{p.lo}, {p.hi}]")
+                    raise EvgymUserError(f"{where}effect '{self.name}': {p.name} = {v} {p.unit} "
+                                         f"is outside its bounds [{p.lo}, {p.hi}]")
                 out[p.name] = v
         return out
 
@@ -207,7 +210,7 @@ def get_effect(name: str) -> Effect:
 
         close = difflib.get_close_matches(name, list(EFFECTS), n=1)
         hint = f"; did you mean '{close[0]}'?" if close else ""
-        raise ValueError(f"unknown effect '{name}'{hint} (known: {', '.join(EFFECTS)})")
+        raise EvgymUserError(f"unknown effect '{name}'{hint} (known: {', '.join(EFFECTS)})")
     return EFFECTS[name]
 
 
@@ -221,8 +224,8 @@ def apply_effects(mapping: Mapping, vehicle, values: Mapping[str, Mapping[str, f
     for name, vals in values.items():
         eff = get_effect(name)
         if not eff.applies_to(vehicle):
-            raise ValueError(f"effect '{name}' does not apply to a {vehicle_kind(vehicle)} "
-                             f"vehicle (it applies to: {', '.join(eff.vehicles)})")
+            raise EvgymUserError(f"effect '{name}' does not apply to a {vehicle_kind(vehicle)} "
+                                 f"vehicle (it applies to: {', '.join(eff.vehicles)})")
         full = {**eff.current(vehicle), **{k: float(v) for k, v in vals.items()}}
         eff.check_values(full)
         eff.write(out, vehicle, full)

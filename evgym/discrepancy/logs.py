@@ -69,6 +69,7 @@ from evgym.discrepancy.schema import (
     SPEED_COLUMNS,
     TIME_COLUMN,
 )
+from evgym.errors import EvgymUserError
 
 __all__ = [
     "GriddedLog",
@@ -113,7 +114,7 @@ _INITIAL_SIGNALS = ("soc", "coolant_c", "catalyst_c", "mode", "gear")
 # --------------------------------------------------------------------------- errors
 
 
-class LogFormatError(ValueError):
+class LogFormatError(EvgymUserError):
     """A measured log (file, table or arrays) is malformed.
 
     The message starts with the file (``"<memory>"`` for arrays), then the row

@@ -25,6 +25,7 @@ import numpy as np
 
 from evgym.discrepancy.effects import map_batch_leaves, vehicle_kind
 from evgym.discrepancy.schema import COLUMNS
+from evgym.errors import EvgymUserError
 from evgym.vehicles.bev import BEVControls, BEVParams, StepDemand, bev_step
 from evgym.vehicles.bev import initial_state as bev_initial_state
 
@@ -70,8 +71,8 @@ def inputs_from_log(glog, vehicle, controls: str = "auto") -> ReplayInputs:
     if kind == "volt":
         have = all(k in sig for k in ("mode", "eng_speed_radps", "eng_torque_nm"))
         if controls == "log" and not have:
-            raise ValueError(f"log '{glog.name}' ({glog.source}) has no mode / eng_speed / "
-                             "eng_torque columns to replay the Volt's controls from")
+            raise EvgymUserError(f"log '{glog.name}' ({glog.source}) has no mode / eng_speed / "
+                                 "eng_torque columns to replay the Volt's controls from")
         if have and controls != "model":
             ctrl["mode"] = np.rint(np.asarray(sig["mode"])).astype(np.int64)
             ctrl["eng_power_w"] = np.maximum(
@@ -79,7 +80,7 @@ def inputs_from_log(glog, vehicle, controls: str = "auto") -> ReplayInputs:
     else:
         have = "gear" in sig and vehicle.n_gears > 1
         if controls == "log" and vehicle.n_gears > 1 and not have:
-            raise ValueError(f"log '{glog.name}' ({glog.source}) has no gear column")
+            raise EvgymUserError(f"log '{glog.name}' ({glog.source}) has no gear column")
         if have and controls != "model":
             ctrl["gear"] = np.rint(np.asarray(sig["gear"])).astype(np.int64)
     speed = np.asarray(glog.speed_mps, dtype=float)
@@ -103,8 +104,8 @@ def inputs_from_log(glog, vehicle, controls: str = "auto") -> ReplayInputs:
         w = np.asarray(glog.points["wheel_speed_radps"])
         speed = np.where(w < COLUMNS["wheel_speed_radps"].resolution, 0.0, w * radius)
     if "soc" not in glog.initial:
-        raise ValueError(f"log '{glog.name}' ({glog.source}) has no soc column: the replay "
-                         "needs the initial state of charge")
+        raise EvgymUserError(f"log '{glog.name}' ({glog.source}) has no soc column: the replay "
+                             "needs the initial state of charge")
     return ReplayInputs(speed_mps=speed,
                         grade=np.asarray(glog.grade, dtype=float),
                         ambient_c=np.asarray(glog.ambient_c, dtype=float),
@@ -160,7 +161,7 @@ def run_logs(params, inputs: list[ReplayInputs], members: int,
     L, P = len(inputs), int(members)
     dts = {float(i.dt_s) for i in inputs}
     if len(dts) != 1:
-        raise ValueError(f"logs replayed together need one step size, got {sorted(dts)}")
+        raise EvgymUserError(f"logs replayed together need one step size, got {sorted(dts)}")
     dt = dts.pop()
     n_max = max(i.n_steps for i in inputs)
 

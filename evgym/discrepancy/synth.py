@@ -29,6 +29,7 @@ import numpy as np
 from evgym.discrepancy.effects import apply_effects, get_effect, remove_effects, vehicle_kind
 from evgym.discrepancy.replay import ReplayInputs, run_model
 from evgym.discrepancy.sensors import DEFAULT_KINDS, DEFAULT_SENSORS, apply_overrides, measure
+from evgym.errors import EvgymUserError
 
 __all__ = ["cycle_from_spec", "parse_effect_spec", "synth_logs", "LOGGED"]
 
@@ -54,12 +55,12 @@ def parse_effect_spec(text: str) -> tuple[str, dict[str, float]]:
         for item in rest.split(","):
             key, eq, val = item.partition("=")
             if not eq:
-                raise ValueError(f"--effect {text!r}: expected param=value, got {item!r}")
+                raise EvgymUserError(f"--effect {text!r}: expected param=value, got {item!r}")
             try:
                 values[key.strip()] = float(val)
             except ValueError:
-                raise ValueError(f"--effect {text!r}: {key.strip()} = {val!r} is not a "
-                                 "number") from None
+                raise EvgymUserError(f"--effect {text!r}: {key.strip()} = {val!r} is not a "
+                                     "number") from None
         eff.check_values(values, where=f"--effect {text!r}: ")
     return eff.name, values
 
@@ -83,9 +84,9 @@ def cycle_from_spec(spec: str):
         try:
             window = (float(a), float(b))
         except ValueError:
-            raise ValueError(f"cycle {spec!r}: expected NAME[start_s:end_s]") from None
+            raise EvgymUserError(f"cycle {spec!r}: expected NAME[start_s:end_s]") from None
         if not colon:
-            raise ValueError(f"cycle {spec!r}: expected NAME[start_s:end_s]")
+            raise EvgymUserError(f"cycle {spec!r}: expected NAME[start_s:end_s]")
     cyc = load_cycle(name)
     if window is not None:
         cyc = cyc.segment(*window)
@@ -97,9 +98,9 @@ def cycle_from_spec(spec: str):
     try:
         k = int(times)
     except ValueError:
-        raise ValueError(f"cycle {spec!r}: repetitions after '*' must be an integer") from None
+        raise EvgymUserError(f"cycle {spec!r}: repetitions after '*' must be an integer") from None
     if k < 1:
-        raise ValueError(f"cycle {spec!r}: repetitions must be >= 1")
+        raise EvgymUserError(f"cycle {spec!r}: repetitions must be >= 1")
     t, v = cyc.time_s - cyc.time_s[0], cyc.speed_mps
     span = t[-1] + (t[1] - t[0])
     times_s = np.concatenate([t + i * span for i in range(k)])
@@ -114,6 +115,30 @@ def _hidden_vehicle(mapping: Mapping, hidden: Mapping[str, Mapping[str, float]])
 
     base = vehicle_from_mapping(mapping, "<base>")
     return vehicle_from_mapping(apply_effects(mapping, base, hidden), "<hidden effects>")
+
+
+def inert_effects(mapping: Mapping, hidden: Mapping[str, Mapping[str, float]],
+                  removed: Sequence[str] = ()) -> dict[str, dict[str, float]]:
+    """The hidden effects that hide nothing: name -> values, for each effect whose
+    values (as written into the truth model) equal the nominal model's own (the
+    vehicle of ``mapping`` with ``removed`` switched off), e.g. ``hvac_load`` at its
+    typical magnitude on the Bolt, whose config holds those very slopes. Their logs
+    are the nominal model's; to test the diagnosis on such an effect, switch it off
+    in the model instead (``evgym diagnose --without NAME``)."""
+    from evgym.vehicles.loader import vehicle_from_mapping
+
+    nominal = vehicle_from_mapping(mapping, "<config>")
+    if removed:
+        mapping = remove_effects(mapping, nominal, removed)
+        nominal = vehicle_from_mapping(mapping, "<config>")
+    out = {}
+    for name, values in hidden.items():
+        eff = get_effect(name)
+        truth = vehicle_from_mapping(apply_effects(mapping, nominal, {name: values}),
+                                     "<hidden effect>")
+        if eff.current(truth) == eff.current(nominal):
+            out[eff.name] = dict(eff.current(truth))
+    return out
 
 
 def initial_soc(vehicle) -> float:
@@ -135,29 +160,29 @@ def _check_request(cycles, ambients_c, seed, hidden, removed):
     from evgym.discrepancy.logs import AMBIENT_RANGE_C
 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        raise EvgymUserError(f"seed must be an integer >= 0, got {seed!r}")
     lo, hi = AMBIENT_RANGE_C
     ambients = []
     for amb in ambients_c:
         try:
             a = float(amb)
         except (TypeError, ValueError):
-            raise ValueError(f"ambient temperature {amb!r} is not a number") from None
+            raise EvgymUserError(f"ambient temperature {amb!r} is not a number") from None
         if not lo <= a <= hi:  # what the log loader accepts (NaN fails too)
-            raise ValueError(f"ambient temperature {a:g} degC is outside [{lo:g}, {hi:g}] "
-                             "degC, the range the log loader accepts")
+            raise EvgymUserError(f"ambient temperature {a:g} degC is outside [{lo:g}, {hi:g}] "
+                                 "degC, the range the log loader accepts")
         if a in ambients:
-            raise ValueError(f"ambient temperature {a:g} degC is given twice")
+            raise EvgymUserError(f"ambient temperature {a:g} degC is given twice")
         ambients.append(a)
     if not ambients or not cycles:
-        raise ValueError("synth_logs needs at least one cycle and one ambient temperature")
+        raise EvgymUserError("synth_logs needs at least one cycle and one ambient temperature")
     overlap = sorted(set(hidden) & set(removed))
     if overlap:
-        raise ValueError(f"effect {', '.join(overlap)} is both hidden and removed; give "
-                         "each effect once")
+        raise EvgymUserError(f"effect {', '.join(overlap)} is both hidden and removed; give "
+                             "each effect once")
     twice = sorted({n for n in removed if removed.count(n) > 1})
     if twice:
-        raise ValueError(f"effect {', '.join(twice)} is removed twice")
+        raise EvgymUserError(f"effect {', '.join(twice)} is removed twice")
     loaded, names = [], {}
     for cname in cycles:
         cyc = cycle_from_spec(cname) if isinstance(cname, str) else cname
@@ -175,7 +200,7 @@ def _check_request(cycles, ambients_c, seed, hidden, removed):
                 else:
                     why = (f"ambient temperatures {b:g} and {a:g} degC round to one whole "
                            "degC in the name")
-                raise ValueError(f"two logs would be named {name!r}: {why}")
+                raise EvgymUserError(f"two logs would be named {name!r}: {why}")
             names[name] = (label, a)
         loaded.append(cyc)
     return loaded, ambients
@@ -198,30 +223,30 @@ def _prepare_out(out_dir: Path, overwrite: bool) -> None:
     if not overwrite:
         shown = ", ".join(present[:5]) + (", ..." if len(present) > 5 else "")
         what = f"{len(present)} logs ({shown})" if present else "a truth.json"
-        raise ValueError(f"{out_dir}: the folder already holds {what}; new logs would mix "
-                         "with them (pass --overwrite to replace what an earlier synth-logs "
-                         "run wrote there, or give another folder)")
+        raise EvgymUserError(f"{out_dir}: the folder already holds {what}; new logs would mix "
+                             "with them (pass --overwrite to replace what an earlier synth-logs "
+                             "run wrote there, or give another folder)")
     ours: list[str] = []
     if truth.exists():
         try:
             listed = json.loads(truth.read_text(encoding="utf-8"))["logs"]
         except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise ValueError(f"{truth}: not a truth.json that synth-logs wrote ({exc!s}); "
-                             "nothing was deleted") from None
+            raise EvgymUserError(f"{truth}: not a truth.json that synth-logs wrote ({exc!s}); "
+                                 "nothing was deleted") from None
         if not isinstance(listed, list):
-            raise ValueError(f"{truth}: 'logs' must be a list of file names; nothing was "
-                             "deleted")
+            raise EvgymUserError(f"{truth}: 'logs' must be a list of file names; nothing was "
+                                 "deleted")
         for entry in listed:
             if not isinstance(entry, str) or Path(entry).name != entry \
                     or _log_suffix(Path(entry)) is None:
-                raise ValueError(f"{truth}: 'logs' entry {entry!r} is not a log file name "
-                                 "in this folder; nothing was deleted")
+                raise EvgymUserError(f"{truth}: 'logs' entry {entry!r} is not a log file name "
+                                     "in this folder; nothing was deleted")
             ours.append(entry)
     foreign = [n for n in present if n not in ours]
     if foreign:
-        raise ValueError(f"{out_dir}: holds logs that truth.json does not list, so "
-                         f"synth-logs did not write them: {', '.join(foreign)}; move them or "
-                         "give another folder (nothing was deleted)")
+        raise EvgymUserError(f"{out_dir}: holds logs that truth.json does not list, so "
+                             f"synth-logs did not write them: {', '.join(foreign)}; move them or "
+                             "give another folder (nothing was deleted)")
     for entry in ours:
         path = out_dir / entry
         if path.is_file():
@@ -255,8 +280,9 @@ def synth_logs(mapping: Mapping, *, hidden: Mapping[str, Mapping[str, float]] | 
     removed = [get_effect(n).name for n in removed]
     cycles = list(cycles)
     if fmt not in ("csv", "parquet"):
-        raise ValueError(f"fmt must be 'csv' or 'parquet', got {fmt!r}")
+        raise EvgymUserError(f"fmt must be 'csv' or 'parquet', got {fmt!r}")
     loaded, ambients = _check_request(cycles, ambients_c, seed, hidden, removed)
+    inert = inert_effects(mapping, hidden, removed)
     removed_values = {}
     if removed:
         nominal = vehicle_from_mapping(mapping, "<config>")
@@ -323,11 +349,18 @@ def synth_logs(mapping: Mapping, *, hidden: Mapping[str, Mapping[str, float]] | 
             else:
                 logs.append(_in_memory(log_from_arrays, name, samples, meta))
     if out_dir is not None:
-        (out_dir / "truth.json").write_text(json.dumps(
-            {"vehicle": vehicle_name or truth.name, "hidden": hidden,
-             "removed": removed_values, "seed": int(seed),
-             "cycles": list(cycles), "ambients_c": ambients, "logs": index},
-            indent=2) + "\n")
+        record = {"vehicle": vehicle_name or truth.name,
+                  "hidden": {n: v for n, v in hidden.items() if n not in inert},
+                  "removed": removed_values, "seed": int(seed),
+                  "cycles": list(cycles), "ambients_c": ambients, "logs": index}
+        if inert:  # asked for, but equal to the model's own: nothing hidden
+            record["not_hidden"] = inert
+            record["note"] = (f"{', '.join(inert)}: the values asked for equal the vehicle "
+                              "model's own, so the logs do not differ from the nominal "
+                              "model there; to test the diagnosis on such an effect, "
+                              "diagnose the model without it (evgym diagnose --without "
+                              "NAME)")
+        (out_dir / "truth.json").write_text(json.dumps(record, indent=2) + "\n")
     return logs
 
 

@@ -156,6 +156,7 @@ from evgym.envs.volt_env import (
     ENGINE_SPEED_SCALE_RADPS,
     TIME_SINCE_SWITCH_SCALE_S,
 )
+from evgym.errors import EvgymUserError
 from evgym.multiagent.drafting import DEFAULT_DRAFTING, NO_DRAFTING, DraftingModel
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import BEVControls, BEVParams, StepDemand, bev_step, feasible_gear
@@ -243,14 +244,14 @@ class _Follower:
     def __init__(self, spec, powertrain: str):
         params = spec if isinstance(spec, (BEVParams, VoltParams)) else load_vehicle(spec)
         if not isinstance(params, (BEVParams, VoltParams)):
-            raise ValueError(f"vehicle {spec!r} is a {type(params).__name__}, not a BEV or "
-                             "Volt-type PHEV")
+            raise EvgymUserError(f"vehicle {spec!r} is a {type(params).__name__}, not a BEV or "
+                                 "Volt-type PHEV")
         self.params = params
         self.name = params.name
         self.is_volt = isinstance(params, VoltParams)
         if not self.is_volt and params.n_gears > MAX_GEARS:
-            raise ValueError(f"vehicle {params.name!r} has {params.n_gears} gears; the platoon "
-                             f"observation holds at most {MAX_GEARS}")
+            raise EvgymUserError(f"vehicle {params.name!r} has {params.n_gears} gears; the platoon "
+                                 f"observation holds at most {MAX_GEARS}")
         self.length_m = VEHICLE_LENGTHS_M.get(params.name, LEADER_LENGTH_M)
         self.powertrain = powertrain
         if self.is_volt:

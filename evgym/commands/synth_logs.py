@@ -3,14 +3,16 @@
 Usage::
 
     evgym synth-logs --vehicle bolt --effect hvac_load --effect headwind:wind_mps=4 \\
-        --cycles udds,hwfet --ambient-c=-8,5,20,32 --seed 1 --out logs/
+        --cycles udds,hwfet --ambient-c -8,5,20,32 --seed 1 --out logs/
 
-(write ``--ambient-c=LIST`` with ``=`` when the list starts with a minus sign).
+(``--ambient-c=-8,5,20,32`` works too).
 
 One log per (cycle, ambient) combination, with the sensor traits of a CAN
 logger (evgym/discrepancy/sensors.py). An effect named without values takes its
 typical magnitude (``evgym effects``). What was hidden (``--effect``) and removed
-(``--remove``) goes to ``OUT/truth.json``. A folder that already holds logs is
+(``--remove``) goes to ``OUT/truth.json``; an effect whose values are the model's
+own hides nothing: a warning says so, and truth.json lists it under
+``not_hidden`` (with a ``note``), not under ``hidden``. A folder that already holds logs is
 refused; ``--overwrite`` replaces what an earlier synth-logs run wrote there (the
 logs its truth.json lists, and truth.json), and nothing else.
 """
@@ -36,8 +38,8 @@ def add_parser(subparsers):
                    help="comma list of distinct bundled cycles or CSV paths (default udds)")
     p.add_argument("--ambient-c", default="20", metavar="LIST",
                    help="comma list of distinct ambient temperatures, degC, within "
-                        "[-60, 70] as the log loader accepts (default 20); write "
-                        "--ambient-c=-8,5 when it starts with a minus sign")
+                        "[-60, 70] as the log loader accepts (default 20), e.g. "
+                        "--ambient-c -8,5,20")
     p.add_argument("--seed", type=int_arg(0), default=0, help="noise seed (default 0)")
     p.add_argument("--format", choices=("csv", "parquet"), default="csv",
                    help="log file format (default csv)")

@@ -622,7 +622,9 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Drive
 
     ``name`` defaults to the file stem. A UTF-8 byte-order mark and CRLF line
     endings are accepted. Raises :class:`CycleFormatError` naming the file, row
-    and column for a malformed file; ``OSError`` if it cannot be opened.
+    and column for a malformed file, and for a trace faster than
+    :data:`MAX_SPEED_MPS` or with an acceleration beyond :data:`MAX_ABS_ACCEL_MPS2`;
+    ``OSError`` if it cannot be opened.
     """
     path = Path(path)
     label = str(path)

@@ -345,10 +345,11 @@ def test_cycle_format_error_is_value_error():
 
 def test_units_kph_mph_mps(tmp_path):
     kph = read_cycle_csv(write(tmp_path / "a.csv", "time_s,speed_kph\n0,0\n1,36\n2,72\n"))
-    mph = read_cycle_csv(write(tmp_path / "b.csv", "time_s,speed_mph\n0,0\n1,10\n2,60\n"))
+    # 10 mph/s: within the acceleration bound (MAX_ABS_ACCEL_MPS2)
+    mph = read_cycle_csv(write(tmp_path / "b.csv", "time_s,speed_mph\n0,0\n1,10\n2,20\n"))
     mps = read_cycle_csv(write(tmp_path / "c.csv", "time_s,speed_mps\n0,0\n1,10\n2,20\n"))
     np.testing.assert_allclose(kph.speed_mps, [0.0, 10.0, 20.0], rtol=1e-12)
-    np.testing.assert_allclose(mph.speed_mps, [0.0, 4.4704, 26.8224], rtol=1e-12)
+    np.testing.assert_allclose(mph.speed_mps, [0.0, 4.4704, 8.9408], rtol=1e-12)
     np.testing.assert_allclose(mps.speed_mps, kph.speed_mps, rtol=1e-12)
     assert kph.name == "a" and kph.source == str(tmp_path / "a.csv")
     assert read_cycle_csv(tmp_path / "a.csv", name="mine").name == "mine"

@@ -323,3 +323,32 @@ def test_synth_logs_of_an_inert_effect_equal_the_nominal_model():
     key = "batt_current_a"
     assert np.array_equal(nominal.values[key], inert.values[key])
     assert not np.array_equal(nominal.values[key], hot.values[key])
+
+
+# --------------------------------------------------------------------------- found by trying
+
+
+def test_cycle_segment_outside_the_cycle_is_a_user_error(capsys, tmp_path):
+    rc, _, err = run(capsys, "synth-logs", "--vehicle", "bolt", "--cycles", "udds[0:99999]",
+                     "--out", str(tmp_path / "o"))
+    assert rc == EXIT_USER
+    assert err == "evgym: error: segment [0, 99999] s is outside cycle 'udds' [0, 1369] s\n"
+
+
+def test_diagnosing_a_bev_on_volt_logs_is_a_user_error(capsys, tmp_path):
+    logs = tmp_path / "volt_logs"
+    rc, _, _ = run(capsys, "synth-logs", "--vehicle", "volt", "--cycles", "udds[0:60]",
+                   "--exact", "--out", str(logs))
+    assert rc == 0
+    rc, _, err = run(capsys, "diagnose", "--vehicle", "bolt", "--logs", str(logs),
+                     "--out", str(tmp_path / "diag"))
+    assert rc == EXIT_USER  # was a KeyError deep in the energy comparison
+    assert "has a fuel_rate_gps column" in err and "another vehicle" in err
+    assert "Traceback" not in err
+
+
+def test_diagnose_with_no_log_path(capsys, tmp_path):
+    rc, _, err = run(capsys, "diagnose", "--vehicle", "bolt", "--logs", ",",
+                     "--out", str(tmp_path / "d"))
+    assert rc == EXIT_USER
+    assert err == "evgym: error: --logs ',' names no log file or folder\n"

@@ -23,6 +23,7 @@ import json
 import sys
 
 from evgym.commands import int_arg, json_safe
+from evgym.errors import EvgymUserError
 
 
 def add_parser(subparsers):
@@ -73,6 +74,8 @@ def run(args) -> int:
         mapping = remove_effects(mapping, vehicle_from_mapping(mapping), removed)
         name = f"{name} without {', '.join(removed)}"
     paths = [s.strip() for item in args.logs for s in item.split(",") if s.strip()]
+    if not paths:
+        raise EvgymUserError(f"--logs {','.join(args.logs)!r} names no log file or folder")
     for p in paths:
         if not Path(p).exists():
             raise FileNotFoundError(f"--logs {p}: no such log file or folder")

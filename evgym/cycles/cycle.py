@@ -396,7 +396,7 @@ class DriveCycle:
         Samples strictly inside the window are kept; the two ends are linearly
         interpolated when they fall between samples. The result keeps the
         parent's clock (its ``time_s[0] == start_s``) and name; subtract
-        ``time_s[0]`` for a zero-based clock. Raises ``ValueError`` unless
+        ``time_s[0]`` for a zero-based clock. Raises ``EvgymUserError`` (a ValueError) unless
         ``time_s[0] <= start_s < end_s <= time_s[-1]``.
         """
         start = float(start_s)
@@ -404,9 +404,10 @@ class DriveCycle:
         t0, t1 = float(self.time_s[0]), float(self.time_s[-1])
         tol = _time_tol(t1)
         if not (math.isfinite(start) and math.isfinite(end)) or not start < end:
-            raise ValueError(f"segment needs finite start_s < end_s, got {start_s!r}, {end_s!r}")
+            raise EvgymUserError(f"segment needs finite start_s < end_s, got {start_s!r}, "
+                                 f"{end_s!r}")
         if start < t0 - tol or end > t1 + tol:
-            raise ValueError(
+            raise EvgymUserError(
                 f"segment [{start:g}, {end:g}] s is outside cycle {self.name!r} [{t0:g}, {t1:g}] s"
             )
         start, end = max(start, t0), min(end, t1)

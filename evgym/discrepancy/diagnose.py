@@ -178,6 +178,10 @@ def prepare_logs(logs, vehicle, *, dt_s: float = 1.0, controls: str = "auto",
                 f"{where} has no {' or '.join(missing)} column: a {kind} diagnosis needs "
                 f"{', '.join(need)} in every log (its gap is the {ENERGY_LABEL[kind]} error)"
                 + ("; is this a log of another vehicle?" if kind == "volt" else ""))
+        if kind == "bev" and log.has("fuel_rate_gps"):
+            raise EvgymUserError(f"{where} has a fuel_rate_gps column, which a battery-"
+                                 "electric vehicle does not have; is this a log of another "
+                                 "vehicle?")
         steps = math.floor((log.end_s - log.start_s) / dt + 1e-9)  # as on_grid
         if steps < MIN_STEPS:
             raise EvgymUserError(

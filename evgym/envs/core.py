@@ -48,6 +48,7 @@ from gymnasium import spaces
 
 from evgym.cycles import DriveCycle, load_cycle
 from evgym.cycles.cycle import AMBIENT_RANGE_C
+from evgym.errors import EvgymUserError
 from evgym.vehicles.rows import scatter_rows
 
 # Scales of the cycle features (docs/design.md "Envs": documented, scaled features).
@@ -157,7 +158,7 @@ def load_cycle_set(cycles, dt_s: float | None) -> tuple[list[DriveCycle], float]
         cycles = [cycles]
     cycles = list(cycles)
     if not cycles:
-        raise ValueError("cycles must name at least one cycle, got an empty list")
+        raise EvgymUserError("cycles must name at least one cycle, got an empty list")
     dt = _positive(dt_s, "dt_s", allow_none=True)
     loaded = []
     for spec in cycles:
@@ -166,20 +167,20 @@ def load_cycle_set(cycles, dt_s: float | None) -> tuple[list[DriveCycle], float]
         elif isinstance(spec, (str, os.PathLike)):
             cyc = load_cycle(spec, dt_s=dt)
         else:
-            raise ValueError("cycles must be cycle names, CSV paths or DriveCycle objects, "
-                             f"got {spec!r}")
+            raise EvgymUserError("cycles must be cycle names, CSV paths or DriveCycle objects, "
+                                 f"got {spec!r}")
         loaded.append(cyc)
     steps = []
     for cyc in loaded:
         d = np.diff(cyc.time_s)
         if not np.allclose(d, d[0], rtol=1e-6, atol=1e-9):
-            raise ValueError(f"cycle {cyc.name!r} is not uniformly sampled (steps from "
-                             f"{d.min():g} to {d.max():g} s); pass dt_s=1.0 to resample it")
+            raise EvgymUserError(f"cycle {cyc.name!r} is not uniformly sampled (steps from "
+                                 f"{d.min():g} to {d.max():g} s); pass dt_s=1.0 to resample it")
         steps.append(float(d[0]))
     if not np.allclose(steps, steps[0], rtol=1e-6):
         listing = ", ".join(f"{c.name}: {s:g} s" for c, s in zip(loaded, steps, strict=True))
-        raise ValueError(f"cycles have different time steps ({listing}); pass dt_s=... to "
-                         "resample them all onto one step")
+        raise EvgymUserError(f"cycles have different time steps ({listing}); pass dt_s=... to "
+                             "resample them all onto one step")
     return loaded, (steps[0] if dt is None else dt)
 
 

@@ -780,7 +780,7 @@ def _vehicle_file(name: str):
 
     try:
         return resolve_vehicle_path(name).resolve()
-    except ValueError:
+    except EvgymUserError:  # ConfigError
         return name  # unknown: reported by the run with its own message
 
 

@@ -29,6 +29,8 @@ import sys
 
 import numpy as np
 
+from evgym.errors import EvgymUserError
+
 
 def add_parser(subparsers):
     p = subparsers.add_parser("logs", help="convert foreign logger exports to schema logs")
@@ -79,11 +81,11 @@ def run_convert(args) -> int:
     for conv, _log in results:
         target = out / f"{Path(conv.source).stem}.csv"
         if target in targets:
-            raise ValueError(f"{conv.source} and {targets[target]} would both be written to "
-                             f"{target}; convert them into different folders")
+            raise EvgymUserError(f"{conv.source} and {targets[target]} would both be written to "
+                                 f"{target}; convert them into different folders")
         if target.resolve() == Path(conv.source).resolve():
-            raise ValueError(f"{target} is the input file {conv.source}; the input is never "
-                             "written: choose another --out")
+            raise EvgymUserError(f"{target} is the input file {conv.source}; the input is never "
+                                 "written: choose another --out")
         if target.exists() and not args.overwrite:
             raise FileExistsError(f"{target} exists; pass --overwrite to replace it")
         targets[target] = conv.source
@@ -120,7 +122,7 @@ def run_cycle(args) -> int:
     from evgym.discrepancy.logs import load_logs
 
     if not (args.dt > 0 and args.dt < float("inf")):
-        raise ValueError(f"--dt must be a positive number of seconds, got {args.dt!r}")
+        raise EvgymUserError(f"--dt must be a positive number of seconds, got {args.dt!r}")
     if args.log_format:
         from evgym.discrepancy.log_formats import load_foreign_logs
 
@@ -133,11 +135,11 @@ def run_cycle(args) -> int:
     cycles = [cycle_from_log(log, args.dt) for log in logs]
     targets = [out / f"{c.name}.csv" for c in cycles]
     if len(set(targets)) != len(targets):
-        raise ValueError("two logs have one name; their cycles would overwrite each other")
+        raise EvgymUserError("two logs have one name; their cycles would overwrite each other")
     sources = {Path(log.source).resolve() for log in logs}
     for target in targets:
         if target.resolve() in sources:
-            raise ValueError(f"{target} is an input log; choose another --out")
+            raise EvgymUserError(f"{target} is an input log; choose another --out")
         if target.exists() and not args.overwrite:
             raise FileExistsError(f"{target} exists; pass --overwrite to replace it")
     out.mkdir(parents=True, exist_ok=True)

@@ -38,6 +38,7 @@ import numpy as np
 from evgym.cycles import DriveCycle
 from evgym.discrepancy.logs import MeasuredLog, _point_means, _time_tol, load_log
 from evgym.discrepancy.schema import COLUMNS
+from evgym.errors import EvgymUserError
 
 __all__ = ["cycle_from_log", "load_log_cycle"]
 
@@ -47,12 +48,12 @@ def cycle_from_log(log: MeasuredLog, dt_s: float = 1.0, *, name: str | None = No
     """The log's route as a drive cycle on a ``dt_s`` grid (module docstring)."""
     if isinstance(dt_s, bool) or not isinstance(dt_s, (int, float)) \
             or not math.isfinite(dt_s) or dt_s <= 0:
-        raise ValueError(f"dt_s must be a positive number of seconds, got {dt_s!r}")
+        raise EvgymUserError(f"dt_s must be a positive number of seconds, got {dt_s!r}")
     t0, t1 = log.start_s, log.end_s
     n = math.floor((t1 - t0) / dt_s + 1e-9)
     if n < 1:
-        raise ValueError(f"log {log.name!r}: its speed trace ({t1 - t0:g} s) is shorter than "
-                         f"one step of dt_s={dt_s:g} s")
+        raise EvgymUserError(f"log {log.name!r}: its speed trace ({t1 - t0:g} s) is shorter than "
+                             f"one step of dt_s={dt_s:g} s")
     grid = t0 + dt_s * np.arange(n + 1)
     tol = _time_tol(grid[0], grid[-1])
     speed = _point_means(log.times["speed_mps"], log.values["speed_mps"], grid, dt_s, tol)
@@ -73,7 +74,7 @@ def load_log_cycle(path: str | os.PathLike, *, log_format=None, dt_s: float = 1.
                    max_gap_s: float = 5.0) -> DriveCycle:
     """Read one log (a schema log, or an export with ``log_format``) as a drive cycle."""
     if os.path.isdir(path):
-        raise ValueError(f"{os.fspath(path)}: a folder; give one log file per cycle")
+        raise EvgymUserError(f"{os.fspath(path)}: a folder; give one log file per cycle")
     if log_format is None:
         log = load_log(path, max_gap_s=max_gap_s)
     else:

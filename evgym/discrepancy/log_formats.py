@@ -74,6 +74,7 @@ from evgym.discrepancy.logs import (
     _Where,
 )
 from evgym.discrepancy.schema import ALIASES, ALTITUDE_COLUMN, COLUMNS, TIME_COLUMN
+from evgym.errors import EvgymUserError
 
 __all__ = [
     "UNITS",
@@ -689,7 +690,7 @@ def _input_files(paths: Iterable[str | os.PathLike] | str | os.PathLike) -> list
         else:
             files.append(p)
     if not files:
-        raise ValueError("need at least one log path")
+        raise EvgymUserError("need at least one log path")
     return files
 
 

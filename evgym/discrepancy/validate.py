@@ -37,6 +37,7 @@ import numpy as np
 from evgym.discrepancy.effects import vehicle_kind
 from evgym.discrepancy.logs import LogFormatError, MeasuredLog, _step_means, _time_tol
 from evgym.discrepancy.replay import inputs_from_log, run_logs
+from evgym.errors import EvgymUserError
 
 __all__ = ["LogValidation", "Validation", "validate_logs", "summarize"]
 
@@ -136,10 +137,10 @@ def validate_logs(vehicle, logs: list[MeasuredLog], dt_s: float = 1.0,
                   hvac: str = "log") -> Validation:
     """Replay every log with ``vehicle`` (a BEV) in one batch; compare (module docstring)."""
     if vehicle_kind(vehicle) != "bev":
-        raise ValueError(f"validate compares a BEV's battery energy; {vehicle.name!r} is a "
-                         f"{vehicle_kind(vehicle)}")
+        raise EvgymUserError(f"validate compares a BEV's battery energy; {vehicle.name!r} is a "
+                             f"{vehicle_kind(vehicle)}")
     if not logs:
-        raise ValueError("no logs to validate on")
+        raise EvgymUserError("no logs to validate on")
     if hvac not in ("log", "model"):
         raise ValueError(f"hvac must be 'log' or 'model', got {hvac!r}")
     names = [log.name for log in logs]

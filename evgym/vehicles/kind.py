@@ -3,6 +3,7 @@ one answer for the whole package (envs, platoon, harness, discrepancy workflow).
 
 from __future__ import annotations
 
+from evgym.errors import EvgymUserError
 from evgym.vehicles.bev import BEVParams
 from evgym.vehicles.loader import load_vehicle
 from evgym.vehicles.volt import VoltParams
@@ -28,7 +29,8 @@ def vehicle_params(vehicle, kinds: tuple[str, ...] = ("bev", "volt")):
     """Parameters of ``vehicle``: a parameter object (BEVParams, VoltParams) as it is,
     else a bundled vehicle name or a vehicle YAML path, loaded
     (:func:`~evgym.vehicles.loader.load_vehicle`); checked to be one of ``kinds``
-    (ValueError naming the vehicle and what it is otherwise)."""
+    (:class:`~evgym.errors.EvgymUserError`, a ValueError, naming the vehicle and
+    what it is otherwise)."""
     unknown = [k for k in kinds if k not in _KINDS]
     if not kinds or unknown:
         raise ValueError(f"kinds must name one or more of {', '.join(_KINDS)}, got {kinds!r}")
@@ -37,6 +39,6 @@ def vehicle_params(vehicle, kinds: tuple[str, ...] = ("bev", "volt")):
     else:
         params, named = load_vehicle(vehicle), vehicle
     if not isinstance(params, tuple(_KINDS[k][0] for k in kinds)):
-        raise ValueError(f"vehicle {named!r} is a {type(params).__name__}, not a "
+        raise EvgymUserError(f"vehicle {named!r} is a {type(params).__name__}, not a "
                          + " or ".join(_KINDS[k][1] for k in kinds))
     return params

@@ -24,6 +24,7 @@ from evgym.discrepancy.log_formats import (
     write_converted,
 )
 from evgym.discrepancy.logs import LogFormatError, load_log, log_from_arrays
+from evgym.errors import EvgymUserError
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SUMMER = DATA / "real_logs" / "bmw_i3_TripA03_excerpt.csv"
@@ -372,7 +373,7 @@ def test_cli_diagnose_reads_foreign_logs_with_log_format(tmp_path, monkeypatch, 
 
     def fake_diagnose(mapping, logs, **kw):
         seen["logs"] = logs
-        raise ValueError("stop after reading")
+        raise EvgymUserError("stop after reading")  # a user error: exit status 2
 
     monkeypatch.setattr(diagnose_module, "diagnose", fake_diagnose)
     assert main(["diagnose", "--vehicle", "bolt", "--log-format", BMW, "--logs",

@@ -427,3 +427,23 @@ def test_cli_summary_flags_a_battery_that_emptied(monkeypatch, capsys):
     udds = next(line for line in out if "udds" in line)
     hwfet = next(line for line in out if "hwfet" in line)
     assert "BATTERY EMPTY at step 228" in udds and "EMPTY" not in hwfet
+
+
+def test_cli_json_stdout_is_only_the_report(monkeypatch, capsys):
+    """What training prints (SB3's progress bar and log write to stdout) goes to
+    stderr, so ``evgym train --json`` stdout parses as the report."""
+    import json
+
+    from evgym.cli import main
+
+    report = {"final_evaluation": {}, "timesteps": 64}
+
+    def noisy_train(*a, **k):
+        print("  12%|#         | 8/64 [00:01<00:07]")  # what a progress bar draws
+        return report
+
+    monkeypatch.setattr(tr, "train", noisy_train)
+    assert main(["train", "--preset", "volt-ppo-mode", "--out", "somewhere", "--json"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out) == report
+    assert "8/64" in captured.err

@@ -29,6 +29,7 @@ by :func:`run`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 
@@ -98,8 +99,11 @@ def run(args) -> int:
     cfg = tr.resolve_config(args.env, args.algo, preset=args.preset, config=args.config,
                             steps=args.steps, seed=args.seed, num_envs=args.num_envs,
                             max_minutes=args.max_minutes)
-    report = tr.train(cfg, args.out, progress=True, verbose=1 if args.verbose else 0,
-                      overwrite=args.overwrite)
+    # SB3's progress bar (tqdm.rich) and its verbose log print to stdout; they are
+    # progress, so they go to stderr and stdout stays the command's result
+    with contextlib.redirect_stdout(sys.stderr):
+        report = tr.train(cfg, args.out, progress=True, verbose=1 if args.verbose else 0,
+                          overwrite=args.overwrite)
     if args.json:
         sys.stdout.write(json.dumps(report, indent=2) + "\n")
     else:

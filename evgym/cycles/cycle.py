@@ -30,8 +30,10 @@ skipped.
 
 from __future__ import annotations
 
+import codecs
 import csv
 import difflib
+import io
 import math
 import os
 from collections.abc import Iterable
@@ -608,11 +610,20 @@ def read_cycle_csv(path: str | os.PathLike, *, name: str | None = None) -> Drive
     """
     path = Path(path)
     label = str(path)
+    text = _decode_utf8(path.read_bytes(), label)
+    return _parse_cycle(io.StringIO(text, newline=""), label=label, name=name or path.stem,
+                        source=label)
+
+
+def _decode_utf8(raw: bytes, label: str) -> str:
+    """File bytes as text (a UTF-8 byte-order mark dropped); the error names row and byte."""
+    skip = len(codecs.BOM_UTF8) if raw.startswith(codecs.BOM_UTF8) else 0
     try:
-        with open(path, encoding="utf-8-sig", newline="") as fh:
-            return _parse_cycle(fh, label=label, name=name or path.stem, source=label)
+        return raw[skip:].decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise CycleFormatError(f"not UTF-8 text ({exc.reason})", file=label) from None
+        at = skip + exc.start
+        raise CycleFormatError(f"not UTF-8 text ({exc.reason} at byte {at})", file=label,
+                               row=raw.count(b"\n", 0, at) + 1) from None
 
 
 def _parse_cycle(lines: Iterable[str], *, label: str, name: str, source: str) -> DriveCycle:

@@ -45,6 +45,7 @@ copies. pyarrow and SciPy (for altitude -> grade) are imported only when needed.
 
 from __future__ import annotations
 
+import codecs
 import copy
 import csv
 import difflib
@@ -52,6 +53,7 @@ import gzip
 import io
 import math
 import os
+import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -626,14 +628,20 @@ def _log_suffix(path: Path) -> str | None:
 
 def _read_csv(path: Path, label: str, gz: bool):
     """Cells of a CSV log as strings per column, its metadata and row numbering."""
-    opener = gzip.open if gz else open
+    raw = path.read_bytes()
+    if gz:
+        try:
+            raw = gzip.decompress(raw)
+        except (gzip.BadGzipFile, EOFError, zlib.error) as exc:
+            raise LogFormatError(f"not a valid gzip file ({exc})", file=label) from None
+    skip = len(codecs.BOM_UTF8) if raw.startswith(codecs.BOM_UTF8) else 0
     try:
-        with opener(path, "rt", encoding="utf-8-sig", newline="") as fh:
-            return _parse_csv(fh, label)
+        text = raw[skip:].decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise LogFormatError(f"not UTF-8 text ({exc.reason})", file=label) from None
-    except (gzip.BadGzipFile, EOFError) as exc:
-        raise LogFormatError(f"not a valid gzip file ({exc})", file=label) from None
+        at = skip + exc.start
+        raise LogFormatError(f"not UTF-8 text ({exc.reason} at byte {at})", file=label,
+                             row=raw.count(b"\n", 0, at) + 1) from None
+    return _parse_csv(io.StringIO(text, newline=""), label)
 
 
 def _parse_csv(fh, label: str):
@@ -1103,6 +1111,13 @@ def _build_log(name: str, source: str, where: _Where, columns: Mapping[str, Any]
         target = "grade" if canon == "altitude_m" else canon
         times[target] = time[sig.idx] - offsets.get(target, 0.0)
         values[target] = sig.si
+        shifted = times[target]
+        if target in offsets and not (np.all(np.isfinite(shifted))
+                                      and np.all(np.diff(shifted) > 0.0)):
+            raise where.meta(
+                f"metadata 'offsets_s': {offsets[target]:g} s for {sig.column!r} leaves its time "
+                "stamps non-finite or no longer strictly increasing (float rounding); an offset "
+                "is a logging delay of seconds", "offsets_s")
     if layout.altitude is not None:
         alt_t = times["grade"]
         if alt_t.size < 2:

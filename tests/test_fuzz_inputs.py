@@ -23,6 +23,7 @@ Temporary folders are made inside the test (not pytest's function-scoped
 from __future__ import annotations
 
 import contextlib
+import gzip
 import hashlib
 import math
 import os
@@ -510,17 +511,32 @@ def _check_log_file(path: Path) -> None:
             assert np.all(np.diff(outcome.times[key]) > 0.0), key
 
 
+# How a CSV log is stored: plain, gzip, or gzip with bytes flipped at a position.
+PACKING = st.one_of(st.just(("csv",)), st.just(("gz",)),
+                    st.tuples(st.just("gz"), st.floats(0.0, 1.0)))
+
+
 @FUZZ
-@given(case=LOG_CASES)
+@given(case=LOG_CASES, packing=PACKING)
+# offsets_s that round the time stamps together, or beyond float range: bare ValueError
 @example(case=((["time_s", "speed_kph"], [["0.0", "1.0"], ["1e-300", "2.0"]], []), [],
-               ["offsets_s: {speed_kph: 1e300}"]))
+               ["offsets_s: {speed_kph: 1e300}"]), packing=("csv",))
 @example(case=((["time_s", "speed_kph"], [["0.0", "1.0"], ["1.0", "2.0"]], []), [],
-               ["offsets_s: {speed_kph: 1e308}"]))
-def test_fuzzed_log_csv_loads_or_raises_log_format_error(case):
+               ["offsets_s: {speed_kph: 1e308}"]), packing=("csv",))
+# a corrupt deflate stream: zlib.error
+@example(case=((["time_s", "speed_kph"], [[_fmt(i), "1.0"] for i in range(200)], []), [], []),
+         packing=("gz", 0.1))
+def test_fuzzed_log_csv_loads_or_raises_log_format_error(case, packing):
     (header, rows, meta), mutations, bad_meta = case
+    body = _log_csv_body(header, rows, meta, mutations, bad_meta)
+    if packing[0] == "gz":
+        body = gzip.compress(body, mtime=0)
+        if len(packing) > 1:
+            i = min(int(packing[1] * len(body)), len(body) - 2)
+            body = body[:i] + bytes([body[i] ^ 0xFF, body[i + 1] ^ 0xFF]) + body[i + 2:]
     with _scratch() as folder:
-        path = folder / "fuzzed_log.csv"
-        path.write_bytes(_log_csv_body(header, rows, meta, mutations, bad_meta))
+        path = folder / ("fuzzed_log.csv.gz" if packing[0] == "gz" else "fuzzed_log.csv")
+        path.write_bytes(body)
         _check_log_file(path)
 
 

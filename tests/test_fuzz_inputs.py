@@ -280,7 +280,8 @@ def _table_mutation(n_cols: int) -> st.SearchStrategy:
         st.tuples(st.just("dup_time"), row),
         st.tuples(st.just("swap_rows"), row),
         st.tuples(st.just("negate"), row, col),
-        st.tuples(st.just("huge"), row, col, st.sampled_from(["1e300", "1e30", "-1e30"])),
+        st.tuples(st.just("huge"), row, col, st.sampled_from(
+            ["1e300", "1e30", "-1e30", "1e7", "1e12"])),
         st.tuples(st.just("drop_col"), col),
         st.tuples(st.just("rename_col"), col, st.sampled_from(
             ["x", "", " ", "Time_S", "speed", "speed_kmh", "grade", "TIME_S", "time_s",
@@ -405,12 +406,16 @@ CYCLE_CASES = cycle_tables().flatmap(
     lambda t: st.tuples(st.just(t), st.lists(_table_mutation(len(t[0])), max_size=3)))
 
 
-def _check_cycle(body: bytes) -> None:
+def _check_cycle(body: bytes, dt_s: float | None) -> None:
     with _scratch() as folder:
         path = folder / "fuzzed_cycle.csv"
         path.write_bytes(body)
-        outcome = _load_or_typed_error(load_cycle, path, CycleFormatError)
-        if isinstance(outcome, CycleFormatError):
+        outcome = _load_or_typed_error(lambda p: load_cycle(p, dt_s=dt_s), path, ValueError)
+        if isinstance(outcome, ValueError) and not isinstance(outcome, CycleFormatError):
+            # the one documented argument error of resample: a cycle shorter than --dt
+            assert dt_s is not None and re.match(r"dt_s=\S+ is longer than the cycle",
+                                                 str(outcome)), repr(outcome)
+        elif isinstance(outcome, CycleFormatError):
             _check_table_error(outcome, path)
         else:
             assert isinstance(outcome, DriveCycle)
@@ -419,12 +424,21 @@ def _check_cycle(body: bytes) -> None:
             assert np.all(np.isfinite(outcome.grade))
 
 
+ALTITUDE_TABLE = (["time_s", "speed_kph", "altitude_m"],
+                  [["0.0", "10.0", "100.0"], ["1.0", "10.0", "101.0"], ["2.0", "10.0", "102.0"]])
+
+
 @FUZZ
-@given(case=CYCLE_CASES)
-@example(case=((["cycSecs", "cycMps"], []), [("utf16",)]))  # named no row
-def test_fuzzed_cycle_csv_loads_or_raises_cycle_format_error(case):
+@given(case=CYCLE_CASES, dt_s=st.sampled_from([None, None, 1.0, 0.1]))  # --dt
+@example(case=((["cycSecs", "cycMps"], []), [("utf16",)]), dt_s=None)  # named no row
+# a huge last time: numpy's "Maximum allowed size exceeded" from the 1 s altitude grid
+# and from resample (1e9 instead of 1e30: gigabytes allocated, or killed for memory)
+@example(case=(ALTITUDE_TABLE, [("huge", 2, 0, "1e30")]), dt_s=None)
+@example(case=((["time_s", "speed_kph"], [r[:2] for r in ALTITUDE_TABLE[1]]),
+               [("huge", 2, 0, "1e30")]), dt_s=1.0)
+def test_fuzzed_cycle_csv_loads_or_raises_cycle_format_error(case, dt_s):
     (header, rows), mutations = case
-    _check_cycle(_mutate_table(header, rows, mutations))
+    _check_cycle(_mutate_table(header, rows, mutations), dt_s)
 
 
 # --------------------------------------------------------------------------- measured logs

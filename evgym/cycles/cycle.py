@@ -83,6 +83,13 @@ ALTITUDE_FILTER_ORDER = 2
 ALTITUDE_CUTOFF_HZ = 0.05
 ALTITUDE_MIN_STEP_M = 0.1
 ALTITUDE_MAX_ABS_GRADE = 0.3
+# The 1 s grid of that method is allocated whole, so a longer trace is refused rather
+# than exhausting memory (a stray 1e9 in a time cell). ASSUMPTION (ours): 1e6 s, 11.6
+# days, is longer than any drive.
+ALTITUDE_MAX_SPAN_S = 1.0e6
+# Likewise DriveCycle.resample. ASSUMPTION (ours): 1e7 samples (116 days at 1 s, about
+# 0.3 GB for a cycle's four arrays) is more than any drive needs.
+MAX_RESAMPLE_SAMPLES = 1.0e7
 
 _BUNDLED_FILES = {
     "udds": "udds.csv",
@@ -356,11 +363,18 @@ class DriveCycle:
         the time magnitude, for large clocks); otherwise the grid stops at the
         last point before the end. Linear interpolation never exceeds the
         original speed range. Raises ``ValueError`` if ``dt_s`` is not a
-        positive finite number or leaves fewer than 2 samples.
+        positive finite number or leaves fewer than 2 samples, and
+        :class:`CycleFormatError` if it would make more than
+        :data:`MAX_RESAMPLE_SAMPLES` (a stray huge time in the file).
         """
         dt = _positive_finite(dt_s, "dt_s")
         t0, t1 = float(self.time_s[0]), float(self.time_s[-1])
         tol = _time_tol(t1)
+        if not (t1 - t0) / dt < MAX_RESAMPLE_SAMPLES:
+            raise CycleFormatError(
+                f"the trace spans {t1 - t0:g} s; resampling it at dt_s={dt:g} would make more "
+                f"than {MAX_RESAMPLE_SAMPLES:g} samples", file=self.source or ARRAYS_LABEL,
+                column="time_s")
         k = math.floor((t1 - t0) / dt)
         if t0 + (k + 1) * dt <= t1 + tol:
             k += 1
@@ -542,6 +556,9 @@ def grade_from_altitude(
         )
     if not np.all(np.diff(t) > 0.0):
         raise ValueError("time_s must be strictly increasing")
+    if not t[-1] - t[0] <= ALTITUDE_MAX_SPAN_S:
+        raise ValueError(f"time_s spans {t[-1] - t[0]:g} s; a grade is derived from altitude "
+                         f"over at most {ALTITUDE_MAX_SPAN_S:g} s (a 1 s grid)")
     n_grid = max(2, math.ceil(t[-1] - t[0] - 1e-9) + 1)
     grid = np.linspace(t[0], t[-1], n_grid)
     fs_hz = 1.0 / (grid[1] - grid[0])
@@ -810,6 +827,11 @@ def _build_cycle(values, rows, columns, *, label, name, source) -> DriveCycle:
         raw = speed[i] / columns["speed_mps"].scale  # as written in the file
         raise where.error(f"speed must be >= 0, got {raw:g}", "speed_mps", i)
     if "altitude_m" in values:
+        span = time_s[-1] - time_s[0]
+        if not span <= ALTITUDE_MAX_SPAN_S:
+            raise where.error(f"the trace spans {span:g} s; a grade is derived from altitude "
+                              f"over at most {ALTITUDE_MAX_SPAN_S:g} s (a 1 s grid)", "time_s",
+                              time_s.size - 1)
         grade = grade_from_altitude(time_s, speed, np.asarray(values["altitude_m"]))
     elif "grade" in values:
         grade = np.asarray(values["grade"], dtype=float)

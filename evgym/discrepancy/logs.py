@@ -62,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from evgym.cycles.cycle import grade_from_altitude
+from evgym.cycles.cycle import ALTITUDE_MAX_SPAN_S, grade_from_altitude
 from evgym.discrepancy.schema import (
     ALIASES,
     ALTITUDE_COLUMN,
@@ -1123,6 +1123,10 @@ def _build_log(name: str, source: str, where: _Where, columns: Mapping[str, Any]
         if alt_t.size < 2:
             raise where.header("altitude needs at least 2 samples to derive a grade",
                                layout.altitude)
+        if not alt_t[-1] - alt_t[0] <= ALTITUDE_MAX_SPAN_S:
+            raise where.at(f"altitude spans {alt_t[-1] - alt_t[0]:g} s; a grade is derived "
+                           f"from altitude over at most {ALTITUDE_MAX_SPAN_S:g} s (a 1 s grid)",
+                           layout.altitude, int(parsed["altitude_m"].idx[-1]))
         v_at = np.interp(alt_t, times["speed_mps"], values["speed_mps"])
         values["grade"] = grade_from_altitude(alt_t, v_at, values["grade"])
     extras = {}

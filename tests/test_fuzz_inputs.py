@@ -28,6 +28,7 @@ import hashlib
 import math
 import os
 import re
+import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -192,7 +193,9 @@ def _check_vehicle(folder: Path, name: str, body: bytes) -> None:
         message = str(outcome)
         assert str(path) in message, message
         # the place: a key path, a YAML line, a byte offset, or the top level
-        assert re.search(r"key '|line \d+|byte \d+|top level", message), message
+        # (or, for nesting beyond the recursion limit, the document as a whole)
+        assert re.search(r"key '|line \d+|byte \d+|top level|nested too deeply",
+                         message), message
 
 
 @FUZZ
@@ -266,6 +269,7 @@ def _times(draw, n: int) -> list[float]:
     return list(start + np.cumsum([0.0, *steps[1:]])) if n else []
 
 
+HUGE_FIELD = "x" * 140_000  # beyond the csv module's field limit (131072)
 BAD_CELLS = st.sampled_from([
     "", " ", "abc", "nan", "NaN", "inf", "-inf", "-1", "-0", "1e309", "1e300", "-1e300",
     "0x10", "1,5", "1_000", "\uff11", '"', "\x00", "1e-400", "'3'", "3 4", "True", "#",
@@ -285,7 +289,8 @@ def _table_mutation(n_cols: int) -> st.SearchStrategy:
         st.tuples(st.just("drop_col"), col),
         st.tuples(st.just("rename_col"), col, st.sampled_from(
             ["x", "", " ", "Time_S", "speed", "speed_kmh", "grade", "TIME_S", "time_s",
-             "speed_kph", "cycSecs", "altitude_ft", "soc_pct", "mode", "\ufefftime_s"])),
+             "speed_kph", "cycSecs", "altitude_ft", "soc_pct", "mode", "\ufefftime_s",
+             HUGE_FIELD])),
         st.tuples(st.just("dup_col"), col),
         st.tuples(st.just("drop_cell"), row),
         st.tuples(st.just("extra_cell"), row, BAD_CELLS),
@@ -537,6 +542,9 @@ PACKING = st.one_of(st.just(("csv",)), st.just(("gz",)),
                ["offsets_s: {speed_kph: 1e300}"]), packing=("csv",))
 @example(case=((["time_s", "speed_kph"], [["0.0", "1.0"], ["1.0", "2.0"]], []), [],
                ["offsets_s: {speed_kph: 1e308}"]), packing=("csv",))
+# a header field beyond the csv module's limit: csv.Error
+@example(case=((["time_s", "speed_kph"], [["0.0", "1.0"], ["1.0", "2.0"]], []),
+               [("rename_col", 1, HUGE_FIELD)], []), packing=("csv",))
 # a corrupt deflate stream: zlib.error
 @example(case=((["time_s", "speed_kph"], [[_fmt(i), "1.0"] for i in range(200)], []), [], []),
          packing=("gz", 0.1))
@@ -676,3 +684,41 @@ def test_fuzzed_log_parquet_loads_or_raises_log_format_error(case):
         path = folder / "fuzzed_log.parquet"
         path.write_bytes(_parquet_body(pa, pq, header, rows, mutations, folder))
         _check_log_file(path)
+
+
+# --------------------------------------------------------------------------- nesting
+
+
+def _deep(depth: int) -> str:
+    return "a: " + "[" * depth + "]" * depth
+
+
+# PyYAML composes nested lists recursively: a document nested deeper than the recursion
+# limit raised RecursionError from all three loaders. Not fuzzed above: hypothesis raises
+# the recursion limit while it runs a test, and a document deep enough to reach that one
+# takes seconds to parse; here a depth of the plain limit is enough (under a second).
+@pytest.mark.parametrize("family", ["vehicle", "log_csv", "log_parquet"])
+def test_yaml_nested_beyond_the_recursion_limit_is_a_typed_error(family):
+    text = _deep(sys.getrecursionlimit())
+    with _scratch() as folder:
+        if family == "vehicle":
+            path = folder / "deep.yaml"
+            path.write_text(text, encoding="utf-8")
+            with pytest.raises(ConfigError, match="nested too deeply") as exc:
+                load_vehicle(path)
+        elif family == "log_csv":
+            path = folder / "deep.csv"
+            path.write_text(f"# {text}\ntime_s,speed_kph\n0,1\n1,2\n", encoding="utf-8")
+            with pytest.raises(LogFormatError, match="nested too deeply") as exc:
+                load_log(path)
+            assert exc.value.row == 1
+        else:
+            pa = pytest.importorskip("pyarrow")
+            pq = pytest.importorskip("pyarrow.parquet")
+            table = pa.table({"time_s": [0.0, 1.0], "speed_kph": [1.0, 2.0]})
+            pq.write_table(table.replace_schema_metadata({b"evgym": text.encode()}),
+                           folder / "deep.parquet")
+            path = folder / "deep.parquet"
+            with pytest.raises(LogFormatError, match="nested too deeply") as exc:
+                load_log(path)
+        assert str(path) in str(exc.value)

@@ -660,7 +660,10 @@ def _parse_csv(fh, label: str):
         raise LogFormatError("empty file: no header row", file=label, row=line_no or 1)
     header_row = line_no
     meta, meta_rows = _parse_comment_meta(comments, label)
-    header = [c.strip() for c in next(csv.reader([header_line]))]
+    try:
+        header = [c.strip() for c in next(csv.reader([header_line]))]
+    except csv.Error as exc:
+        raise LogFormatError(f"CSV syntax error: {exc}", file=label, row=header_row) from None
     reader = csv.reader(fh)
     data: list[list[str]] = []
     lines: list[int] = []
@@ -707,6 +710,9 @@ def _parse_comment_meta(comments: list[tuple[int, str]], label: str):
         row = comments[min(mark.line, len(comments) - 1)][0] if mark is not None else None
         raise LogFormatError(f"metadata comment lines are not valid YAML: {exc}",
                              file=label, row=row) from None
+    except RecursionError:  # PyYAML composes nested collections recursively
+        raise LogFormatError("metadata comment lines are not valid YAML: lists or mappings "
+                             "nested too deeply", file=label, row=comments[0][0]) from None
     if meta is not None and not isinstance(meta, Mapping):
         raise LogFormatError(
             f"metadata comment lines must be '# key: value' pairs, got {type(meta).__name__}",
@@ -741,6 +747,9 @@ def _read_parquet(path: Path, label: str):
         except (yaml.YAMLError, UnicodeDecodeError) as exc:
             raise LogFormatError(f"schema metadata 'evgym' is not valid YAML: {exc}",
                                  file=label) from None
+        except RecursionError:
+            raise LogFormatError("schema metadata 'evgym' is not valid YAML: lists or "
+                                 "mappings nested too deeply", file=label) from None
         if meta is not None and not isinstance(meta, Mapping):
             raise LogFormatError("schema metadata 'evgym' must be a YAML mapping", file=label)
     columns = {}

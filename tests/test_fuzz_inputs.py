@@ -192,14 +192,20 @@ def _check_vehicle(folder: Path, name: str, body: bytes) -> None:
     if isinstance(outcome, ConfigError):
         message = str(outcome)
         assert str(path) in message, message
-        # the place: a key path, a YAML line, a byte offset, or the top level
-        # (or, for nesting beyond the recursion limit, the document as a whole)
-        assert re.search(r"key '|line \d+|byte \d+|top level|nested too deeply",
-                         message), message
+        # the place: a key, a dotted key path (cross-field checks), a YAML line, a byte
+        # offset, the top level, or, nested beyond the recursion limit, the whole document
+        rest = message.replace(str(path), "")
+        dotted = r"\b[a-z_][a-z0-9_]*\.[a-z_][a-z0-9_]*\b"
+        assert re.search(rf"key '|{dotted}|line \d+|byte \d+|top level|nested too deeply",
+                         rest), message
 
 
 @FUZZ
 @given(case=YAML_CASES)
+# cross-field checks of VoltParams name their keys as dotted paths
+@example(case=("volt_gen2", [("set", ("charge_sustaining", "target_soc"), 0.02)]))
+@example(case=("volt_gen2", [("set", ("engine", "inertia_kgm2"), 0.3)]))
+@example(case=("bolt_2speed", [("set", ("gearbox", "ratios"), [])]))
 def test_fuzzed_vehicle_yaml_loads_or_raises_config_error(case):
     name, mutations = case
     data = yaml.safe_load(yaml.safe_dump(BUNDLED[name]))

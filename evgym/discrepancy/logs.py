@@ -45,6 +45,7 @@ copies. pyarrow and SciPy (for altitude -> grade) are imported only when needed.
 
 from __future__ import annotations
 
+import codecs
 import copy
 import csv
 import difflib
@@ -52,6 +53,7 @@ import gzip
 import io
 import math
 import os
+import zlib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from evgym.cycles.cycle import grade_from_altitude
+from evgym.cycles.cycle import ALTITUDE_MAX_SPAN_S, grade_from_altitude
 from evgym.discrepancy.schema import (
     ALIASES,
     ALTITUDE_COLUMN,
@@ -627,14 +629,20 @@ def _log_suffix(path: Path) -> str | None:
 
 def _read_csv(path: Path, label: str, gz: bool):
     """Cells of a CSV log as strings per column, its metadata and row numbering."""
-    opener = gzip.open if gz else open
+    raw = path.read_bytes()
+    if gz:
+        try:
+            raw = gzip.decompress(raw)
+        except (gzip.BadGzipFile, EOFError, zlib.error) as exc:
+            raise LogFormatError(f"not a valid gzip file ({exc})", file=label) from None
+    skip = len(codecs.BOM_UTF8) if raw.startswith(codecs.BOM_UTF8) else 0
     try:
-        with opener(path, "rt", encoding="utf-8-sig", newline="") as fh:
-            return _parse_csv(fh, label)
+        text = raw[skip:].decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise LogFormatError(f"not UTF-8 text ({exc.reason})", file=label) from None
-    except (gzip.BadGzipFile, EOFError) as exc:
-        raise LogFormatError(f"not a valid gzip file ({exc})", file=label) from None
+        at = skip + exc.start
+        raise LogFormatError(f"not UTF-8 text ({exc.reason} at byte {at})", file=label,
+                             row=raw.count(b"\n", 0, at) + 1) from None
+    return _parse_csv(io.StringIO(text, newline=""), label)
 
 
 def _parse_csv(fh, label: str):
@@ -653,7 +661,10 @@ def _parse_csv(fh, label: str):
         raise LogFormatError("empty file: no header row", file=label, row=line_no or 1)
     header_row = line_no
     meta, meta_rows = _parse_comment_meta(comments, label)
-    header = [c.strip() for c in next(csv.reader([header_line]))]
+    try:
+        header = [c.strip() for c in next(csv.reader([header_line]))]
+    except csv.Error as exc:
+        raise LogFormatError(f"CSV syntax error: {exc}", file=label, row=header_row) from None
     reader = csv.reader(fh)
     data: list[list[str]] = []
     lines: list[int] = []
@@ -700,6 +711,9 @@ def _parse_comment_meta(comments: list[tuple[int, str]], label: str):
         row = comments[min(mark.line, len(comments) - 1)][0] if mark is not None else None
         raise LogFormatError(f"metadata comment lines are not valid YAML: {exc}",
                              file=label, row=row) from None
+    except RecursionError:  # PyYAML composes nested collections recursively
+        raise LogFormatError("metadata comment lines are not valid YAML: lists or mappings "
+                             "nested too deeply", file=label, row=comments[0][0]) from None
     if meta is not None and not isinstance(meta, Mapping):
         raise LogFormatError(
             f"metadata comment lines must be '# key: value' pairs, got {type(meta).__name__}",
@@ -734,6 +748,9 @@ def _read_parquet(path: Path, label: str):
         except (yaml.YAMLError, UnicodeDecodeError) as exc:
             raise LogFormatError(f"schema metadata 'evgym' is not valid YAML: {exc}",
                                  file=label) from None
+        except RecursionError:
+            raise LogFormatError("schema metadata 'evgym' is not valid YAML: lists or "
+                                 "mappings nested too deeply", file=label) from None
         if meta is not None and not isinstance(meta, Mapping):
             raise LogFormatError("schema metadata 'evgym' must be a YAML mapping", file=label)
     columns = {}
@@ -1104,11 +1121,22 @@ def _build_log(name: str, source: str, where: _Where, columns: Mapping[str, Any]
         target = "grade" if canon == "altitude_m" else canon
         times[target] = time[sig.idx] - offsets.get(target, 0.0)
         values[target] = sig.si
+        shifted = times[target]
+        if target in offsets and not (np.all(np.isfinite(shifted))
+                                      and np.all(np.diff(shifted) > 0.0)):
+            raise where.meta(
+                f"metadata 'offsets_s': {offsets[target]:g} s for {sig.column!r} leaves its time "
+                "stamps non-finite or no longer strictly increasing (float rounding); an offset "
+                "is a logging delay of seconds", "offsets_s")
     if layout.altitude is not None:
         alt_t = times["grade"]
         if alt_t.size < 2:
             raise where.header("altitude needs at least 2 samples to derive a grade",
                                layout.altitude)
+        if not alt_t[-1] - alt_t[0] <= ALTITUDE_MAX_SPAN_S:
+            raise where.at(f"altitude spans {alt_t[-1] - alt_t[0]:g} s; a grade is derived "
+                           f"from altitude over at most {ALTITUDE_MAX_SPAN_S:g} s (a 1 s grid)",
+                           layout.altitude, int(parsed["altitude_m"].idx[-1]))
         v_at = np.interp(alt_t, times["speed_mps"], values["speed_mps"])
         values["grade"] = grade_from_altitude(alt_t, v_at, values["grade"])
     extras = {}

@@ -15,6 +15,7 @@ from evgym.agents import harness
 from evgym.agents.ecms import ECMSAgent, candidate_controls
 from evgym.agents.protocol import make_agent, registered_agents
 from evgym.agents.rule_agents import shift_map
+from evgym.cli import main as cli_main
 from evgym.commands import evaluate as evaluate_cmd
 from evgym.simulate import soc_fuel_equivalent_g
 from evgym.vehicles.loader import load_vehicle
@@ -582,7 +583,7 @@ def test_cli_evaluate_json(short_cycle, capsys):
     (["--vehicle", "volt", "--agents", "ecms:kp=60"], "agent 'ecms' takes no argument"),
 ])
 def test_cli_evaluate_errors(argv, message, capsys):
-    rc = evaluate_cmd.run(_parser().parse_args(["evaluate", *argv]))
+    rc = cli_main(["evaluate", *argv])  # the command raises; the CLI reports
     _, err = capsys.readouterr()
     assert rc == 2
     assert message in err and err.startswith("evgym: error:")
@@ -659,9 +660,8 @@ def test_policy_of_another_env_or_algorithm_is_refused_before_any_run(capsys, po
     import evgym.agents
 
     folder = Path(evgym.agents.__file__).parent / "pretrained" / policy
-    rc = evaluate_cmd.run(_parser().parse_args(
-        ["evaluate", "--vehicle", "bolt2", "--agents", f"best-gear,{spec}:{folder}",
-         "--cycles", "udds"]))
+    rc = cli_main(["evaluate", "--vehicle", "bolt2", "--agents", f"best-gear,{spec}:{folder}",
+                   "--cycles", "udds"])
     _, err = capsys.readouterr()
     assert rc == 2
     assert message in err
@@ -673,8 +673,8 @@ def test_a_file_that_is_not_a_model_is_refused(capsys, tmp_path):
     notes = tmp_path / "README.txt"
     notes.write_text("notes")
     (tmp_path / "report.json").write_text('{"algo": "ppo", "env_id": "evgym/BoltBEV-v0"}')
-    rc = evaluate_cmd.run(_parser().parse_args(
-        ["evaluate", "--vehicle", "bolt2", "--agents", f"ppo:{notes}", "--cycles", "udds"]))
+    rc = cli_main(["evaluate", "--vehicle", "bolt2", "--agents", f"ppo:{notes}", "--cycles",
+                   "udds"])
     _, err = capsys.readouterr()
     assert rc == 2 and "is not a saved SB3 model (a .zip)" in err
 

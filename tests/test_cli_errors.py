@@ -352,3 +352,16 @@ def test_diagnose_with_no_log_path(capsys, tmp_path):
                      "--out", str(tmp_path / "d"))
     assert rc == EXIT_USER
     assert err == "evgym: error: --logs ',' names no log file or folder\n"
+
+
+def test_an_offset_effect_with_a_value_hides_it():
+    """Offset effects (an extra load, a headwind) read 0 on every vehicle; a value
+    given to one changes the vehicle and hides something."""
+    from evgym.discrepancy.effects import get_effect
+    from evgym.discrepancy.synth import inert_effects
+
+    mapping = _bolt_mapping()
+    assert inert_effects(mapping, {"accessory_load": {"extra_w": 300.0}}) == {}
+    assert inert_effects(mapping, {"headwind": get_effect("headwind").typical()}) == {}
+    assert inert_effects(mapping, {"accessory_load": {"extra_w": 0.0}}) == {
+        "accessory_load": {"extra_w": 0.0}}

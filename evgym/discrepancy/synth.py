@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from evgym.config import to_mapping
 from evgym.discrepancy.effects import apply_effects, get_effect, remove_effects, vehicle_kind
 from evgym.discrepancy.replay import ReplayInputs, run_model
 from evgym.discrepancy.sensors import DEFAULT_KINDS, DEFAULT_SENSORS, apply_overrides, measure
@@ -136,9 +137,24 @@ def inert_effects(mapping: Mapping, hidden: Mapping[str, Mapping[str, float]],
         eff = get_effect(name)
         truth = vehicle_from_mapping(apply_effects(mapping, nominal, {name: values}),
                                      "<hidden effect>")
-        if eff.current(truth) == eff.current(nominal):
-            out[eff.name] = dict(eff.current(truth))
+        # the whole vehicle, not the effect's reading of it: an offset effect (an
+        # extra load, a headwind) reads 0 on any vehicle
+        if _same_values(to_mapping(truth), to_mapping(nominal)):
+            out[eff.name] = dict(values)
     return out
+
+
+def _same_values(a, b) -> bool:
+    """Two :func:`~evgym.config.to_mapping` trees hold the same values (arrays
+    compared element-wise, NaN equal to NaN)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same_values(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same_values(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        return a.shape == b.shape and bool(np.array_equal(a, b, equal_nan=a.dtype.kind == "f"))
+    return a == b or (isinstance(a, float) and isinstance(b, float) and a != a and b != b)
 
 
 def initial_soc(vehicle) -> float:

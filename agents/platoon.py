@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -61,7 +62,7 @@ def idm_accel(p: IDMParams, v, v_pred, gap) -> np.ndarray:
     return p.accel_mps2 * (1.0 - (v / p.desired_speed_mps) ** p.delta - (s_star / s) ** 2)
 
 
-class PlatoonController:
+class PlatoonController(ABC):
     """Acts for every live agent: ``act(observations, infos) -> {agent: action}``."""
 
     name = "controller"
@@ -69,11 +70,12 @@ class PlatoonController:
     def __init__(self, env):
         self.env = env.unwrapped if hasattr(env, "unwrapped") else env
 
-    def reset(self, seed: int | None = None) -> None:
-        pass
+    def reset(self, seed: int | None = None) -> None:  # noqa: B027 - a default, not abstract
+        """Start of an episode; a controller without state keeps none."""
 
-    def act(self, observations: dict, infos: dict) -> dict:  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def act(self, observations: dict, infos: dict) -> dict:
+        """Each agent's action: agent name -> action in its action space."""
 
 
 class IDMController(PlatoonController):

@@ -30,6 +30,7 @@ an error, not ignored.
 from __future__ import annotations
 
 import difflib
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any, ClassVar
 
@@ -40,7 +41,7 @@ from evgym.vehicles.kind import vehicle_kind
 from evgym.vehicles.volt import VoltParams
 
 
-class Agent:
+class Agent(ABC):
     """Base class: subclasses set ``name``/``action_mode``/``vehicles`` and ``act``."""
 
     name: ClassVar[str] = "agent"
@@ -60,8 +61,9 @@ class Agent:
     def reset(self, seed: int | None = None) -> None:
         self.rng = np.random.default_rng(seed)
 
-    def act(self, obs: np.ndarray, info: dict):  # pragma: no cover - interface
-        raise NotImplementedError(f"{type(self).__name__}.act")
+    @abstractmethod
+    def act(self, obs: np.ndarray, info: dict):
+        """The action for ``obs`` (in the env's action space); ``info`` is the env's."""
 
 
 AgentFactory = Callable[..., Agent]

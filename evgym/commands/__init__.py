@@ -6,6 +6,26 @@ import math
 from evgym.errors import EvgymUserError
 
 
+def read_logs_arg(logs_arg, log_format: str | None):
+    """The logs named by a command's ``--logs`` (repeatable, comma lists, files or
+    folders), read through ``--log-format`` where one is given: (paths, logs)."""
+    from pathlib import Path
+
+    paths = [s.strip() for item in logs_arg for s in item.split(",") if s.strip()]
+    if not paths:
+        raise EvgymUserError(f"--logs {','.join(logs_arg)!r} names no log file or folder")
+    for p in paths:
+        if not Path(p).exists():
+            raise FileNotFoundError(f"--logs {p}: no such log file or folder")
+    if log_format:
+        from evgym.discrepancy.log_formats import load_foreign_logs
+
+        return paths, load_foreign_logs(paths, log_format)
+    from evgym.discrepancy.logs import load_logs
+
+    return paths, load_logs(paths)
+
+
 def json_safe(x):
     """JSON-safe copy: non-finite floats become None (JSON has no NaN or inf)."""
     if isinstance(x, dict):

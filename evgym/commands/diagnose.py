@@ -24,8 +24,7 @@ from __future__ import annotations
 import json
 import sys
 
-from evgym.commands import int_arg, json_safe
-from evgym.errors import EvgymUserError
+from evgym.commands import int_arg, json_safe, read_logs_arg
 
 
 def add_parser(subparsers):
@@ -67,7 +66,6 @@ def run(args) -> int:
 
     from evgym.commands.synth_logs import vehicle_mapping
     from evgym.discrepancy.diagnose import ENERGY_LABEL, diagnose
-    from evgym.discrepancy.logs import load_logs
     from evgym.discrepancy.report import write_report
 
     mapping, name = vehicle_mapping(args.vehicle, args.config)
@@ -78,18 +76,7 @@ def run(args) -> int:
         removed = [s.strip() for s in args.without.split(",") if s.strip()]
         mapping = remove_effects(mapping, vehicle_from_mapping(mapping), removed)
         name = f"{name} without {', '.join(removed)}"
-    paths = [s.strip() for item in args.logs for s in item.split(",") if s.strip()]
-    if not paths:
-        raise EvgymUserError(f"--logs {','.join(args.logs)!r} names no log file or folder")
-    for p in paths:
-        if not Path(p).exists():
-            raise FileNotFoundError(f"--logs {p}: no such log file or folder")
-    if args.log_format:
-        from evgym.discrepancy.log_formats import load_foreign_logs
-
-        logs = load_foreign_logs(paths, args.log_format)
-    else:
-        logs = load_logs(paths)
+    paths, logs = read_logs_arg(args.logs, args.log_format)
     effects = None
     if args.effects:
         effects = [s.strip() for s in args.effects.split(",") if s.strip()]

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 
-from evgym.commands import json_safe
+from evgym.commands import json_safe, read_logs_arg
 
 
 def add_parser(subparsers):
@@ -138,25 +138,14 @@ def write_report(val, out, title: str, command: str) -> str:
 
 
 def run(args) -> int:
-    from pathlib import Path
 
     from evgym.commands.synth_logs import vehicle_mapping
-    from evgym.discrepancy.logs import load_logs
     from evgym.discrepancy.validate import validate_logs
     from evgym.vehicles.loader import vehicle_from_mapping
 
     mapping, name = vehicle_mapping(args.vehicle, args.config)
     vehicle = vehicle_from_mapping(mapping, source=name)
-    paths = [s.strip() for item in args.logs for s in item.split(",") if s.strip()]
-    for p in paths:
-        if not Path(p).exists():
-            raise FileNotFoundError(f"--logs {p}: no such log file or folder")
-    if args.log_format:
-        from evgym.discrepancy.log_formats import load_foreign_logs
-
-        logs = load_foreign_logs(paths, args.log_format)
-    else:
-        logs = load_logs(paths)
+    paths, logs = read_logs_arg(args.logs, args.log_format)
     val = validate_logs(vehicle, logs, hvac=args.hvac)
     result = val.to_dict()
     if args.out:

@@ -72,6 +72,7 @@ from evgym.discrepancy.logs import (
     _meta_yaml,
     _stem,
     _Where,
+    log_files,
 )
 from evgym.discrepancy.schema import ALIASES, ALTITUDE_COLUMN, COLUMNS, TIME_COLUMN
 from evgym.errors import EvgymUserError
@@ -672,23 +673,14 @@ def write_converted(conv: ConvertedLog, path: str | os.PathLike) -> Path:
     return path
 
 
+def _is_export(f: Path) -> bool:
+    """A logger export in a folder: a text table, not the data set's overview or README."""
+    return (f.suffix.lower() in (".csv", ".txt", ".tsv")
+            and not f.name.lower().startswith(("overview", "readme")))
+
+
 def _input_files(paths: Iterable[str | os.PathLike] | str | os.PathLike) -> list[Path]:
-    if isinstance(paths, (str, os.PathLike)):
-        paths = [paths]
-    files: list[Path] = []
-    for p in paths:
-        p = Path(p)
-        if not p.exists():
-            raise FileNotFoundError(f"{p}: no such log file or folder")
-        if p.is_dir():
-            found = sorted(f for f in p.iterdir() if f.is_file()
-                           and f.suffix.lower() in (".csv", ".txt", ".tsv")
-                           and not f.name.lower().startswith(("overview", "readme")))
-            if not found:
-                raise LogFormatError("folder holds no log (*.csv, *.txt, *.tsv)", file=str(p))
-            files.extend(found)
-        else:
-            files.append(p)
+    files = log_files(paths, _is_export, "*.csv, *.txt, *.tsv")
     if not files:
         raise EvgymUserError("need at least one log path")
     return files

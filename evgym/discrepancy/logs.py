@@ -54,7 +54,7 @@ import io
 import math
 import os
 import zlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -552,13 +552,11 @@ def load_log(path: str | os.PathLike, *, max_gap_s: float = 5.0,
     return _build_log(str(log_name), label, where, columns, meta, max_gap_s)
 
 
-def load_logs(paths: Iterable[str | os.PathLike] | str | os.PathLike,
-              **kw) -> list[MeasuredLog]:
-    """Read several logs; a folder stands for its ``*.csv``, ``*.csv.gz``, ``*.parquet``.
-
-    Files of a folder are read in name order; a folder with no log, or a path
-    that does not exist, is an error. Keyword arguments go to :func:`load_log`.
-    """
+def log_files(paths: Iterable[str | os.PathLike] | str | os.PathLike,
+              is_log: Callable[[Path], bool], patterns: str) -> list[Path]:
+    """The files ``paths`` name, a folder standing for its files that ``is_log``
+    accepts, in name order (``patterns`` describes them in the error of a folder
+    that holds none); a path that does not exist is an error."""
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
     files: list[Path] = []
@@ -567,16 +565,24 @@ def load_logs(paths: Iterable[str | os.PathLike] | str | os.PathLike,
         if not p.exists():
             raise FileNotFoundError(f"{p}: no such log file or folder")
         if p.is_dir():
-            found = sorted((f for f in p.iterdir() if f.is_file() and _log_suffix(f)),
+            found = sorted((f for f in p.iterdir() if f.is_file() and is_log(f)),
                            key=lambda f: f.name)
             if not found:
-                raise LogFormatError(
-                    f"folder holds no log ({', '.join('*' + s for s in LOG_SUFFIXES)})",
-                    file=str(p),
-                )
+                raise LogFormatError(f"folder holds no log ({patterns})", file=str(p))
             files.extend(found)
         else:
             files.append(p)
+    return files
+
+
+def load_logs(paths: Iterable[str | os.PathLike] | str | os.PathLike,
+              **kw) -> list[MeasuredLog]:
+    """Read several logs; a folder stands for its ``*.csv``, ``*.csv.gz``, ``*.parquet``.
+
+    Files of a folder are read in name order; a folder with no log, or a path
+    that does not exist, is an error. Keyword arguments go to :func:`load_log`.
+    """
+    files = log_files(paths, _log_suffix, ", ".join("*" + s for s in LOG_SUFFIXES))
     if not files:
         raise ValueError("load_logs needs at least one path")
     return [load_log(f, **kw) for f in files]

@@ -59,6 +59,7 @@ nav:
       - Bolt2Speed-v0: envs/Bolt2Speed-v0.md
       - VoltPHEV-v0: envs/VoltPHEV-v0.md
       - platoon_v0: envs/platoon_v0.md
+      - Real trips (BEV envs on measured routes): envs/real-trips.md
   - Vehicles: vehicles.md
   - Command line: cli.md
   - Python API: api.md

@@ -6,7 +6,8 @@ writes (or, with ``--check``, compares against what is on disk and exits 1 on an
 difference):
 
 - ``envs/<name>.md`` for every env (``BoltBEV-v0``, ``Bolt2Speed-v0``,
-  ``VoltPHEV-v0``, ``platoon_v0``): each env is *instantiated* in each of its action
+  ``VoltPHEV-v0``, ``platoon_v0``) and ``envs/real-trips.md`` (the BEV envs on
+  measured routes, with an instantiated example): each env is *instantiated* in each of its action
   modes, so the action spaces, the observation names and bounds, the reward terms
   (the keys of ``info["rewards"]`` after a step), the info keys and the
   constructor's arguments are what the code does. The prose (what a feature means,
@@ -439,6 +440,116 @@ def platoon_page() -> str:
     return "\n".join(lines)
 
 
+# --------------------------------------------------------------------------- real trips
+
+#: The route of the real-trip example: (seconds, speed km/h, altitude m) knots of a
+#: made-up 3-minute drive over a 12 m hill, on a 10 Hz grid like a logger's.
+REAL_TRIP_EXAMPLE = ((0, 0, 100), (20, 50, 100), (80, 50, 112), (140, 50, 100),
+                     (170, 0, 100), (180, 0, 100))
+REAL_TRIP_SIGNALS = ("speed", "altitude", "grade", "ambient")
+
+
+def _example_trip():
+    from evgym.discrepancy.log_cycles import cycle_from_log
+    from evgym.discrepancy.logs import log_from_arrays
+
+    knots = np.array(REAL_TRIP_EXAMPLE, dtype=float)
+    t = np.arange(0.0, knots[-1, 0] + 0.05, 0.1)
+    log = log_from_arrays("hill_example", {
+        "speed_kph": np.interp(t, knots[:, 0], knots[:, 1]),
+        "altitude_m": np.interp(t, knots[:, 0], knots[:, 2]),
+        "ambient_c": np.full(t.size, -2.0)}, time_s=t)
+    return log, cycle_from_log(log)
+
+
+def real_trips_page() -> str:
+    """The BEV envs on measured routes: formats, vehicles and an instantiated example."""
+    import gymnasium as gym
+
+    import evgym  # noqa: F401  (registers the ids)
+    from evgym.discrepancy import log_cycles
+    from evgym.discrepancy.log_formats import bundled_log_formats, load_log_format
+    from evgym.vehicles.kind import vehicle_kind
+    from evgym.vehicles.loader import bundled_vehicle_names, load_vehicle
+
+    intro = (log_cycles.__doc__ or "").replace("::\n", ":\n")
+    lines = [HEADER.format(source="`evgym.discrepancy.log_cycles` and the bundled log "
+                           "formats"), "# Real trips\n",
+             "The BEV envs (`BoltBEV-v0`, `Bolt2Speed-v0`) drive any "
+             "`evgym.cycles.DriveCycle`, and a measured trip is one: its speed, its grade "
+             "(from the logged altitude) and its ambient temperature. " + rst_to_md(intro)
+             + "\n"]
+    lines.append("## Log formats\n")
+    lines.append("The bundled formats (`evgym logs formats`; your own logger: "
+                 "[discrepancy workflow, section 9](../discrepancy.md)) and the columns a "
+                 "cycle takes from them:\n")
+    rows = []
+    for name in bundled_log_formats():
+        fmt = load_log_format(name)
+        cells = []
+        for sig in REAL_TRIP_SIGNALS:
+            spec = fmt.signals.get(sig)
+            cells.append(" + ".join(f"`{c}`" for c in spec.columns) + f" [{spec.unit}]"
+                         + (" (optional)" if spec.optional else "") if spec else "-")
+        rows.append([f"`{name}`", _md_cell(fmt.description), *cells])
+    lines.append(_table(["format", "what it reads", *REAL_TRIP_SIGNALS], rows))
+    lines.append("\n## Vehicles\n")
+    lines.append("Any battery-electric vehicle (bundled name or YAML path) drives a real trip; "
+                 "the bundled ones (parameters and sources: [vehicles](../vehicles.md)):\n")
+    rows = []
+    for name in bundled_vehicle_names():
+        params = load_vehicle(name)
+        if vehicle_kind(params) != "bev":
+            continue
+        rows.append([f"`{name}`", _md_cell(getattr(params, "description", "") or ""),
+                     str(len(params.gearbox.ratios))])
+    lines.append(_table(["vehicle", "description", "gears"], rows))
+    log, cycle = _example_trip()
+    env = gym.make("evgym/BoltBEV-v0", vehicle="bmw_i3", cycles=[cycle])
+    obs, info = env.reset(seed=0)
+    names = env.unwrapped.observation_names
+    full_regen = np.asarray(env.action_space.high, dtype=env.action_space.dtype)
+    steps, energy_j = 0, 0.0
+    terminated = truncated = False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(full_regen)
+        steps += 1
+        energy_j += info["batt_energy_j"]
+    env.close()
+    lines.append("\n## An example\n")
+    lines.append("A made-up 3-minute log at 10 Hz (knots (s, km/h, m): "
+                 + ", ".join(f"({a:g}, {b:g}, {c:g})" for a, b, c in REAL_TRIP_EXAMPLE)
+                 + ", -2 degC), as `evgym.discrepancy.logs.log_from_arrays` builds it from "
+                 "arrays, becomes a cycle with `cycle_from_log(log)` and is driven by the "
+                 "BMW i3 with full regeneration (the action at its upper bound):\n")
+    lines.append("```python\nimport gymnasium as gym\nimport evgym\n"
+                 "from evgym.discrepancy.log_cycles import cycle_from_log, load_log_cycle\n\n"
+                 "cycle = cycle_from_log(log)  # or load_log_cycle(\"TripB02.csv\", "
+                 "log_format=\"bmw-i3-dataport\")\n"
+                 "env = gym.make(\"evgym/BoltBEV-v0\", vehicle=\"bmw_i3\", cycles=[cycle])\n"
+                 "```\n")
+    speed = np.asarray(cycle.speed_mps)
+    grade = np.asarray(cycle.grade)
+    dist = float(np.sum(0.5 * (speed[1:] + speed[:-1]) * np.diff(cycle.time_s)))
+    lines.append(_table(["", ""], [
+        ["cycle", f"`{cycle.name}`: {cycle.time_s[-1]:g} s, {dist / 1000:.3f} km, grade "
+                  f"{100 * grade.min():+.1f}..{100 * grade.max():+.1f} %, ambient "
+                  f"{np.min(cycle.ambient_c):g} degC"],
+        ["episode", f"{steps} steps (one per cycle second)"],
+        ["observation with the trip's weather", f"`ambient` = {obs[names.index('ambient')]:.3f}"
+                                                " (scaled)"],
+        ["battery energy (full regeneration)", f"{energy_j / 3600:.1f} Wh "
+                                       f"({energy_j / 3600 / (dist / 1000):.0f} Wh/km)"],
+    ]))
+    lines.append("\nThe grade enters through the demand (`wheel_power` in the observation and "
+                 "the road load); the ambient temperature sets the battery's and the cabin's "
+                 "thermal loads as on the bundled cycles. The measured battery signals of a "
+                 "log are not part of its cycle: they are what `evgym validate` and "
+                 "`evgym diagnose` compare a replay with "
+                 "([discrepancy workflow](../discrepancy.md)).\n")
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------------------- CLI page
 
 
@@ -617,6 +728,7 @@ def pages() -> dict[str, str]:
     """{path relative to docs/: content} of every generated page."""
     out = {f"envs/{d.page}.md": env_page(d) for d in single_env_docs()}
     out["envs/platoon_v0.md"] = platoon_page()
+    out["envs/real-trips.md"] = real_trips_page()
     out["cli.md"] = cli_page()
     out["vehicles.md"] = vehicles_page()
     return {k: v.rstrip("\n") + "\n" for k, v in out.items()}

@@ -27,6 +27,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from evgym import docgen
@@ -126,6 +127,27 @@ def test_a_reward_term_change_makes_the_env_page_stale(monkeypatch):
     page = docgen.env_page(doc)
     assert page != committed
     assert "| `comfort` |" in page
+
+
+def test_real_trip_page_lists_every_bev_and_format_and_drives_the_example():
+    from evgym.discrepancy.log_formats import bundled_log_formats
+    from evgym.vehicles.kind import vehicle_kind
+    from evgym.vehicles.loader import bundled_vehicle_names, load_vehicle
+
+    page = docgen.real_trips_page()
+    for name in bundled_vehicle_names():
+        listed = f"| `{name}` |" in page
+        assert listed == (vehicle_kind(load_vehicle(name)) == "bev"), name
+    for name in bundled_log_formats():
+        assert f"| `{name}` |" in page
+    log, cycle = docgen._example_trip()
+    # the cycle keeps the made-up log's route: its 12 m hill and its -2 degC
+    dist = np.sum(0.5 * (cycle.speed_mps[1:] + cycle.speed_mps[:-1]) * np.diff(cycle.time_s))
+    rise = np.cumsum(cycle.grade[:-1] * 0.5 * (cycle.speed_mps[1:] + cycle.speed_mps[:-1])
+                     * np.diff(cycle.time_s))
+    assert abs(rise.max() - 12.0) < 0.5 and abs(rise[-1]) < 0.5
+    assert f"{dist / 1000:.3f} km" in page and np.all(cycle.ambient_c == -2.0)
+    assert "180 steps" in page
 
 
 def test_observation_meanings_come_from_the_docstrings():

@@ -25,6 +25,13 @@ harness and the CLI can build any of them from a string ("rule-based", "ecms",
 path, a DP grid preset) where its registration names one (``argument``); the
 factory receives it as ``arg``. An argument given to an agent that takes none is
 an error, not ignored.
+
+An installed package contributes agents without an import through the entry-point
+group ``evgym.agents`` (as Gymnasium's ``gymnasium.envs`` plugins do), in its
+``pyproject.toml``::
+
+    [project.entry-points."evgym.agents"]
+    soc-band = "my_agents:SocBand"
 """
 
 from __future__ import annotations
@@ -94,7 +101,7 @@ def register_agent(name: str, factory: AgentFactory, *, action_mode: str | None 
     if not key or ":" in key or "," in key:
         raise ValueError(f"agent name must be non-empty without ':' or ',', got {name!r}")
     if getattr(factory, "__module__", None) not in BUILTIN_AGENT_MODULES:
-        _load_builtin_agents()  # so that a built-in's name is taken before a user's
+        _load_builtin_agents(plugins=False)  # a built-in's name is taken before a user's
     if key in _REGISTRY and not replace:
         raise ValueError(f"agent {key!r} is already registered "
                          f"({_REGISTRY[key][0]!r}); pick another name, or pass "
@@ -158,8 +165,17 @@ BUILTIN_AGENT_MODULES = ("evgym.agents.rule_agents", "evgym.agents.ecms", "evgym
                          "evgym.agents.sb3_agents")
 
 
-def _load_builtin_agents() -> None:
-    """Import the modules that register the built-in agents (idempotent)."""
+#: Entry-point group through which an installed package contributes agents: each
+#: entry point is ``NAME = "module:Factory"`` (an :class:`Agent` subclass or a
+#: factory ``f(env, **kwargs)``), registered under NAME the first time an agent name
+#: is looked up, so ``evgym evaluate --agents NAME`` finds it without an import.
+AGENT_ENTRY_POINT_GROUP = "evgym.agents"
+_plugins_loaded = False
+
+
+def _load_builtin_agents(plugins: bool = True) -> None:
+    """Import the modules that register the built-in agents, then (``plugins``) the
+    installed packages' agents (entry-point group ``evgym.agents``); idempotent."""
     import importlib
 
     for module in BUILTIN_AGENT_MODULES:
@@ -168,3 +184,41 @@ def _load_builtin_agents() -> None:
         except ModuleNotFoundError as exc:  # optional pieces (e.g. SB3 not installed)
             if exc.name not in (module, "stable_baselines3", "torch"):
                 raise
+    if plugins:
+        _load_plugin_agents()
+
+
+def _load_plugin_agents() -> None:
+    """Register the agents of the ``evgym.agents`` entry points (once per process).
+
+    A plugin that fails to load is reported with a warning naming its entry point
+    and left out; it does not break the built-in agents or other plugins. A plugin
+    whose module registers its name itself (``register_agent`` at import) is fine.
+    """
+    global _plugins_loaded
+    if _plugins_loaded:
+        return
+    _plugins_loaded = True
+    import warnings
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=AGENT_ENTRY_POINT_GROUP):
+        where = f"entry point {ep.name} = {ep.value!r} (group {AGENT_ENTRY_POINT_GROUP!r})"
+        key = ep.name.strip().lower()
+        taken = key in _REGISTRY
+        try:
+            factory = ep.load()
+        except Exception as exc:  # a broken plugin: say which, keep the others
+            warnings.warn(f"evgym: could not load agent plugin {where}: "
+                          f"{type(exc).__name__}: {exc}", stacklevel=2)
+            continue
+        if key in _REGISTRY and (not taken or _REGISTRY[key][0] is factory):
+            continue  # its module registers the name itself (imported now or before)
+        if not callable(factory):
+            warnings.warn(f"evgym: agent plugin {where} is {factory!r}, not an Agent class "
+                          "or a factory; left out", stacklevel=2)
+            continue
+        try:
+            register_agent(ep.name, factory)
+        except ValueError as exc:  # a taken name or an invalid one
+            warnings.warn(f"evgym: agent plugin {where} left out: {exc}", stacklevel=2)

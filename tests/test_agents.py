@@ -744,3 +744,77 @@ def test_two_cycles_of_one_name_are_refused():
     a, b = cycle_from_arrays(t, v), cycle_from_arrays(t, 1.5 * v)  # both "custom"
     with pytest.raises(ValueError, match="cycles must have distinct names.*'custom'"):
         harness.evaluate("bolt", ["max-regen", "dp"], [a, b])
+
+
+def _plugin_dist(tmp_path, entry_points: str) -> dict:
+    """A made-up installed package (a module and its dist-info) on PYTHONPATH."""
+    (tmp_path / "evgym_plugin_demo.py").write_text(
+        "from evgym.agents.protocol import Agent\n\n\n"
+        "class FullRegen(Agent):\n"
+        "    name = 'full-regen-demo'\n"
+        "    action_mode = 'regen'\n"
+        "    vehicles = ('bev',)\n\n"
+        "    def act(self, obs, info):\n"
+        "        return self.env.action_space.high\n", encoding="utf-8")
+    dist = tmp_path / "evgym_plugin_demo-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: evgym-plugin-demo\n"
+                                   "Version: 0.1\n", encoding="utf-8")
+    (dist / "entry_points.txt").write_text(entry_points, encoding="utf-8")
+    import os
+
+    return {**os.environ, "PYTHONPATH": str(tmp_path)}
+
+
+def test_an_installed_package_contributes_agents_through_entry_points(tmp_path):
+    import subprocess
+    import sys
+
+    env = _plugin_dist(tmp_path, "[evgym.agents]\n"
+                                 "full-regen-demo = evgym_plugin_demo:FullRegen\n"
+                                 "broken-demo = evgym_plugin_demo:NoSuchThing\n"
+                                 "dp = evgym_plugin_demo:FullRegen\n")
+    code = ("import warnings, gymnasium as gym, evgym\n"
+            "from evgym.agents.protocol import make_agent, registered_agents\n"
+            "with warnings.catch_warnings(record=True) as caught:\n"
+            "    warnings.simplefilter('always')\n"
+            "    names = registered_agents()\n"
+            "print('full-regen-demo' in names, 'broken-demo' in names)\n"
+            "for w in caught:\n    print('warning:', w.message)\n"
+            "env = gym.make('evgym/BoltBEV-v0')\n"
+            "agent = make_agent('full-regen-demo', env)\n"
+            "obs, info = env.reset(seed=0)\n"
+            "print(type(agent).__name__, float(agent.act(obs, info)[0]))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env=env, cwd=tmp_path, timeout=120)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0] == "True False"
+    warned = "\n".join(lines[1:-1])
+    # the broken entry point is named with its error; the one that would take a
+    # built-in's name is refused, and the built-in dp stays
+    assert "broken-demo = 'evgym_plugin_demo:NoSuchThing'" in warned and "AttributeError" in warned
+    assert "entry point dp = " in warned and "already registered" in warned
+    assert lines[-1] == "FullRegen 1.0"
+
+
+def test_the_cli_finds_a_plugin_agent_without_an_import(tmp_path):
+    import subprocess
+    import sys
+
+    env = _plugin_dist(tmp_path, "[evgym.agents]\nfull-regen-demo = evgym_plugin_demo:FullRegen\n")
+    cycle = tmp_path / "short.csv"
+    cycle.write_text("time_s,speed_kph\n" + "".join(
+        f"{t},{min(t, 20) * 2.5 if t < 40 else max(0, 50 - (t - 40) * 2.5)}\n"
+        for t in range(61)), encoding="utf-8")
+    out = subprocess.run([sys.executable, "-m", "evgym.cli", "evaluate", "--vehicle", "bolt",
+                          "--agents", "full-regen-demo,max-regen", "--cycles", str(cycle),
+                          "--json"], capture_output=True, text=True, env=env, cwd=tmp_path,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    import json
+
+    rows = {r["agent"]: r for r in json.loads(out.stdout)["results"]}
+    # full regeneration on the BEV is what max-regen does: the same energy
+    assert rows["full-regen-demo"]["battery_kwh"] == pytest.approx(rows["max-regen"]["battery_kwh"],
+                                                                   rel=1e-12)

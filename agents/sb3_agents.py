@@ -33,6 +33,13 @@ from typing import Any, ClassVar
 import numpy as np
 
 from evgym.agents.protocol import Agent, register_agent
+from evgym.agents.training.config import presets
+from evgym.agents.training.run_folder import (
+    MODEL_FILE,
+    PRETRAINED_DIR,
+    REPORT_FILE,
+    VECNORMALIZE_FILE,
+)
 
 SB3_ALGOS = ("ppo", "sac", "dqn")
 
@@ -105,8 +112,6 @@ def env_id_of(env) -> str | None:
 
 def _pretrained_dir(algo: str, env_id: str | None) -> tuple[Path | None, str | None]:
     """(folder, preset name) of the bundled policy for ``algo`` on ``env_id``."""
-    from evgym.agents.train import PRETRAINED_DIR, presets
-
     for name, preset in presets().items():
         if preset["algo"] == algo and preset["env"] == env_id:
             return PRETRAINED_DIR / name, name
@@ -115,8 +120,6 @@ def _pretrained_dir(algo: str, env_id: str | None) -> tuple[Path | None, str | N
 
 def resolve_model_path(algo: str, path: str | None, env_id: str | None) -> Path:
     """The model file of ``algo:path`` (a .zip, or a folder with model.zip)."""
-    from evgym.agents.train import MODEL_FILE
-
     if path is None:
         folder, preset = _pretrained_dir(algo, env_id)
         if folder is None:
@@ -160,8 +163,6 @@ def check_trained_algo(report: Mapping, algo: str, path: Path) -> None:
 
 def _training_report(model_path: Path) -> dict:
     """report.json of the training folder of ``model_path`` (its folder or the parent)."""
-    from evgym.agents.train import REPORT_FILE
-
     for folder in (model_path.parent, model_path.parent.parent):
         f = folder / REPORT_FILE
         if f.is_file():
@@ -258,8 +259,6 @@ class SB3Agent(Agent):
                              f"{env.observation_space.shape} ({hint})")
 
     def _load_normalizer(self):
-        from evgym.agents.train import VECNORMALIZE_FILE
-
         f = self.model_path.parent / VECNORMALIZE_FILE
         if not f.is_file():
             return None

@@ -714,7 +714,7 @@ def pretrained_agents(vehicle: str) -> tuple[list[str], list[str]]:
     """(specs, notes): the bundled SB3 policies that can drive ``vehicle`` ("ppo",
     "sac"), and a note for each one that is defined but cannot run here."""
     from evgym.agents.harness import VEHICLE_ENVS
-    from evgym.agents.train import presets
+    from evgym.agents.training.config import presets
 
     env_id = VEHICLE_ENVS.get(vehicle)
     specs, notes = [], []

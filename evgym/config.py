@@ -7,7 +7,14 @@ an error that names the file and the dotted key:
 
 - unknown keys (with a close-match hint, like Gymnasium's registry),
 - missing keys (fields without a default),
-- values of the wrong type, non-finite numbers and values out of range.
+- values of the wrong type, non-finite numbers and values out of range, values
+  outside a ``Literal``'s choices (with a hint), and values a field's own
+  ``check`` rejects (:func:`param`; for forms a type cannot say, such as the
+  SB3 hyperparameters ``"lin_3e-4"`` or ``[4, "step"]``).
+
+The same rules check the physics parameters (:mod:`evgym.physics`) and the
+training configuration (:mod:`evgym.agents.training.config`, whose schemas are
+dataclasses built per algorithm and env).
 
 Nothing passed in is modified: the mapping is read, never written.
 """
@@ -20,7 +27,7 @@ import math
 import os
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -43,9 +50,15 @@ def param(
     hi: float | None = None,
     doc: str = "",
     default_factory: Any = dataclasses.MISSING,
+    check: Callable[[Any], str | None] | None = None,
 ) -> Any:
-    """A dataclass field with unit, inclusive range [lo, hi] and a description."""
-    meta = {"unit": unit, "lo": lo, "hi": hi, "doc": doc}
+    """A dataclass field with unit, inclusive range [lo, hi] and a description.
+
+    ``check(value)``, where given, decides alone whether a value is valid: it
+    returns ``None`` for a valid one (kept as it is) or what the field expects
+    ("an integer >= 1"), which the error shows as ``... must be <that>, got <value>``.
+    """
+    meta = {"unit": unit, "lo": lo, "hi": hi, "doc": doc, "check": check}
     if default_factory is not dataclasses.MISSING:
         return dataclasses.field(default_factory=default_factory, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -53,6 +66,46 @@ def param(
 
 def _where(source: str, key: str) -> str:
     return f"{source}: key '{key}'" if key else source
+
+
+def close_match(word: Any, valid) -> str:
+    """``"; did you mean 'x'?"`` for the entry of ``valid`` closest to ``word``, or ``""``."""
+    close = difflib.get_close_matches(str(word), [str(v) for v in valid], n=1)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _expects(tp: Any) -> str:
+    """What a value of type ``tp`` looks like, for an error message."""
+    origin = typing.get_origin(tp)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(str(c) for c in typing.get_args(tp))
+    if dataclasses.is_dataclass(tp):
+        return f"a mapping of {tp.__name__} fields"
+    if tp in (dict, Mapping) or origin in (dict, Mapping):
+        return "a mapping"
+    if origin in (tuple, list):
+        return "a list"
+    return {bool: "true or false", float: "a number", int: "an integer",
+            str: "a string"}.get(tp, getattr(tp, "__name__", str(tp)))
+
+
+def _fits(tp: Any, value: Any) -> bool:
+    """Whether ``value`` has the shape of type ``tp`` (a union picks its member by it)."""
+    origin = typing.get_origin(tp)
+    if origin is typing.Literal:
+        return value in typing.get_args(tp)
+    if dataclasses.is_dataclass(tp) or tp in (dict, Mapping) or origin in (dict, Mapping):
+        return isinstance(value, Mapping)
+    if origin in (tuple, list):
+        return isinstance(value, (list, tuple))
+    if tp is bool:
+        return isinstance(value, bool)
+    if tp in (float, int):
+        return isinstance(value, (int, float) if tp is float else int) and not isinstance(
+            value, bool)
+    if tp is str:
+        return isinstance(value, str)
+    return True
 
 
 SHOWN_CHARS = 80  # an error message echoes at most this much of a value
@@ -87,12 +140,36 @@ def _check_number(value: Any, f: dataclasses.Field, source: str, key: str) -> fl
 
 
 def _convert(tp: Any, value: Any, f: dataclasses.Field, source: str, key: str) -> Any:
+    check = f.metadata.get("check")
+    if check is not None:
+        expected = check(value)
+        if expected is not None:
+            raise ConfigError(f"{_where(source, key)} must be {expected}, got {shown(value)}")
+        return value
     origin = typing.get_origin(tp)
     if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        members = typing.get_args(tp)
+        args = [a for a in members if a is not type(None)]
         if value is None:
             return None
-        return _convert(args[0], value, f, source, key)
+        if len(args) == 1:
+            return _convert(args[0], value, f, source, key)
+        for arg in args:
+            if _fits(arg, value):
+                return _convert(arg, value, f, source, key)
+        null = ", or null" if len(args) < len(members) else ""
+        raise ConfigError(f"{_where(source, key)} must be "
+                          f"{', or '.join(_expects(a) for a in args)}{null}, got {shown(value)}")
+    if origin is typing.Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            raise ConfigError(f"{_where(source, key)} must be {_expects(tp)}, got "
+                              f"{shown(value)}{close_match(value, choices)}")
+        return value
+    if tp in (dict, Mapping) or origin in (dict, Mapping):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{_where(source, key)} must be a mapping, got {shown(value)}")
+        return value
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, Mapping):
             raise ConfigError(f"{_where(source, key)} must be a mapping of {tp.__name__} fields")
@@ -133,8 +210,7 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], *, source: str = "<mappi
     unknown = [k for k in data if k not in fields]
     if unknown:
         k = unknown[0]
-        close = difflib.get_close_matches(str(k), list(fields), n=1)
-        hint = f"; did you mean '{close[0]}'?" if close else ""
+        hint = close_match(k, fields)
         full = f"{prefix}.{k}" if prefix else str(k)
         raise ConfigError(
             f"{source}: unknown key '{full}' for {cls.__name__}{hint} "

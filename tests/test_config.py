@@ -10,11 +10,20 @@ from __future__ import annotations
 import copy
 import dataclasses
 import re
+import typing
 
 import pytest
 import yaml
 
-from evgym.config import ConfigError, configs_dir, describe, from_mapping, read_yaml, to_mapping
+from evgym.config import (
+    ConfigError,
+    configs_dir,
+    describe,
+    from_mapping,
+    param,
+    read_yaml,
+    to_mapping,
+)
 from evgym.physics.battery import BatteryParams
 from evgym.physics.road_load import RoadLoadParams
 from evgym.vehicles import BEVParams, bundled_vehicle_names, load_vehicle, vehicle_from_mapping
@@ -361,3 +370,61 @@ def test_a_file_that_is_not_utf8_names_itself(tmp_path):
     path.write_bytes(b"extends: bolt\nname: \xff\n")
     with pytest.raises(ConfigError, match=r"latin1\.yaml: not a UTF-8 text file"):
         load_vehicle(path)
+
+
+# --------------------------------------------------------------------------- schema forms
+# Choices, unions and a field's own check: the forms the training configuration
+# (evgym.agents.training.config) needs, checked by the same from_mapping.
+
+
+@dataclasses.dataclass(frozen=True)
+class _Inner:
+    clip: float = 1.0
+
+
+def _positive_or_lin(v):
+    if isinstance(v, str) and v.startswith("lin_"):
+        return None
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0:
+        return None
+    return "a positive number or 'lin_<number>'"
+
+
+@dataclasses.dataclass(frozen=True)
+class _Schema:
+    mode: typing.Literal["env", "soc-dense"] = "env"
+    switch: bool | _Inner | None = None
+    extra: dict | None = None
+    rate: typing.Any = param(1.0, check=_positive_or_lin)
+
+
+def test_literal_names_the_choices_with_a_hint():
+    assert from_mapping(_Schema, {"mode": "soc-dense"}).mode == "soc-dense"
+    with pytest.raises(ConfigError) as exc:
+        from_mapping(_Schema, {"mode": "soc_dense"}, source="t.yaml", prefix="sec")
+    assert str(exc.value) == ("t.yaml: key 'sec.mode' must be one of env, soc-dense, got "
+                              "'soc_dense'; did you mean 'soc-dense'?")
+
+
+def test_union_takes_the_member_of_the_values_shape():
+    assert from_mapping(_Schema, {"switch": True}).switch is True
+    assert from_mapping(_Schema, {"switch": {"clip": 2}}).switch == _Inner(clip=2.0)
+    assert from_mapping(_Schema, {"switch": None}).switch is None
+    with pytest.raises(ConfigError, match=r"t\.yaml: unknown key 'switch\.clp' for _Inner; "
+                                          r"did you mean 'clip'"):
+        from_mapping(_Schema, {"switch": {"clp": 2}}, source="t.yaml")
+    with pytest.raises(ConfigError) as exc:
+        from_mapping(_Schema, {"switch": 5}, source="t.yaml")
+    assert str(exc.value) == ("t.yaml: key 'switch' must be true or false, or a mapping of "
+                              "_Inner fields, or null, got 5")
+
+
+def test_mapping_type_and_a_fields_own_check():
+    assert from_mapping(_Schema, {"extra": {"a": 1}}).extra == {"a": 1}
+    with pytest.raises(ConfigError, match=r"key 'extra' must be a mapping, got \[1\]"):
+        from_mapping(_Schema, {"extra": [1]}, source="t.yaml")
+    assert from_mapping(_Schema, {"rate": "lin_3e-4"}).rate == "lin_3e-4"  # kept as given
+    with pytest.raises(ConfigError) as exc:
+        from_mapping(_Schema, {"rate": -1}, source="t.yaml")
+    assert str(exc.value) == ("t.yaml: key 'rate' must be a positive number or "
+                              "'lin_<number>', got -1")

@@ -10,6 +10,7 @@ pytest.importorskip("stable_baselines3")
 
 from evgym.agents import imitation  # noqa: E402
 from evgym.agents import train as tr  # noqa: E402
+from evgym.agents.training.envs import make_sb3_vec_env  # noqa: E402
 from evgym.agents.dp import COSTATE_BAND, dp_volt_cs  # noqa: E402
 from evgym.config import ConfigError  # noqa: E402
 from evgym.cycles import load_cycle  # noqa: E402
@@ -80,7 +81,7 @@ def test_pretrain_defaults():
 def _episode_rewards(reward: str, cycle_csv, actions):
     """Per-step training rewards and (fuel + switch + unmet) reward terms over one
     whole episode of the adapter, and the reward transform."""
-    venv = tr.make_sb3_vec_env(VOLT, 1, {"action_mode": "control", "cycles": [str(cycle_csv)],
+    venv = make_sb3_vec_env(VOLT, 1, {"action_mode": "control", "cycles": [str(cycle_csv)],
                                          "init_soc": 0.172},
                                info_keys=("soc", "rewards"), reward=reward)
     venv.reset()
@@ -133,7 +134,7 @@ def test_critic_warmup_freezes_the_actor_only(wltc_head_csv):
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
 
-    venv = tr.make_sb3_vec_env(VOLT, 2, {"action_mode": "control",
+    venv = make_sb3_vec_env(VOLT, 2, {"action_mode": "control",
                                          "cycles": [str(wltc_head_csv)]})
     model = PPO("MlpPolicy", venv, n_steps=32, batch_size=32, n_epochs=2, seed=0,
                 policy_kwargs={"net_arch": [8, 8]}, device="cpu")
@@ -200,7 +201,7 @@ def test_train_with_pretrain_smoke(tmp_path, wltc_head_csv):
 
 def test_soc_costate_reward_needs_one_ambient():
     with pytest.raises(ConfigError, match="one ambient temperature.*ambient_c must be a number"):
-        tr.make_sb3_vec_env(VOLT, 1, {"action_mode": "control", "ambient_c": [0.0, 30.0]},
+        make_sb3_vec_env(VOLT, 1, {"action_mode": "control", "ambient_c": [0.0, 30.0]},
                             reward="soc-costate")
     with pytest.raises(ConfigError, match="are for the Volt PHEV env"):
-        tr.make_sb3_vec_env("evgym/Bolt2Speed-v0", 1, {}, reward="soc-costate")
+        make_sb3_vec_env("evgym/Bolt2Speed-v0", 1, {}, reward="soc-costate")

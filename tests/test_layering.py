@@ -32,6 +32,8 @@ LAYERS = (
     ("evgym.controllers",),
     ("evgym.simulate",),
     ("evgym.envs", "evgym"),
+    # the one SB3 VecEnv adapter (stable-baselines3 is optional: the `rl` extra)
+    ("evgym.sb3_vec",),
     ("evgym.multiagent",),
     ("evgym.report", "evgym.tables", "evgym.testing", "evgym.discrepancy"),
     ("evgym.agents",),

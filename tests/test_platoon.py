@@ -327,6 +327,41 @@ def test_shared_policy_vecenv_options_and_env_method():
     assert venv.env_method("count_call", indices=[3]) == [1]
 
 
+def test_shared_policy_goes_through_the_one_sb3_adapter():
+    """SharedPolicyVecEnv is evgym.sb3_vec.SB3VecEnv on AgentSlots: the slots view
+    resets a whole copy (a partial mask is refused) and, without a masked reset,
+    resets an ended copy at its next step (NEXT_STEP: reward 0, not done)."""
+    pytest.importorskip("stable_baselines3")
+    from gymnasium.vector import AutoresetMode
+
+    from evgym.multiagent.sb3_vec import AgentSlots, SharedPolicyVecEnv
+    from evgym.sb3_vec import SB3VecEnv
+
+    t = np.arange(41.0)
+    cyc = cycle_from_arrays(t, np.zeros_like(t), name="stand")
+
+    def make():
+        return platoon_v0.parallel_env(vehicles=("bolt", "bolt"), cycles=[cyc])
+
+    assert isinstance(SharedPolicyVecEnv(make, n_envs=1), SB3VecEnv)
+    slots = AgentSlots(make, n_envs=2)
+    assert slots.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    obs, _ = slots.reset(seed=0)
+    assert obs.shape == (4, len(slots.envs[0].observation_names))
+    with pytest.raises(ValueError, match="all or none of an env copy's slots"):
+        slots.reset(options={"reset_mask": np.array([True, False, False, False])})
+    act = np.array([[-1.0], [1.0], [-1.0], [-1.0]], dtype=np.float32)  # copy 0 collides
+    for _ in range(10):
+        obs, rew, term, trunc, _ = slots.step(act)
+        if (term | trunc).any():
+            break
+    assert ((term | trunc) == [True, True, False, False]).all()
+    assert slots.envs[0].agents != ["follower_1", "follower_2"]  # the collided agents left
+    obs, rew, term, trunc, infos = slots.step(act)  # no masked reset came: copy 0 resets
+    assert not (term | trunc)[:2].any() and (rew[:2] == 0.0).all()
+    assert slots.envs[0].agents == ["follower_1", "follower_2"]
+
+
 @pytest.fixture(scope="module")
 def tiny_model(tmp_path_factory):
     pytest.importorskip("stable_baselines3")

@@ -14,7 +14,12 @@ from gymnasium.vector import AutoresetMode  # noqa: E402
 import evgym  # noqa: E402, F401
 from evgym.agents import train as tr  # noqa: E402
 from evgym.agents.protocol import make_agent  # noqa: E402
+from evgym.agents.training import config as tc  # noqa: E402
+from evgym.agents.training import envs as te  # noqa: E402
+from evgym.agents.training import report as trep  # noqa: E402
+from evgym.agents.training import run_folder  # noqa: E402
 from evgym.config import ConfigError  # noqa: E402
+from evgym.sb3_vec import SB3VecEnv  # noqa: E402
 
 BOLT2 = "evgym/Bolt2Speed-v0"
 VOLT = "evgym/VoltPHEV-v0"
@@ -47,7 +52,7 @@ def test_adapter_resets_in_the_step_that_ends_the_episode(n):
     the done step returns the next episode's first observation and the real last one
     as ``terminal_observation``; no zero-reward autoreset transition appears."""
     kwargs = dict(action_mode="gear", **_short())
-    adapter = tr.make_sb3_vec_env(BOLT2, n, kwargs)
+    adapter = te.make_sb3_vec_env(BOLT2, n, kwargs)
     singles = [gym.make(BOLT2, **kwargs) for _ in range(n)]
     adapter.seed(7)
     obs = adapter.reset()
@@ -94,7 +99,7 @@ def test_adapter_same_step_env_and_pinned_options():
     envs = gym.vector.SyncVectorEnv(
         [lambda: gym.make(BOLT2, action_mode="gear", **_short()) for _ in range(2)],
         autoreset_mode=AutoresetMode.SAME_STEP)
-    adapter = tr.SB3VecEnv(envs)
+    adapter = SB3VecEnv(envs)
     adapter.seed(0)
     adapter.reset()
     seen = 0
@@ -104,14 +109,14 @@ def test_adapter_same_step_env_and_pinned_options():
             seen += 1
             assert infos[i]["terminal_observation"].shape == obs[i].shape
     assert seen >= 2
-    pinned = tr.make_sb3_vec_env(BOLT2, 3, dict(action_mode="gear",
+    pinned = te.make_sb3_vec_env(BOLT2, 3, dict(action_mode="gear",
                                                 cycles=["udds", "hwfet", "us06"]),
                                  info_keys=("cycle",),
                                  per_env_options=[{"cycle": i} for i in range(3)])
     pinned.reset()
     assert [info["cycle"] for info in pinned.reset_infos] == ["udds", "hwfet", "us06"]
     with pytest.raises(ValueError, match="per_env_options"):
-        tr.SB3VecEnv(envs, per_env_options=[{}, {}])
+        SB3VecEnv(envs, per_env_options=[{}, {}])
 
 
 # --------------------------------------------------------------------------- config
@@ -132,39 +137,93 @@ def test_config_unknown_key_has_hint(tmp_path):
 
 @pytest.mark.parametrize("text, pattern", [
     ("evgym/VoltPHEV-v1:\n  ppo: {}\n", r"VoltPHEV-v1.*did you mean 'evgym/VoltPHEV-v0'"),
-    ("evgym/VoltPHEV-v0:\n  ppo2: {}\n", r"unknown algorithm 'ppo2'.*did you mean 'ppo'"),
+    ("evgym/VoltPHEV-v0:\n  ppo2: {}\n",
+     r"unknown key 'evgym/VoltPHEV-v0\.ppo2' for the algorithms.*did you mean 'ppo'"),
     ("evgym/VoltPHEV-v0:\n  ppo:\n    env_kwargs: {action_mod: mode}\n",
      r"env_kwargs.*action_mod.*did you mean 'action_mode'"),
     ("evgym/VoltPHEV-v0:\n  ppo:\n    normalize: {norm_ob: true}\n",
      r"normalize.*norm_ob.*did you mean 'norm_obs'"),
     ("evgym/VoltPHEV-v0:\n  ppo:\n    n_steps: 64\n    reward: soc_dense\n",
-     r"reward must be one of.*did you mean 'soc-dense'"),
+     r"key 'evgym/VoltPHEV-v0\.ppo\.reward' must be one of env, soc-dense, soc-costate, "
+     r"got 'soc_dense'; did you mean 'soc-dense'"),
     ("presets:\n  p:\n    env: evgym/Bolt2Speed-v0\n    algo: sac\n    lerning_rate: 1\n",
      r"presets\.p.*lerning_rate.*did you mean 'learning_rate'"),
-    ("presets:\n  p:\n    algo: sac\n", r"presets\.p.*missing required key 'env'"),
+    ("presets:\n  p:\n    algo: sac\n", r"missing required key 'presets\.p\.env'"),
     # SB3 hyperparameters of the wrong type or range: named, before any training
     ("evgym/VoltPHEV-v0:\n  ppo:\n    n_steps: sixty-four\n",
-     r"ppo\.n_steps must be an integer >= 1, got 'sixty-four'"),
+     r"ppo\.n_steps' must be an integer >= 1, got 'sixty-four'"),
     ("evgym/VoltPHEV-v0:\n  ppo:\n    n_timesteps: .inf\n",
-     r"ppo\.n_timesteps must be an integer >= 1, got inf"),
-    ("evgym/VoltPHEV-v0:\n  ppo:\n    n_steps: .nan\n", r"ppo\.n_steps must be an integer"),
+     r"ppo\.n_timesteps' must be an integer >= 1, got inf"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    n_steps: .nan\n", r"ppo\.n_steps' must be an integer"),
     ("evgym/VoltPHEV-v0:\n  ppo:\n    gamma: high\n",
-     r"ppo\.gamma must be a number in \[0, 1\], got 'high'"),
-    ("evgym/VoltPHEV-v0:\n  ppo:\n    gae_lambda: 1.5\n", r"gae_lambda must be a number in"),
+     r"ppo\.gamma' must be a number in \[0, 1\], got 'high'"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    gae_lambda: 1.5\n", r"gae_lambda' must be a number in"),
     ("evgym/VoltPHEV-v0:\n  ppo:\n    ent_coef: auto\n",
-     r"ppo\.ent_coef must be a number >= 0, got 'auto'"),
+     r"ppo\.ent_coef' must be a number >= 0, got 'auto'"),
     ("evgym/VoltPHEV-v0:\n  ppo:\n    clip_range: -0.2\n",
-     r"clip_range must be a positive number or 'lin_<number>'"),
+     r"clip_range' must be a positive number or 'lin_<number>'"),
     ("evgym/Bolt2Speed-v0:\n  sac:\n    ent_coef: automatic\n",
-     r"sac\.ent_coef must be a number >= 0, or 'auto'"),
+     r"sac\.ent_coef' must be a number >= 0, or 'auto'"),
     ("evgym/Bolt2Speed-v0:\n  sac:\n    train_freq: [4, steps]\n",
-     r"train_freq must be an integer >= 1 or \[n, 'step' \| 'episode'\]"),
+     r"train_freq' must be an integer >= 1 or \[n, 'step' \| 'episode'\]"),
     ("evgym/Bolt2Speed-v0:\n  sac:\n    replay_buffer_class: HerReplayBuffer\n",
-     r"replay_buffer_class must be a Python class; it cannot be set from a config file"),
+     r"replay_buffer_class' must be a Python class; it cannot be set from a config file"),
 ])
 def test_config_errors(tmp_path, text, pattern):
     with pytest.raises(ConfigError, match=pattern):
         tr.load_config(_write(tmp_path, text))
+
+
+@pytest.mark.parametrize("text, message", [
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    normalize: 5\n",
+     "key 'evgym/VoltPHEV-v0.ppo.normalize' must be true or false, or a mapping of "
+     "NormalizeOptions fields, or null, got 5"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    policy_kwargs: {net_arch: [8], activation_fn: rellu}\n",
+     "key 'evgym/VoltPHEV-v0.ppo.policy_kwargs.activation_fn' must be one of tanh, relu, elu, "
+     "leaky_relu, gelu, silu, got 'rellu'; did you mean 'relu'?"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    pretrain: 3\n",
+     "key 'evgym/VoltPHEV-v0.ppo.pretrain' must be true or false, or a mapping, or null, got 3"),
+    ("evgym/VoltPHEV-v0:\n  ppo:\n    max_minutes: 0\n",
+     "key 'evgym/VoltPHEV-v0.ppo.max_minutes' must be a number > 0 or null, got 0"),
+    ("presets:\n  p:\n    env: VoltPHEV-v9\n    algo: ppo\n",
+     "key 'presets.p.env': unknown env id 'VoltPHEV-v9'; did you mean 'evgym/VoltPHEV-v0'?"),
+    ("presets:\n  p:\n    env: VoltPHEV-v0\n    algo: ppo2\n",
+     "key 'presets.p.algo' must be one of ppo, sac, dqn, got 'ppo2'; did you mean 'ppo'?"),
+    ("presets:\n  p:\n    env: VoltPHEV-v0\n    algo: ppo\n    seed: -1\n",
+     "key 'presets.p.seed' must be an integer >= 0, got -1"),
+])
+def test_config_errors_name_the_file_and_the_dotted_key(tmp_path, text, message):
+    path = _write(tmp_path, text)
+    with pytest.raises(ConfigError) as exc:
+        tr.load_config(path)
+    assert str(exc.value).startswith(f"{path}: {message}")
+
+
+def test_counts_written_as_floats_are_read_as_integers(tmp_path):
+    text = ("evgym/VoltPHEV-v0:\n  ppo:\n    n_timesteps: 3.0e+5\n    eval_freq: 0\n"
+            "presets:\n  p:\n    env: VoltPHEV-v0\n    algo: ppo\n    seed: 2.0\n"
+            "    n_envs: 4.0\n")
+    source = text
+    cfg = tr.load_config(_write(tmp_path, text))
+    section = cfg["sections"][(VOLT, "ppo")]
+    assert section == {"n_timesteps": 300000, "eval_freq": 0}
+    assert type(section["n_timesteps"]) is int
+    preset = cfg["presets"]["p"]
+    assert preset["seed"] == 2 and type(preset["seed"]) is int
+    assert preset["overrides"] == {"n_envs": 4} and type(preset["overrides"]["n_envs"]) is int
+    assert text == source
+
+
+def test_moved_names_still_import_from_train_with_a_warning():
+    from evgym.agents.training import rewards
+    from evgym.sb3_vec import SB3VecEnv as Home
+
+    with pytest.warns(DeprecationWarning, match="evgym.sb3_vec.SB3VecEnv"):
+        assert tr.SB3VecEnv is Home
+    with pytest.warns(DeprecationWarning, match="training.rewards.SocDenseReward"):
+        assert tr.SocDenseReward is rewards.SocDenseReward
+    with pytest.raises(AttributeError, match="no_such_name"):
+        tr.no_such_name  # noqa: B018
 
 
 def test_valid_hyperparameter_forms_pass(tmp_path):
@@ -179,9 +238,9 @@ def test_command_in_the_report_reproduces_the_options(tmp_path):
     path = _write(tmp_path, "evgym/Bolt2Speed-v0:\n  ppo:\n    n_steps: 64\n")
     cfg = tr.resolve_config("evgym/Bolt2Speed-v0", "ppo", config=path, steps=512, seed=3,
                             num_envs=2, max_minutes=1.5)
-    assert tr._command(cfg) == (f"evgym train --env evgym/Bolt2Speed-v0 --algo ppo --seed 3 "
+    assert trep.command_line(cfg) == (f"evgym train --env evgym/Bolt2Speed-v0 --algo ppo --seed 3 "
                                 f"--config {path} --steps 512 --num-envs 2 --max-minutes 1.5")
-    assert tr._command(tr.resolve_config(preset="bolt2-ppo")) == (
+    assert trep.command_line(tr.resolve_config(preset="bolt2-ppo")) == (
         "evgym train --preset bolt2-ppo --seed 0")
 
 
@@ -205,7 +264,7 @@ def test_overwrite_clears_only_the_earlier_runs_files(tmp_path):
     for name in ("model.zip", "vecnormalize.pkl", "best_model.zip", "report.json",
                  "notes.txt"):
         (out / name).write_text("x")
-    removed = tr.clear_run_folder(out)
+    removed = run_folder.clear_run_folder(out)
     assert set(removed) == {"model.zip", "vecnormalize.pkl", "best_model.zip", "report.json",
                             "checkpoints/"}
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]  # the user's file stays
@@ -226,7 +285,7 @@ def test_bundled_config_and_presets():
     volt = tr.resolve_config(preset="volt-ppo-mode")
     assert volt.env_id == VOLT and volt.algo == "ppo"
     assert volt.env_kwargs["action_mode"] == "mode" and volt.env_kwargs["cold_start"] is False
-    assert volt.eval_env_kwargs["cycles"] == list(tr.DEFAULT_EVAL_CYCLES)
+    assert volt.eval_env_kwargs["cycles"] == list(tc.DEFAULT_EVAL_CYCLES)
     assert not set(volt.env_kwargs["cycles"]) & set(volt.eval_env_kwargs["cycles"])
     bolt = tr.resolve_config(preset="bolt2-ppo", steps=123, seed=4)
     assert bolt.env_kwargs["action_mode"] == "gear+regen"
@@ -242,16 +301,16 @@ def test_algorithm_must_fit_the_action_space():
     cfg.section["env_kwargs"] = {"action_mode": "mode"}
     with pytest.raises(ConfigError, match="SAC needs a continuous.*action_mode 'mode'.*"
                        "set env_kwargs.action_mode to 'continuous'"):
-        tr.build_envs(cfg)
+        te.build_envs(cfg)
     cfg = tr.resolve_config(VOLT, "dqn")
     cfg.section["env_kwargs"] = {"action_mode": "mode+power"}
     with pytest.raises(ConfigError, match="DQN needs a Discrete.*action_mode 'mode\\+power'.*"
                        "set env_kwargs.action_mode to 'mode' or 'control'"):
-        tr.build_envs(cfg)
+        te.build_envs(cfg)
     cfg = tr.resolve_config("evgym/BoltBEV-v0", "dqn")
     with pytest.raises(ConfigError, match="DQN needs a Discrete.*the env's default.*"
                        "BoltBEV-v0 has no such action mode; use --algo ppo or sac"):
-        tr.build_envs(cfg)
+        te.build_envs(cfg)
 
 
 def test_cli_reports_config_errors(tmp_path, capsys):
@@ -375,8 +434,8 @@ def test_adapter_termination_flags_and_penalty(bootstrap):
     """A battery-empty end: done, ``terminated`` in the info, bootstrapped as a time
     limit only when asked, and the terminal penalty subtracted on that step only."""
     kwargs = dict(action_mode="gear", cycles=["us06"], init_soc=0.0502)
-    plain = tr.make_sb3_vec_env(BOLT2, 1, kwargs)
-    shaped = tr.make_sb3_vec_env(BOLT2, 1, kwargs, bootstrap_on_terminate=bootstrap,
+    plain = te.make_sb3_vec_env(BOLT2, 1, kwargs)
+    shaped = te.make_sb3_vec_env(BOLT2, 1, kwargs, bootstrap_on_terminate=bootstrap,
                                  terminal_penalty=50.0)
     for env in (plain, shaped):
         env.seed(0)

@@ -1,5 +1,5 @@
 # Hyperparameters of the stable-baselines3 agents, RL Zoo style: one section per
-# env id and algorithm (see agents/train.py, load_config). Keys of a section:
+# env id and algorithm (see agents/training/config.py, load_config). Keys of a section:
 # policy, n_timesteps, n_envs, normalize, env_kwargs, eval_env_kwargs, eval_freq,
 # checkpoint_freq, max_minutes, policy_kwargs, reward, bootstrap_on_terminate,
 # terminal_penalty, pretrain (Volt PPO, agents/imitation.py), plus the algorithm's own

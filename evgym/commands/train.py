@@ -11,8 +11,9 @@ Usage::
     evgym train --list-presets
 
 Hyperparameters come from ``configs/agents/sb3.yaml`` (or ``--config``): one
-section per env id and algorithm, RL Zoo style (see :func:`evgym.agents.train.load_config`);
-``--steps``, ``--seed``, ``--num-envs`` and ``--max-minutes`` override them.
+section per env id and algorithm, RL Zoo style (see
+:func:`evgym.agents.training.config.load_config`); ``--steps``, ``--seed``,
+``--num-envs`` and ``--max-minutes`` override them.
 Training runs on WLTC 3b (random segments) and is evaluated on whole UDDS,
 HWFET and US06 unless the config says otherwise; the output folder holds the
 final ``model.zip``, ``best_model.zip``, checkpoints, logs and

@@ -374,7 +374,9 @@ def test_train_volt_ppo_save_load_act(tmp_path, short_cycle_csv, monkeypatch):
     with pytest.raises(ValueError, match="action_mode='mode'"):
         make_agent(f"ppo:{out / 'model.zip'}", other)
     # no path: the bundled pretrained policy of the preset, or a how-to-train error
-    monkeypatch.setattr(tr, "PRETRAINED_DIR", tmp_path / "pretrained")
+    from evgym.agents import sb3_agents
+
+    monkeypatch.setattr(sb3_agents, "PRETRAINED_DIR", tmp_path / "pretrained")
     with pytest.raises(ValueError, match="evgym train --preset volt-ppo-route"):
         make_agent("ppo", env)
     (tmp_path / "pretrained" / "volt-ppo-route").mkdir(parents=True)

@@ -77,6 +77,11 @@ _MOVED = {
     "make_sb3_vec_env": "evgym.agents.training.envs",
     "SocDenseReward": "evgym.agents.training.rewards",
     "SocCostateReward": "evgym.agents.training.rewards",
+    "ALGOS": "evgym.agents.training.config",
+    "DEFAULT_TRAIN_CYCLES": "evgym.agents.training.config",
+    "DEFAULT_EVAL_CYCLES": "evgym.agents.training.config",
+    "PRETRAINED_DIR": "evgym.agents.training.run_folder",
+    "report_markdown": "evgym.agents.training.report",
 }
 
 

@@ -10,8 +10,8 @@ pytest.importorskip("stable_baselines3")
 
 from evgym.agents import imitation  # noqa: E402
 from evgym.agents import train as tr  # noqa: E402
-from evgym.agents.training.envs import make_sb3_vec_env  # noqa: E402
 from evgym.agents.dp import COSTATE_BAND, dp_volt_cs  # noqa: E402
+from evgym.agents.training.envs import make_sb3_vec_env  # noqa: E402
 from evgym.config import ConfigError  # noqa: E402
 from evgym.cycles import load_cycle  # noqa: E402
 from evgym.envs.bev_env import ENERGY_UNIT_J  # noqa: E402

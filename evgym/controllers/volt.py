@@ -34,7 +34,7 @@ from evgym.physics import engine as eng
 from evgym.physics import machine
 from evgym.physics.auxiliaries import hvac_power_w
 from evgym.vehicles.bev import StepDemand
-from evgym.vehicles.rows import repeat_rows
+from evgym.vehicles.rows import repeat_params_rows, repeat_rows
 from evgym.vehicles.volt import (
     EV1,
     EV2,
@@ -173,8 +173,9 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
     tiled = repeat_rows(state, k)
     d = repeat_rows(demand, k)
     modes = np.tile(_ER_MODES, n)
-    res, _ = volt_step(p, tiled, d, VoltControls(mode=modes, engine_power_w=np.repeat(p_e, k),
-                                                 regen_fraction=np.ones(n * k)))
+    controls = VoltControls(mode=modes, engine_power_w=np.repeat(p_e, k),
+                            regen_fraction=np.ones(n * k))
+    res, _ = volt_step(repeat_params_rows(p, k), tiled, d, controls)
     unmet = res.unmet_power_w.reshape(n, k)
     pref_idx = np.argmax(_ER_MODES[None, :] == preferred[:, None], axis=1)
     pref_unmet = unmet[np.arange(n), pref_idx]

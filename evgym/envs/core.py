@@ -116,6 +116,19 @@ def _draw(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
     return low if low == high else float(rng.uniform(low, high))
 
 
+def draw_segment(rng: np.random.Generator, n_steps: int, min_segment_s: float,
+                 max_segment_s: float | None, dt_s: float) -> tuple[int, int]:
+    """(start, number of steps) of a random segment of a cycle of ``n_steps`` steps:
+    its length uniform in [min_segment_s, max_segment_s] (capped at the cycle),
+    then its start uniform; two draws from ``rng``, in that order."""
+    lo = min(n_steps, max(1, int(round(min_segment_s / dt_s))))
+    hi = n_steps if max_segment_s is None else min(
+        n_steps, max(lo, int(round(max_segment_s / dt_s))))
+    length = int(rng.integers(lo, hi + 1))
+    start = int(rng.integers(0, n_steps - length + 1))
+    return start, length
+
+
 def _positive(value, name: str, allow_none: bool = False, allow_zero: bool = False):
     if value is None and allow_none:
         return None
@@ -144,6 +157,26 @@ def _horizons(value, dt_s: float) -> tuple[float, ...]:
         raise ValueError(f"route_preview_s horizons {short} are shorter than one step "
                          f"({dt_s:g} s)")
     return out
+
+
+def cycle_index_option(value, cycle_names: Sequence[str]) -> int:
+    """Index in ``cycle_names`` of the reset option ``cycle``: an index, or a name
+    (any case); raises ValueError naming the option, with a close match if any."""
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+        if 0 <= value < len(cycle_names):
+            return int(value)
+        raise ValueError(f"options['cycle'] index {value} is outside 0.."
+                         f"{len(cycle_names) - 1}")
+    if isinstance(value, str):
+        key = value.strip().lower()
+        for i, name in enumerate(cycle_names):
+            if name.lower() == key:
+                return i
+        close = difflib.get_close_matches(value, list(cycle_names), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise ValueError(f"options['cycle'] = {value!r} is not in this env's cycle set "
+                         f"{list(cycle_names)}{hint}")
+    raise ValueError(f"options['cycle'] must be a cycle name or index, got {value!r}")
 
 
 def load_cycle_set(cycles, dt_s: float | None) -> tuple[list[DriveCycle], float]:
@@ -379,6 +412,7 @@ class EpisodeCore(ABC):
         self.amb_const = np.full(n, np.nan)  # NaN: ambient from the cycle
         self.state = None
         self._last_physics = None  # (demand, controls, result) of the last step
+        self._ends_outside = None  # step(ends=...) of the step being taken
         self.record_history = bool(record_history)
         self.history: dict[str, np.ndarray] = {}
         if self.record_history:
@@ -463,21 +497,7 @@ class EpisodeCore(ABC):
         self.rngs[index] = np.random.default_rng(seed)
 
     def _cycle_index_option(self, value) -> int:
-        if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-            if 0 <= value < len(self.cycles):
-                return int(value)
-            raise ValueError(f"options['cycle'] index {value} is outside 0.."
-                             f"{len(self.cycles) - 1}")
-        if isinstance(value, str):
-            key = value.strip().lower()
-            for i, name in enumerate(self.cycle_names):
-                if name.lower() == key:
-                    return i
-            close = difflib.get_close_matches(value, self.cycle_names, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ValueError(f"options['cycle'] = {value!r} is not in this env's cycle set "
-                             f"{self.cycle_names}{hint}")
-        raise ValueError(f"options['cycle'] must be a cycle name or index, got {value!r}")
+        return cycle_index_option(value, self.cycle_names)
 
     def _parse_options(self, options: Mapping[str, Any] | None) -> dict:
         if options is None:
@@ -513,12 +533,17 @@ class EpisodeCore(ABC):
             out["random_segment"] = bool(options["random_segment"])
         return out
 
-    def reset_envs(self, indices, options: Mapping[str, Any] | None = None) -> None:
+    def reset_envs(self, indices, options: Mapping[str, Any] | None = None,
+                   segment: tuple[int, int] | None = None) -> None:
         """Start new episodes in envs ``indices``, each drawing from its own generator.
 
         Draw order per env (fixed, so single and vector envs agree): cycle (if the
         set has several), segment length and start (if random), SOC, ambient,
         battery temperature (each only if given as a range).
+
+        ``segment``: ``(start sample, number of steps)`` of every new episode, given
+        from outside instead of the whole cycle or a drawn segment (no draw for it;
+        the platoon's followers drive the leader's segment).
         """
         idx = np.asarray(indices, dtype=np.int64).reshape(-1)
         if idx.size == 0:
@@ -541,12 +566,14 @@ class EpisodeCore(ABC):
                 ci = int(rng.integers(len(self.cycles))) if len(self.cycles) > 1 else 0
             n_steps = int(self.n_cycle_steps[ci])
             start, length = 0, n_steps
-            if random_segment:
-                lo = min(n_steps, max(1, int(round(self.min_segment_s / self.dt_s))))
-                hi = n_steps if self.max_segment_s is None else min(
-                    n_steps, max(lo, int(round(self.max_segment_s / self.dt_s))))
-                length = int(rng.integers(lo, hi + 1))
-                start = int(rng.integers(0, n_steps - length + 1))
+            if segment is not None:
+                start, length = int(segment[0]), int(segment[1])
+                if not (0 <= start and 1 <= length and start + length <= n_steps):
+                    raise ValueError(f"segment {segment!r} does not fit the cycle "
+                                     f"{self.cycle_names[ci]!r} of {n_steps} steps")
+            elif random_segment:
+                start, length = draw_segment(rng, n_steps, self.min_segment_s,
+                                             self.max_segment_s, self.dt_s)
             soc[j] = _draw(rng, init_soc)
             amb = np.nan if ambient is None else _draw(rng, ambient)
             amb_start = self._amb[ci, start] if np.isnan(amb) else amb
@@ -574,26 +601,39 @@ class EpisodeCore(ABC):
 
     # ------------------------------------------------------------------ stepping
 
-    def demand_at(self):
-        """Demand of the step starting at each env's current sample."""
+    def demand_at(self, speeds: tuple[np.ndarray, np.ndarray] | None = None):
+        """Demand of the step starting at each env's current sample.
+
+        ``speeds``: ``(v0, v1)`` per env [m/s], the step's start and end speeds when
+        the vehicles do not drive the cycle's speed themselves (the platoon's
+        followers); grade and ambient are still the cycle's at each env's sample.
+        """
         c, k = self.cycle_index, self.k
         k1 = np.minimum(k + 1, self.end)  # at the episode's end: hold speed
         amb = np.where(np.isnan(self.amb_const), 0.5 * (self._amb[c, k] + self._amb[c, k1]),
                        self.amb_const)
-        return self.make_demand(self._speed[c, k], self._speed[c, k1],
-                                0.5 * (self._grade[c, k] + self._grade[c, k1]), amb, self.dt_s)
+        v0, v1 = (self._speed[c, k], self._speed[c, k1]) if speeds is None else speeds
+        return self.make_demand(v0, v1, 0.5 * (self._grade[c, k] + self._grade[c, k1]), amb,
+                                self.dt_s)
 
-    def step(self, actions: np.ndarray):
+    def step(self, actions: np.ndarray, speeds: tuple[np.ndarray, np.ndarray] | None = None,
+             ends: np.ndarray | None = None):
         """Advance every env by one step with validated batched ``actions``.
 
         Returns ``(reward, terminated, truncated, terms, info)``, arrays over envs
         (``terms`` and ``info`` are dicts of arrays). Envs already at their
         episode's end are stepped too (holding speed) so that the step stays one
         batched call; their results are for the caller to discard (autoreset).
+
+        ``speeds``: the step's ``(v0, v1)`` per env instead of the cycle's (see
+        :meth:`demand_at`). ``ends``: bool per env, episodes that end with this step
+        for a reason outside the core (a platoon collision); end-of-episode reward
+        terms (:meth:`episode_ends`) count them; ``terminated`` / ``truncated`` do not.
         """
         if self.state is None:
             raise RuntimeError("call reset() before step()")
-        demand = self.demand_at()
+        self._ends_outside = ends
+        demand = self.demand_at(speeds)
         controls, control_info = self.controls_from_actions(actions, self.state, demand)
         result, next_state = self.physics_step(self.state, demand, controls)
         self._last_physics = (demand, controls, result)
@@ -608,6 +648,7 @@ class EpisodeCore(ABC):
         truncated = (self.k >= self.end) & ~terminated
         info = self.step_info(result, demand, controls)
         info.update(control_info)
+        self._ends_outside = None
         if self.record_history:
             col = np.minimum(self.episode_step, next(iter(self.history.values())).shape[1] - 1)
             rows = np.arange(self.num_envs)
@@ -617,6 +658,13 @@ class EpisodeCore(ABC):
                 if src is not None:
                     trace[rows, col] = np.asarray(src, dtype=float)
         return reward, terminated, truncated, terms, info
+
+    def episode_ends(self, soc_next: np.ndarray) -> np.ndarray:
+        """Which envs' step just taken is the last of their episode: the cycle (or
+        segment) is used up, the battery is empty, or ``step(ends=...)`` says so."""
+        out = (self.k >= self.end) | (soc_next <= self.soc_min)
+        outside = getattr(self, "_ends_outside", None)
+        return out if outside is None else out | outside
 
     def last_step_physics(self):
         """``(demand, controls, result)`` of the last :meth:`step`, or None before one.

@@ -168,10 +168,10 @@ class VoltCore(EpisodeCore):
     def single_action_space(self) -> spaces.Space:
         return self._action_space
 
-    def reset_envs(self, indices, options=None) -> None:
+    def reset_envs(self, indices, options=None, segment=None) -> None:
         # initial_state needs each new episode's starting ambient (cold start)
         self._resetting = np.asarray(indices, dtype=np.int64).reshape(-1)
-        super().reset_envs(indices, options)
+        super().reset_envs(indices, options, segment)
 
     def start_ambient_c(self, idx: np.ndarray) -> np.ndarray:
         """Ambient temperature at the first sample of the episodes of envs ``idx``."""
@@ -259,10 +259,6 @@ class VoltCore(EpisodeCore):
             one_hot,
             col(np.minimum(state.time_since_switch_s / TIME_SINCE_SWITCH_SCALE_S, 1.0)),
         ], axis=1)
-
-    def episode_ends(self, soc_next: np.ndarray) -> np.ndarray:
-        """Which envs' step just taken is the last of their episode (as core.step says)."""
-        return (self.k >= self.end) | (soc_next <= self.soc_min)
 
     def soc_correction_j(self, soc_next: np.ndarray) -> np.ndarray:
         """Fuel-equivalent energy of the SOC deficit at the episode end (J; < 0: surplus)."""

@@ -129,7 +129,6 @@ Arguments
 
 from __future__ import annotations
 
-import dataclasses
 import difflib
 import math
 import warnings
@@ -141,38 +140,26 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from evgym.controllers.bev import best_gear, max_regen
-from evgym.controllers.volt import VoltSupervisorParams, volt_supervisor
-from evgym.envs.bev_env import (
-    BATT_TEMP_SCALE_C,
-    DEFAULT_SHIFT_PENALTY,
-    DEFAULT_UNMET_PENALTY,
-    ENERGY_UNIT_J,
-    POWER_SCALE_W,
+from evgym.envs.bev_env import DEFAULT_SHIFT_PENALTY, DEFAULT_UNMET_PENALTY, ENERGY_UNIT_J
+from evgym.envs.core import (
+    DEFAULT_AMBIENT_C,
+    check_action,
+    cycle_index_option,
+    draw_segment,
+    load_cycle_set,
 )
-from evgym.envs.core import DEFAULT_AMBIENT_C, check_action, load_cycle_set
-from evgym.envs.volt_env import (
-    CATALYST_SCALE_C,
-    COOLANT_SCALE_C,
-    DEFAULT_CS_EFFICIENCY,
-    ENGINE_SPEED_SCALE_RADPS,
-    TIME_SINCE_SWITCH_SCALE_S,
-)
+from evgym.envs.volt_env import DEFAULT_CS_EFFICIENCY
 from evgym.errors import EvgymUserError
 from evgym.multiagent.drafting import DEFAULT_DRAFTING, NO_DRAFTING, DraftingModel
-from evgym.physics.road_load import road_forces
-from evgym.vehicles.bev import BEVControls, BEVParams, StepDemand, bev_step, feasible_gear
-from evgym.vehicles.bev import initial_state as bev_initial_state
-from evgym.vehicles.kind import vehicle_params
-from evgym.vehicles.volt import (
-    LER,
-    MODE_NAMES,
-    N_MODES,
-    VoltControls,
-    VoltParams,
-    volt_step,
-    warm_state,
+from evgym.multiagent.followers import (
+    MAX_GEARS,
+    POWERTRAIN_FEATURES,
+    BEVFollowers,
+    VoltFollowers,
 )
+from evgym.vehicles.bev import BEVParams
+from evgym.vehicles.kind import vehicle_params
+from evgym.vehicles.volt import VoltParams
 
 # ---- limits and defaults (every one an ASSUMPTION unless a source is given)
 ACCEL_MAX_MPS2 = 4.0  # Bolt 0-60 mph in about 6.5 s is 4.1 m/s^2 on average
@@ -193,7 +180,6 @@ DEFAULT_CYCLES = ("udds",)
 DEFAULT_VEHICLES = ("volt", "bolt")
 POWERTRAIN_MODES = ("rule", "agent", "agent+power")
 RESET_OPTION_KEYS = ("cycle", "random_segment")
-MAX_GEARS = 2  # gear one-hot slots of the padded observation
 
 # Overall lengths from the makers' published dimensions: 2017 Chevrolet Bolt EV
 # 4166 mm (164.0 in); 2016+ Chevrolet Volt 4582 mm (180.4 in).
@@ -211,15 +197,6 @@ _FOLLOW_FEATURES = (
     ("gap_margin", -5.0, 10.0), ("rel_speed", -2.0, 2.0), ("pred_speed", 0.0, 2.0),
     ("pred_accel", -3.0, 3.0),
 )
-_POWERTRAIN_FEATURES = (
-    ("wheel_power", -10.0, 10.0), ("soc", 0.0, 1.0), ("batt_temp", -2.0, 2.0),
-    ("is_volt", 0.0, 1.0), *((f"gear_{i}", 0.0, 1.0) for i in range(MAX_GEARS)),
-    ("engine_speed", 0.0, 1.2), ("engine_on", 0.0, 1.0), ("coolant", -1.0, 1.5),
-    ("catalyst", -0.125, 1.5), *((f"mode_{m}", 0.0, 1.0) for m in MODE_NAMES),
-    ("time_since_switch", 0.0, 1.0),
-)
-
-
 def _number(value, name: str, lo: float = 0.0, hi: float = math.inf,
             allow_lo: bool = True) -> float:
     try:
@@ -232,18 +209,14 @@ def _number(value, name: str, lo: float = 0.0, hi: float = math.inf,
     return x
 
 
-def _bins(x: np.ndarray | float, n: int) -> int:
-    """Index of ``x`` in ``n`` equal bins of [-1, 1] (1 -> the last bin)."""
-    return int(min(max(math.floor((float(x) + 1.0) * 0.5 * n), 0), n - 1))
-
-
 # --------------------------------------------------------------------------- vehicles
 
 
 class _Follower:
-    """One follower's vehicle: its parameters, controls mapping, physics and features."""
+    """One follower's vehicle: its parameters, length, and where it rides (its core
+    ``group`` of the platoon and its ``row`` in that core's batch)."""
 
-    def __init__(self, spec, powertrain: str):
+    def __init__(self, spec):
         params = vehicle_params(spec)
         self.params = params
         self.name = params.name
@@ -252,109 +225,18 @@ class _Follower:
             raise EvgymUserError(f"vehicle {params.name!r} has {params.n_gears} gears; the platoon "
                                  f"observation holds at most {MAX_GEARS}")
         self.length_m = VEHICLE_LENGTHS_M.get(params.name, LEADER_LENGTH_M)
-        self.powertrain = powertrain
-        if self.is_volt:
-            self._supervisor = volt_supervisor
-            self._sup = VoltSupervisorParams()
-            self.lhv_j_per_g = float(params.engine.fuel_lhv_j_per_kg) * 1e-3
-            self.target_soc = float(params.charge_sustaining.target_soc)
-            self.batt_nominal_energy_j = float(params.battery.nominal_energy_wh) * 3600.0
-            self.engine_max_power_w = float(params.drive_unit.engine_max_power_w)
-        else:
-            self._gear_rule = best_gear if params.n_gears > 1 else max_regen
-            self.lhv_j_per_g = 0.0
         self.soc_min = float(params.battery.soc_min)
+        self.default_init_soc = (float(params.charge_sustaining.target_soc) if self.is_volt
+                                 else DEFAULT_INIT_SOC_BEV)
+        self.group = -1
+        self.row = -1
 
-    @property
-    def default_init_soc(self) -> float:
-        return self.target_soc if self.is_volt else DEFAULT_INIT_SOC_BEV
-
-    def with_drag_ratio(self, ratio: float):
-        """Parameters with the coast-down C scaled by the drafting ``ratio``."""
-        if ratio == 1.0:
-            return self.params
-        road = dataclasses.replace(self.params.road,
-                                   c_n_per_mps2=self.params.road.c_n_per_mps2 * ratio)
-        return dataclasses.replace(self.params, road=road)
-
-    def initial_state(self, soc: float, temp_c: float, v_mps: float):
-        if self.is_volt:
-            return warm_state(self.params, 1, soc=soc, temp_c=temp_c)
-        gear, _ = feasible_gear(self.params, np.zeros(1, dtype=np.int64), np.array([v_mps]))
-        return bev_initial_state(self.params, 1, soc=soc, temp_c=temp_c, gear=gear)
-
-    def wheel_demand_w(self, p, demand: StepDemand) -> np.ndarray:
-        extra = 0.0 if self.is_volt else p.gearbox.extra_mass_kg
-        f = road_forces(p.road, demand.v_mean_mps, demand.accel_mps2, demand.grade,
-                        demand.ambient_c, extra)
-        return f.total_n * demand.v_mean_mps
-
-    def controls(self, p, state, demand: StepDemand, a: np.ndarray):
-        """Controls from the agent's padded action ``a`` (or the vehicle's rule)."""
-        if self.is_volt:
-            rule = self._supervisor(p, state, demand, self._sup)
-            if self.powertrain == "rule":
-                return rule
-            mode = _bins(a[2], N_MODES)
-            if self.powertrain == "agent+power":
-                power = (float(a[3]) + 1.0) * 0.5 * self.engine_max_power_w
-            else:  # as VoltCore.rule_engine_power_w, the single-agent "mode" action
-                s = self._sup
-                need = (max(float(self.wheel_demand_w(p, demand)[0]), 0.0)
-                        / s.powertrain_efficiency + p.aux.accessory_w
-                        + s.soc_gain_w * max(self.target_soc - float(state.battery.soc[0]),
-                                             0.0))
-                need = min(max(need, s.engine_min_power_w), self.engine_max_power_w)
-                rule_w = float(rule.engine_power_w[0])
-                power = rule_w if rule_w > 0.0 else need
-            power = power if mode >= LER else 0.0
-            return VoltControls(mode=np.array([mode], dtype=np.int64),
-                                engine_power_w=np.array([power]),
-                                regen_fraction=np.array([(float(a[1]) + 1.0) * 0.5]))
-        if self.powertrain == "rule":
-            return self._gear_rule(p, state, demand)
-        n = p.n_gears
-        gear = _bins(a[2], n) if n > 1 else 0
-        return BEVControls(gear=np.array([gear], dtype=np.int64),
-                           regen_fraction=np.array([(float(a[1]) + 1.0) * 0.5]))
-
-    def step(self, p, state, demand, controls):
-        return (volt_step if self.is_volt else bev_step)(p, state, demand, controls)
-
-    def fuel_j(self, result) -> float:
-        return float(result.fuel_g[0]) * self.lhv_j_per_g if self.is_volt else 0.0
-
-    def shifted(self, result) -> bool:
-        return bool((result.switched if self.is_volt else result.shifted)[0])
-
-    def features(self, state, wheel_w: float) -> list[float]:
-        soc = float(state.battery.soc[0])
-        f = [wheel_w / POWER_SCALE_W, soc, float(state.battery.temp_c[0]) / BATT_TEMP_SCALE_C,
-             1.0 if self.is_volt else 0.0]
-        gears = [0.0] * MAX_GEARS
-        modes = [0.0] * N_MODES
-        if self.is_volt:
-            modes[int(state.mode[0])] = 1.0
-            f += gears + [float(state.engine_speed_radps[0]) / ENGINE_SPEED_SCALE_RADPS,
-                          float(state.engine_on[0]), float(state.coolant_c[0]) / COOLANT_SCALE_C,
-                          float(state.catalyst_c[0]) / CATALYST_SCALE_C]
-            since = float(state.time_since_switch_s[0])
-        else:
-            gears[int(state.gear[0])] = 1.0
-            f += gears + [0.0, 0.0, 0.0, 0.0]
-            since = float(state.time_in_gear_s[0])
-        return f + modes + [min(since / TIME_SINCE_SWITCH_SCALE_S, 1.0)]
-
-    def state_info(self, state) -> dict[str, Any]:
-        info = {"soc": float(state.battery.soc[0]),
-                "batt_temp_c": float(state.battery.temp_c[0])}
-        if self.is_volt:
-            info.update(mode=int(state.mode[0]), engine_on=bool(state.engine_on[0]),
-                        coolant_c=float(state.coolant_c[0]),
-                        catalyst_c=float(state.catalyst_c[0]))
-        else:
-            info.update(gear=int(state.gear[0]))
-        return info
+    def same_vehicle(self, other: _Follower) -> bool:
+        """Equal parameters: the two followers can share one batched core."""
+        try:
+            return type(self.params) is type(other.params) and bool(self.params == other.params)
+        except (ValueError, TypeError):  # array-valued fields that do not compare
+            return self.params is other.params
 
 
 # --------------------------------------------------------------------------- the env
@@ -384,6 +266,7 @@ class PlatoonParallelEnv(ParallelEnv):
                  unmet_penalty: float = DEFAULT_UNMET_PENALTY,
                  shift_penalty: float = DEFAULT_SHIFT_PENALTY,
                  soc_correction: bool = True, cs_efficiency: float = DEFAULT_CS_EFFICIENCY,
+                 mode_engine_min_power_w: float = 0.0,
                  fleet_weight: float = 0.0, gap_cost_j_per_m: float = 0.0, drafting=True,
                  render_mode: str | None = None):
         if isinstance(vehicles, (str, BEVParams, VoltParams)):
@@ -402,7 +285,7 @@ class PlatoonParallelEnv(ParallelEnv):
                              f"{render_mode!r}")
         self.powertrain = powertrain
         self.render_mode = render_mode
-        self.followers = [_Follower(v, powertrain) for v in vehicles]
+        self.followers = [_Follower(v) for v in vehicles]
         self.vehicle_names = [f.name for f in self.followers]
         self.possible_agents = [f"follower_{i + 1}" for i in range(len(self.followers))]
         self.agents: list[str] = []
@@ -449,6 +332,12 @@ class PlatoonParallelEnv(ParallelEnv):
             raise ValueError(f"soc_correction must be True or False, got {soc_correction!r}")
         self.soc_correction = bool(soc_correction)
         self.cs_efficiency = _number(cs_efficiency, "cs_efficiency", hi=1.0, allow_lo=False)
+        self.mode_engine_min_power_w = _number(mode_engine_min_power_w,
+                                               "mode_engine_min_power_w")
+        if self.mode_engine_min_power_w > 0.0 and powertrain == "agent+power":
+            raise ValueError("mode_engine_min_power_w sets the floor of the built-in engine "
+                             "request (powertrain 'rule' or 'agent'); with 'agent+power' the "
+                             "agent asks for the engine power itself")
         self.fleet_weight = _number(fleet_weight, "fleet_weight")
         self.gap_cost_j_per_m = _number(gap_cost_j_per_m, "gap_cost_j_per_m")
         if drafting is True:
@@ -460,10 +349,12 @@ class PlatoonParallelEnv(ParallelEnv):
         else:
             raise ValueError(f"drafting must be True, False or a DraftingModel, got {drafting!r}")
 
+        self._groups = self._build_groups()
+
         names, low, high = self._feature_bounds()
         self.observation_names = names
         self._obs_low, self._obs_high = low, high
-        n_act = {"rule": 1, "agent": 3, "agent+power": 4}[powertrain]
+        n_act = self._n_act = {"rule": 1, "agent": 3, "agent+power": 4}[powertrain]
         # equal spaces, one object per agent, always returned as is (PettingZoo seeds
         # each agent's space on its own)
         self._observation_spaces = {a: spaces.Box(low, high, dtype=np.float32)
@@ -473,6 +364,36 @@ class PlatoonParallelEnv(ParallelEnv):
         self.np_random = np.random.default_rng()
         self._started = False
         self._history: dict[str, list] = {}
+
+    def _build_groups(self) -> list:
+        """One single-agent env core per distinct vehicle, one env (row) per follower
+        driving it (:mod:`evgym.multiagent.followers`)."""
+        members: list[list[int]] = []
+        for i, f in enumerate(self.followers):
+            for g in members:
+                if f.same_vehicle(self.followers[g[0]]):
+                    g.append(i)
+                    break
+            else:
+                members.append([i])
+        groups = []
+        for gi, rows in enumerate(members):
+            first = self.followers[rows[0]]
+            common = dict(powertrain=self.powertrain, vehicle=first.params, cycles=self.cycles,
+                          init_soc=self.init_soc[rows[0]], ambient_c=self.ambient_c,
+                          preview_s=0.0, unmet_penalty=self.unmet_penalty)
+            if first.is_volt:
+                core = VoltFollowers(len(rows), switch_penalty=self.shift_penalty,
+                                     soc_correction=self.soc_correction,
+                                     cs_efficiency=self.cs_efficiency,
+                                     mode_engine_min_power_w=self.mode_engine_min_power_w,
+                                     **common)
+            else:
+                core = BEVFollowers(len(rows), shift_penalty=self.shift_penalty, **common)
+            for r, i in enumerate(rows):
+                self.followers[i].group, self.followers[i].row = gi, r
+            groups.append((core, np.array(rows, dtype=np.int64)))
+        return groups
 
     # ------------------------------------------------------------------ spaces
 
@@ -494,7 +415,7 @@ class PlatoonParallelEnv(ParallelEnv):
         return self.followers[self._index[self._agent(agent)]].name
 
     def _feature_bounds(self):
-        feats = list(_FOLLOW_FEATURES) + list(_POWERTRAIN_FEATURES) + [("ambient", -2.0, 2.0)]
+        feats = list(_FOLLOW_FEATURES) + list(POWERTRAIN_FEATURES) + [("ambient", -2.0, 2.0)]
         feats += [(f"preview_speed_{j}", 0.0, 2.0) for j in range(1, self.preview_steps + 1)]
         names = [f[0] for f in feats]
         low = np.array([f[1] for f in feats], dtype=np.float32)
@@ -535,7 +456,7 @@ class PlatoonParallelEnv(ParallelEnv):
         out: dict[str, Any] = {}
         for key, value in options.items():
             if key == "cycle":
-                out["cycle"] = self._cycle_index(value)
+                out["cycle"] = cycle_index_option(value, self.cycle_names)
             elif key == "random_segment":
                 if not isinstance(value, (bool, np.bool_)):
                     raise ValueError(f"options['random_segment'] must be True or False, got "
@@ -548,22 +469,6 @@ class PlatoonParallelEnv(ParallelEnv):
                               f"{list(RESET_OPTION_KEYS)}", stacklevel=3)
         return out
 
-    def _cycle_index(self, value) -> int:
-        if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-            if 0 <= value < len(self.cycles):
-                return int(value)
-            raise ValueError(f"options['cycle'] index {value} is outside 0.."
-                             f"{len(self.cycles) - 1}")
-        if isinstance(value, str):
-            for i, name in enumerate(self.cycle_names):
-                if name.lower() == value.strip().lower():
-                    return i
-            close = difflib.get_close_matches(value, self.cycle_names, n=1)
-            hint = f"; did you mean {close[0]!r}?" if close else ""
-            raise ValueError(f"options['cycle'] = {value!r} is not in this env's cycle set "
-                             f"{self.cycle_names}{hint}")
-        raise ValueError(f"options['cycle'] must be a cycle name or index, got {value!r}")
-
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self.np_random = np.random.default_rng(seed)
@@ -575,11 +480,8 @@ class PlatoonParallelEnv(ParallelEnv):
         n_steps = cyc.time_s.size - 1
         start, length = 0, n_steps
         if opt.get("random_segment", self.random_segment):
-            lo = min(n_steps, max(1, int(round(self.min_segment_s / self.dt_s))))
-            hi = n_steps if self.max_segment_s is None else min(
-                n_steps, max(lo, int(round(self.max_segment_s / self.dt_s))))
-            length = int(rng.integers(lo, hi + 1))
-            start = int(rng.integers(0, n_steps - length + 1))
+            start, length = draw_segment(rng, n_steps, self.min_segment_s, self.max_segment_s,
+                                         self.dt_s)
         self._cycle = cyc
         self._speed = np.asarray(cyc.speed_mps, dtype=float)
         self._grade = np.asarray(cyc.grade, dtype=float)
@@ -606,13 +508,20 @@ class PlatoonParallelEnv(ParallelEnv):
         self._a = np.zeros(n + 1)
         self._alive = np.ones(n + 1, dtype=bool)
         self._wheel_w = np.zeros(n + 1)
-        amb0 = float(self._amb[start])
-        self._states = [f.initial_state(soc, amb0, v0)
-                        for f, soc in zip(self.followers, self.init_soc, strict=True)]
+        # every follower drives the leader's segment on its core; the episode draws
+        # nothing there (cycle, segment and SOC are given), its generator is the platoon's
+        for core, rows in self._groups:
+            core.rngs = [rng] * core.num_envs
+            socs = [self.init_soc[i] for i in rows]
+            core.reset_envs(np.arange(rows.size), {"cycle": ci, "init_soc": socs[0]},
+                            segment=(start, length))
+            for r in np.flatnonzero(np.asarray(socs) != socs[0]):  # one init_soc per follower
+                core.reset_envs([r], {"cycle": ci, "init_soc": socs[r]}, segment=(start, length))
         self.agents = list(self.possible_agents)
         self._started = True
         self._history = {"time_s": [0.0], "gap_m": [self._gaps().tolist()],
                          "speed_mps": [self._v.tolist()]}
+        self._powertrain = self._powertrain_features()
         obs = {a: self._observe(self._index[a] + 1) for a in self.agents}
         infos = {a: self._state_info(self._index[a] + 1) for a in self.agents}
         return obs, infos
@@ -670,7 +579,7 @@ class PlatoonParallelEnv(ParallelEnv):
                 raise ValueError(f"agent {agent!r}: {e}") from None
 
         # kinematics: speeds linear over the step, positions exact
-        k, k1 = self._k, min(self._k + 1, self._end)
+        k1 = min(self._k + 1, self._end)
         v0 = self._v.copy()
         v1 = v0.copy()
         v1[0] = self._speed[k1]
@@ -679,8 +588,6 @@ class PlatoonParallelEnv(ParallelEnv):
             v1[i] = min(max(v0[i] + cmd * dt, 0.0), self.speed_max_mps)
         acc = (v1 - v0) / dt
         x1 = self._x + 0.5 * (v0 + v1) * dt
-        grade = 0.5 * (self._grade[k] + self._grade[k1])
-        amb = 0.5 * (self._amb[k] + self._amb[k1])
 
         pred = {i: self._pred(i) for i in live}
         gap0 = {i: self._x[pred[i]] - self._x[i] - self._len[pred[i]] for i in live}
@@ -703,80 +610,81 @@ class PlatoonParallelEnv(ParallelEnv):
                     collided[pred[i]] = True
                     hit_by.setdefault(pred[i], []).append(i)
 
-        # physics, per follower, with the drafting-reduced aero drag
-        energy_terms: dict[int, float] = {}
+        # physics: one batched step of the single-agent core per vehicle, each follower
+        # on its own speeds and with the aero drag its gap leaves (drafting)
+        live_set = set(live)
         infos: dict[str, dict] = {}
         terms: dict[int, dict[str, float]] = {}
-        ended: dict[int, bool] = {}
-        for i in live:
-            f = self.followers[i - 1]
-            mean_gap = 0.5 * (gap0[i] + gap1[i])
-            ratio = float(self.drafting.ratio(mean_gap, self._len[pred[i]]))
-            p = f.with_drag_ratio(ratio)
-            demand = StepDemand(np.array([v0[i]]), np.array([v1[i]]), np.array([grade]),
-                                np.array([amb]), dt)
-            controls = f.controls(p, self._states[i - 1], demand, act[i])
-            result, nxt = f.step(p, self._states[i - 1], demand, controls)
-            self._states[i - 1] = nxt
-            fuel_j = f.fuel_j(result)
-            batt_j = float(result.batt_power_w[0]) * dt
-            unmet_j = max(float(result.unmet_power_w[0]), 0.0) * dt
-            soc = float(result.soc[0])
-            battery_empty = soc <= f.soc_min
-            is_last = collided[i] or battery_empty or k1 >= self._end
-            ended[i] = is_last
-            soc_corr_j = 0.0
-            if f.is_volt and self.soc_correction and is_last:
-                soc_corr_j = ((f.target_soc - soc) * f.batt_nominal_energy_j
-                              * (1.0 / self.cs_efficiency - 1.0))
-            safe = float(self.safe_gap_m(v1[i]))
-            jerk = (acc[i] - self._a[i]) / dt
-            t = {
-                "energy": -(fuel_j + batt_j) / ENERGY_UNIT_J,
-                "unmet": -self.unmet_penalty * unmet_j / ENERGY_UNIT_J,
-                "shift": -self.shift_penalty if f.shifted(result) else 0.0,
-                "soc_correction": -soc_corr_j / ENERGY_UNIT_J,
-                "headway": (-self.headway_penalty * min((safe - gap1[i]) / safe, 1.0)
-                            if gap1[i] < safe and safe > 0.0 else 0.0),
-                "max_gap": (-self.max_gap_penalty * (gap1[i] - self.max_gap_m) / self.max_gap_m
-                            if gap1[i] > self.max_gap_m else 0.0),
-                "jerk": -self.jerk_penalty * jerk * jerk,
-                "collision": -self.collision_penalty if collided[i] else 0.0,
-                "fleet": 0.0,
-                "gap_cost": -self.gap_cost_j_per_m * (gap1[i] - gap0[i]) / ENERGY_UNIT_J,
-            }
-            terms[i] = t
-            energy_terms[i] = t["energy"]
-            self._wheel_w[i] = float(result.wheel_power_w[0])
-            infos[self.possible_agents[i - 1]] = {
-                "vehicle": f.name,
-                "time_s": float(self._cycle.time_s[k1] - self._cycle.time_s[self._start]),
-                "position_m": float(x1[i]),
-                "speed_mps": float(v1[i]),
-                "accel_mps2": float(acc[i]),
-                "accel_cmd_mps2": float(self._accel_command(float(act[i][0]))),
-                "jerk_mps3": float(jerk),
-                "gap_m": float(gap1[i]),
-                "min_gap_m": float(min_gap[i]),
-                "safe_gap_m": safe,
-                "pred_speed_mps": float(v1[pred[i]]),
-                "pred_accel_mps2": float(acc[pred[i]]),
-                "pred": "leader" if pred[i] == 0 else self.possible_agents[pred[i] - 1],
-                "drag_ratio": ratio,
-                "aero_power_w": float(result.aero_power_w[0]),
-                "wheel_power_w": float(result.wheel_power_w[0]),
-                "fuel_g": float(result.fuel_g[0]) if f.is_volt else 0.0,
-                "fuel_j": fuel_j,
-                "batt_energy_j": batt_j,
-                "energy_j": fuel_j + batt_j,
-                "unmet_energy_j": unmet_j,
-                "soc_correction_j": soc_corr_j,
-                "distance_m": float(0.5 * (v0[i] + v1[i]) * dt),
-                "collided": bool(collided[i]),
-                "collided_with": self._collision_partners(i, pred[i], min_gap[i], hit_by),
-                "battery_empty": bool(battery_empty),
-                **f.state_info(nxt),
-            }
+        energy_terms: dict[int, float] = {}
+        ratio = {i: float(self.drafting.ratio(0.5 * (gap0[i] + gap1[i]), self._len[pred[i]]))
+                 for i in live}
+        for core, rows in self._groups:
+            m = rows.size
+            a = np.zeros((m, self._n_act))
+            sv0, sv1, drag = np.zeros(m), np.zeros(m), np.ones(m)
+            ends = np.zeros(m, dtype=bool)
+            for r, f in enumerate(rows):  # a removed follower stands (its rows are unused)
+                i = f + 1
+                if i in live_set:
+                    a[r], sv0[r], sv1[r], drag[r], ends[r] = (act[i], v0[i], v1[i], ratio[i],
+                                                              collided[i])
+            (_, battery_empty, _, core_terms, out), result = core.step_followers(
+                a, sv0, sv1, drag, ends)
+            for r, f in enumerate(rows):
+                i = f + 1
+                if i not in live_set:
+                    continue
+                fuel_j = float(out["fuel_j"][r]) if core.is_volt else 0.0
+                batt_j = float(out["batt_energy_j"][r])
+                soc_corr_j = float(out["soc_correction_j"][r]) if core.is_volt else 0.0
+                safe = float(self.safe_gap_m(v1[i]))
+                jerk = (acc[i] - self._a[i]) / dt
+                t = {
+                    "energy": -(fuel_j + batt_j) / ENERGY_UNIT_J,
+                    "unmet": float(core_terms["unmet"][r]),
+                    "shift": float(core_terms[core.shift_term][r]),
+                    "soc_correction": -soc_corr_j / ENERGY_UNIT_J,
+                    "headway": (-self.headway_penalty * min((safe - gap1[i]) / safe, 1.0)
+                                if gap1[i] < safe and safe > 0.0 else 0.0),
+                    "max_gap": (-self.max_gap_penalty * (gap1[i] - self.max_gap_m)
+                                / self.max_gap_m if gap1[i] > self.max_gap_m else 0.0),
+                    "jerk": -self.jerk_penalty * jerk * jerk,
+                    "collision": -self.collision_penalty if collided[i] else 0.0,
+                    "fleet": 0.0,
+                    "gap_cost": -self.gap_cost_j_per_m * (gap1[i] - gap0[i]) / ENERGY_UNIT_J,
+                }
+                terms[i] = t
+                energy_terms[i] = t["energy"]
+                self._wheel_w[i] = float(out["wheel_power_w"][r])
+                infos[self.possible_agents[f]] = {
+                    "vehicle": self.followers[f].name,
+                    "time_s": float(self._cycle.time_s[k1] - self._cycle.time_s[self._start]),
+                    "position_m": float(x1[i]),
+                    "speed_mps": float(v1[i]),
+                    "accel_mps2": float(acc[i]),
+                    "accel_cmd_mps2": float(self._accel_command(float(act[i][0]))),
+                    "jerk_mps3": float(jerk),
+                    "gap_m": float(gap1[i]),
+                    "min_gap_m": float(min_gap[i]),
+                    "safe_gap_m": safe,
+                    "pred_speed_mps": float(v1[pred[i]]),
+                    "pred_accel_mps2": float(acc[pred[i]]),
+                    "pred": "leader" if pred[i] == 0 else self.possible_agents[pred[i] - 1],
+                    "drag_ratio": ratio[i],
+                    "aero_power_w": float(result.aero_power_w[r]),
+                    "wheel_power_w": self._wheel_w[i],
+                    "fuel_g": float(out["fuel_g"][r]) if core.is_volt else 0.0,
+                    "fuel_j": fuel_j,
+                    "batt_energy_j": batt_j,
+                    "energy_j": fuel_j + batt_j,
+                    "unmet_energy_j": float(out["unmet_energy_j"][r]),
+                    "soc_correction_j": soc_corr_j,
+                    "distance_m": float(0.5 * (v0[i] + v1[i]) * dt),
+                    "collided": bool(collided[i]),
+                    "collided_with": self._collision_partners(i, pred[i], min_gap[i], hit_by),
+                    "battery_empty": bool(battery_empty[r]),
+                    **self._follower_state(f),
+                }
         if self.fleet_weight > 0.0:
             mean = float(np.mean(list(energy_terms.values())))
             for i in live:
@@ -797,6 +705,7 @@ class PlatoonParallelEnv(ParallelEnv):
         for i in live:
             if terminations[self.possible_agents[i - 1]]:
                 self._alive[i] = False
+        self._powertrain = self._powertrain_features()
         for i in live:
             obs[self.possible_agents[i - 1]] = self._observe(i)
         self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
@@ -816,7 +725,6 @@ class PlatoonParallelEnv(ParallelEnv):
 
     def _observe(self, i: int) -> np.ndarray:
         """Observation of follower ``i`` (1-based vehicle index) in the current state."""
-        f = self.followers[i - 1]
         j = self._pred(i)
         gap = self._x[j] - self._x[i] - self._len[j]
         v = self._v[i]
@@ -824,13 +732,27 @@ class PlatoonParallelEnv(ParallelEnv):
         feats = [v / SPEED_SCALE_MPS, self._a[i] / ACCEL_SCALE_MPS2, gap / GAP_SCALE_M,
                  (gap - safe) / GAP_MARGIN_SCALE_M, (self._v[j] - v) / SPEED_SCALE_MPS,
                  self._v[j] / SPEED_SCALE_MPS, self._a[j] / ACCEL_SCALE_MPS2]
-        feats += f.features(self._states[i - 1], self._wheel_w[i])
+        feats += list(self._powertrain[i - 1])
         feats.append(float(self._amb[self._k]) / AMBIENT_SCALE_C)
         if self.preview_steps:
             ahead = np.minimum(self._k + np.arange(1, self.preview_steps + 1), self._end)
             feats += list(self._speed[ahead] / SPEED_SCALE_MPS)
         obs = np.asarray(feats, dtype=np.float64)
         return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
+
+    def _powertrain_features(self) -> np.ndarray:
+        """Padded powertrain features of every follower (rows in platoon order), from
+        its core's state and its last step's wheel power."""
+        out = np.zeros((len(self.followers), len(POWERTRAIN_FEATURES)))
+        for core, rows in self._groups:
+            out[rows] = core.features(self._wheel_w[rows + 1])
+        return out
+
+    def _follower_state(self, f: int) -> dict[str, Any]:
+        """State signals of follower ``f`` (0-based) as plain Python values."""
+        core, _ = self._groups[self.followers[f].group]
+        r = self.followers[f].row
+        return {k: v[r].item() for k, v in core.follower_info().items()}
 
     def _state_info(self, i: int) -> dict[str, Any]:
         f = self.followers[i - 1]
@@ -841,7 +763,7 @@ class PlatoonParallelEnv(ParallelEnv):
                 "safe_gap_m": float(self.safe_gap_m(self._v[i])),
                 "pred_speed_mps": float(self._v[j]), "pred_accel_mps2": float(self._a[j]),
                 "pred": "leader" if j == 0 else self.possible_agents[j - 1],
-                **f.state_info(self._states[i - 1])}
+                **self._follower_state(i - 1)}
 
     # ------------------------------------------------------------------ rendering
 

@@ -12,9 +12,13 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, see
 
 from evgym.agents.platoon import IDMController, IDMParams, PlatoonController, idm_accel, rollout
 from evgym.cli import main
+from evgym.controllers.volt import volt_supervisor
 from evgym.cycles import cycle_from_arrays, load_cycle
+from evgym.envs.bev_env import Bolt2SpeedEnv
+from evgym.envs.volt_env import VoltPHEVEnv
 from evgym.multiagent import platoon_v0
 from evgym.multiagent.drafting import DEFAULT_DRAFTING, DraftingModel
+from evgym.vehicles.volt import LER
 
 MIXED = ("volt", "bolt2", "bolt")
 # short random segments of two cycles: every reset draws, so seeding matters
@@ -276,6 +280,108 @@ def test_drafting_lowers_energy_at_close_gap_only_through_aero(vehicle):
     assert far["energy_kwh"] == pytest.approx(far_off["energy_kwh"], rel=1e-9)
     saving = 1.0 - close["energy_kwh"] / far["energy_kwh"]
     assert 0.05 < saving < 0.4, saving
+
+
+# --------------------------------------------------------------------------- single-agent cores
+
+# a follower is the single-agent env driven on the follower's own speed trace: UDDS's
+# first 200 s (three stop-and-go hills) behind the leader, IDM car following, no drafting
+# (the single-agent envs drive alone on the road)
+UDDS_HEAD = 200
+
+
+def _idm_a0(env, infos):
+    agents = list(env.agents)
+    a = idm_accel(IDMParams(), np.array([infos[x]["speed_mps"] for x in agents]),
+                  np.array([infos[x]["pred_speed_mps"] for x in agents]),
+                  np.array([infos[x]["gap_m"] for x in agents]))
+    a0 = np.clip(np.where(a >= 0.0, a / env.accel_max_mps2, a / env.decel_max_mps2), -1, 1)
+    return dict(zip(agents, a0, strict=True))
+
+
+def _platoon_trace(powertrain, ambient_c, init_soc, tail):
+    """(speed trace, per-step infos) of each follower of a Volt (SOC ``init_soc``, None: its
+    CS target) + two-speed Bolt (SOC 0.9) platoon;
+    ``tail``: the powertrain part of every action (a[1:])."""
+    udds = load_cycle("udds")
+    head = cycle_from_arrays(udds.time_s[:UDDS_HEAD + 1], udds.speed_mps[:UDDS_HEAD + 1],
+                             name="udds_head")
+    env = platoon_v0.parallel_env(vehicles=("volt", "bolt2"), cycles=[head],
+                                  powertrain=powertrain, ambient_c=ambient_c,
+                                  init_soc=None if init_soc is None else (init_soc, 0.9),
+                                  drafting=False)
+    _, infos = env.reset(seed=0)
+    speeds = {a: [infos[a]["speed_mps"]] for a in env.agents}
+    steps = {a: [] for a in env.agents}
+    while env.agents:
+        a0 = _idm_a0(env, infos)
+        _, _, term, _, infos = env.step(
+            {a: np.array([a0[a], *tail], dtype=np.float32) for a in env.agents})
+        assert not any(term.values())
+        for a, info in infos.items():
+            speeds[a].append(info["speed_mps"])
+            steps[a].append(info)
+    return speeds, steps
+
+
+def _single_env_trace(env, speeds, policy):
+    """Per-step infos of a single-agent env on the cycle ``speeds`` (1 s samples)."""
+    t = np.arange(len(speeds), dtype=float)
+    cyc = cycle_from_arrays(t, np.asarray(speeds), name="follower")
+    env = env(cycles=[cyc], preview_s=0.0)
+    env.reset(seed=0)
+    out, done = [], False
+    while not done:
+        _, _, term, trunc, info = env.step(policy(env.unwrapped.core))
+        out.append(info)
+        done = term or trunc
+    return out
+
+
+def _volt_rule(core):
+    return int(volt_supervisor(core.params, core.state, core.demand_at()).mode[0])
+
+
+@pytest.mark.parametrize("ambient_c", [22.0, -5.0])
+@pytest.mark.parametrize("powertrain", ["rule", "agent"])
+def test_follower_is_the_single_agent_env_on_its_speed_trace(powertrain, ambient_c):
+    # "rule": the Volt supervisor and the best-gear rule, charge sustaining (engine
+    # cycling); "agent": the Volt held in LER with a charged battery, so that its
+    # engine power is the "mode" action's built-in request where the rule's engine is
+    # off (wheels + 12 V + HVAC + charging; the HVAC heats at -5 degC), the two-speed
+    # Bolt in second gear; full regeneration in both
+    init_soc = None if powertrain == "rule" else 0.5
+    tail = () if powertrain == "rule" else (1.0, 0.0)  # a[2] = 0: LER, second gear
+    speeds, platoon = _platoon_trace(powertrain, ambient_c, init_soc, tail)
+    volt_kw = dict(ambient_c=ambient_c, action_mode="mode")
+    if init_soc is not None:
+        volt_kw["init_soc"] = init_soc
+    volt = _single_env_trace(lambda **kw: VoltPHEVEnv(**volt_kw, **kw), speeds["follower_1"],
+                             _volt_rule if powertrain == "rule" else (lambda core: LER))
+    bolt = _single_env_trace(
+        lambda **kw: Bolt2SpeedEnv(ambient_c=ambient_c, init_soc=0.9,
+                                   action_mode="regen" if powertrain == "rule" else "gear+regen",
+                                   **kw),
+        speeds["follower_2"],
+        (lambda core: np.ones(1, np.float32)) if powertrain == "rule"
+        else (lambda core: np.array([0.5, 1.0], np.float32)))
+    for agent, single, keys in (
+            ("follower_1", volt, ("fuel_g", "batt_energy_j", "soc", "mode", "engine_on",
+                                  "coolant_c")),
+            ("follower_2", bolt, ("batt_energy_j", "soc", "gear"))):
+        steps = platoon[agent]
+        assert len(steps) == len(single) == UDDS_HEAD
+        for key in keys:
+            np.testing.assert_allclose([s[key] for s in steps], [s[key] for s in single],
+                                       rtol=1e-12, atol=1e-9, err_msg=f"{agent} {key}")
+        for key in ("unmet_energy_j",):
+            np.testing.assert_allclose(sum(s[key] for s in steps), sum(s[key] for s in single),
+                                       rtol=1e-12, atol=1e-9)
+    fuel = sum(s["fuel_g"] for s in volt)
+    # the comparison is not empty: the Volt burns fuel, and heating costs fuel at -5 degC
+    assert fuel > 5.0, fuel
+    if powertrain == "agent":
+        assert {s["mode"] for s in volt} == {LER}
 
 
 # --------------------------------------------------------------------------- SB3 adapter

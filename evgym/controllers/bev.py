@@ -17,8 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from evgym.physics.batching import map_param_leaves
 from evgym.vehicles.bev import BEVControls, BEVParams, BEVState, StepDemand, bev_step
-from evgym.vehicles.rows import repeat_params_rows, repeat_rows
+from evgym.vehicles.rows import repeat_rows
 
 
 def max_regen(params: BEVParams, state: BEVState, demand: StepDemand) -> BEVControls:
@@ -35,7 +36,8 @@ def best_gear(params: BEVParams, state: BEVState, demand: StepDemand,
     tiled = repeat_rows(state, g)
     d = repeat_rows(demand, g)
     gears = np.tile(np.arange(g), n)
-    res, _ = bev_step(repeat_params_rows(params, g), tiled, d,
+    # parameters given per row (arrays over the batch) are repeated with the rows
+    res, _ = bev_step(map_param_leaves(params, lambda a: np.repeat(a, g, axis=0)), tiled, d,
                       BEVControls(gear=gears, regen_fraction=np.ones(n * g)))
     cost = (res.batt_power_w + 10.0 * res.unmet_power_w).reshape(n, g)
     cost = cost + np.where(res.gear_overridden.reshape(n, g), 1e9, 0.0)

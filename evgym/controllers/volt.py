@@ -33,8 +33,9 @@ import numpy as np
 from evgym.physics import engine as eng
 from evgym.physics import machine
 from evgym.physics.auxiliaries import hvac_power_w
+from evgym.physics.batching import map_param_leaves
 from evgym.vehicles.bev import StepDemand
-from evgym.vehicles.rows import repeat_params_rows, repeat_rows
+from evgym.vehicles.rows import repeat_rows
 from evgym.vehicles.volt import (
     EV1,
     EV2,
@@ -93,16 +94,18 @@ def bus_loads_w(p: VoltParams, ambient_c):
 
 def mode_engine_power_w(params: VoltParams, state: VoltState, demand: StepDemand,
                         sup: VoltSupervisorParams | None = None,
-                        min_power_w: float = 0.0) -> np.ndarray:
+                        min_power_w: float = 0.0,
+                        rule: VoltControls | None = None) -> np.ndarray:
     """Engine power of the Volt env's ``"mode"`` action, where the agent picks only
     the mode: the supervisor's charge-sustaining request where it runs the engine,
     else the power the demand needs (wheels / ``powertrain_efficiency`` + bus loads
     + the charging term below target SOC) within [``engine_min_power_w``, the
     engine's maximum], and at least ``min_power_w`` (the env's
-    ``mode_engine_min_power_w``)."""
+    ``mode_engine_min_power_w``). ``rule``: the supervisor's controls for this
+    state and demand, where the caller has them already (not computed again)."""
     s = sup or VoltSupervisorParams()
     p = params
-    rule = volt_supervisor(p, state, demand, s).engine_power_w
+    rule = (volt_supervisor(p, state, demand, s) if rule is None else rule).engine_power_w
     target_soc = float(p.charge_sustaining.target_soc)
     need = (np.maximum(_wheel_power_w(p, demand), 0.0) / s.powertrain_efficiency
             + bus_loads_w(p, demand.ambient_c)
@@ -175,7 +178,8 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
     modes = np.tile(_ER_MODES, n)
     controls = VoltControls(mode=modes, engine_power_w=np.repeat(p_e, k),
                             regen_fraction=np.ones(n * k))
-    res, _ = volt_step(repeat_params_rows(p, k), tiled, d, controls)
+    res, _ = volt_step(map_param_leaves(p, lambda a: np.repeat(a, k, axis=0)), tiled, d,
+                       controls)
     unmet = res.unmet_power_w.reshape(n, k)
     pref_idx = np.argmax(_ER_MODES[None, :] == preferred[:, None], axis=1)
     pref_unmet = unmet[np.arange(n), pref_idx]

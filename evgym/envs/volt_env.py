@@ -195,13 +195,14 @@ class VoltCore(EpisodeCore):
                         demand.ambient_c)
         return f.total_n * demand.v_mean_mps
 
-    def rule_engine_power_w(self, state, demand) -> np.ndarray:
+    def rule_engine_power_w(self, state, demand, rule=None) -> np.ndarray:
         """Engine power of the ``"mode"`` action: the supervisor's CS request, else
         the power the demand needs, at least ``mode_engine_min_power_w`` (see
         :class:`VoltPHEVEnv`, Action, and
-        :func:`evgym.controllers.volt.mode_engine_power_w`)."""
+        :func:`evgym.controllers.volt.mode_engine_power_w`; ``rule``: the
+        supervisor's controls of this state and demand, if already computed)."""
         return mode_engine_power_w(self.params, state, demand,
-                                   min_power_w=self.mode_engine_min_power_w)
+                                   min_power_w=self.mode_engine_min_power_w, rule=rule)
 
     def controls_from_actions(self, actions, state, demand):
         n = self.num_envs

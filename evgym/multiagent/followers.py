@@ -87,6 +87,7 @@ class VoltFollowers(_FollowerCore, VoltCore):
     def __init__(self, num_envs: int, *, powertrain: str, vehicle: VoltParams, **kwargs):
         self.powertrain = powertrain
         self._sup = VoltSupervisorParams()
+        self._rule = None  # the supervisor's controls while a "rule" step is taken
         super().__init__(num_envs, vehicle=vehicle,
                          action_mode="continuous" if powertrain == "agent+power" else "mode",
                          **kwargs)
@@ -95,15 +96,24 @@ class VoltFollowers(_FollowerCore, VoltCore):
         n = self.num_envs
         a = np.asarray(actions, dtype=float).reshape(n, -1)
         if self.powertrain == "rule":
-            own = volt_supervisor(self.params, state, demand, self._sup).mode
+            self._rule = volt_supervisor(self.params, state, demand, self._sup)
+            own = self._rule.mode
         elif self.powertrain == "agent":
             own = np.clip(np.floor((a[:, 2] + 1.0) * 0.5 * N_MODES), 0, N_MODES - 1)
         else:
             own = a[:, 2:4]
-        controls, info = super().controls_from_actions(own, state, demand)
+        try:
+            controls, info = super().controls_from_actions(own, state, demand)
+        finally:
+            self._rule = None
         if self.powertrain != "rule":
             controls = controls._replace(regen_fraction=(a[:, 1] + 1.0) * 0.5)
         return controls, info
+
+    def rule_engine_power_w(self, state, demand, rule=None) -> np.ndarray:
+        # "rule": the supervisor of this step has run already (its mode is the action)
+        return super().rule_engine_power_w(state, demand,
+                                           rule=self._rule if rule is None else rule)
 
     def features(self, wheel_w: np.ndarray) -> np.ndarray:
         """Padded powertrain features (n, len(POWERTRAIN_FEATURES)) of the state."""

@@ -4,10 +4,12 @@ A lead vehicle drives a drive cycle exactly; behind it, in one lane, each follow
 is an agent with its own vehicle (any mix of ``volt``, ``bolt``, ``bolt2``, or a
 vehicle YAML / parameter object: the same models as the single-agent envs). Each
 agent picks, every step, its longitudinal acceleration and (optionally) its
-powertrain action; the same batched physics as the single-agent envs
-(:func:`evgym.vehicles.bev.bev_step`, :func:`evgym.vehicles.volt.volt_step`) then
-books its energy, with the follower's aerodynamic drag reduced by drafting
-(:mod:`evgym.multiagent.drafting`).
+powertrain action. The followers that drive the same vehicle are stepped together,
+as one batch of the single-agent envs' core (:class:`~evgym.envs.volt_env.VoltCore`,
+:class:`~evgym.envs.bev_env.BEVCore`; :mod:`evgym.multiagent.followers`), each on
+its own speeds: the same controls, engine request, physics, reward terms and step
+signals as ``evgym/VoltPHEV-v0`` and the Bolt envs, with the follower's aerodynamic
+drag reduced by drafting (:mod:`evgym.multiagent.drafting`).
 
 Factories (PettingZoo convention)::
 
@@ -38,9 +40,10 @@ policy can be shared; actions outside it, or NaN, raise ValueError, never clippe
     - ``a[0]``: acceleration command, as above;
     - ``a[1]``: regen fraction ``(a[1] + 1) / 2`` (every vehicle);
     - ``a[2]``: Volt: the mode, 5 equal bins of [-1, 1] (EV1, EV2, LER, FER, HER;
-      the engine power is the built-in rule's, as the single-agent ``"mode"``
-      action mode: the supervisor's charge-sustaining request, else the power the
-      demand needs); two-speed Bolt: the gear, 2 equal bins (``a[2] < 0`` -> gear
+      the engine power is the built-in request of the single-agent ``"mode"``
+      action: the supervisor's charge-sustaining request, else the power the
+      demand needs with the 12 V and HVAC loads, at least
+      ``mode_engine_min_power_w``); two-speed Bolt: the gear, 2 equal bins (``a[2] < 0`` -> gear
       0); single-speed Bolt: ignored (padding).
 
     ``powertrain="agent+power"``: ``Box`` of 4: as ``"agent"`` plus ``a[3]`` ->
@@ -122,9 +125,11 @@ Arguments
     follower), ``ambient_c`` (None: the cycle's, else 20 degC), ``dt_s``,
     ``preview_s`` (5), ``leader_length_m`` (4.5 m), the limits and penalty weights
     above, ``drafting`` (True, False or a :class:`DraftingModel`),
-    ``render_mode`` (None or ``"rgb_array"``). ``reset(options=...)`` takes
-    ``cycle`` (a name or index in the set) and ``random_segment``; other keys are
-    ignored with a warning (PettingZoo's API test passes one).
+    ``mode_engine_min_power_w`` (0; the Volt env's floor of the built-in engine
+    request, powertrain ``"rule"`` and ``"agent"``), ``render_mode`` (None or
+    ``"rgb_array"``). ``reset(options=...)`` takes ``cycle`` (a name or index in
+    the set) and ``random_segment``; other keys are ignored with a warning
+    (PettingZoo's API test passes one).
 """
 
 from __future__ import annotations

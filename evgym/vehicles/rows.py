@@ -14,7 +14,6 @@ env cores and the DP's forward pass pick or replace rows.
 from __future__ import annotations
 
 import copy
-import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -37,25 +36,12 @@ def repeat_rows(tree, reps: int):
     return map_rows(tree, lambda a: np.repeat(a, reps, axis=0))
 
 
-def repeat_params_rows(params, reps: int):
-    """``params`` for a batch whose rows are repeated by :func:`repeat_rows`.
-
-    Road-load coefficients may be given per row (arrays over the batch, e.g. the
-    drafting-reduced aero drag of a platoon's followers, :func:`with_road_rows`);
-    those are repeated as the rows are. Every other parameter is one value for the
-    whole batch, and ``params`` comes back as is when no road coefficient is an array.
-    """
-    road = params.road
-    per_row = {f.name: np.repeat(v, reps, axis=0) for f in dataclasses.fields(road)
-               if isinstance(v := getattr(road, f.name), np.ndarray) and v.ndim}
-    return params if not per_row else with_road_rows(params, **per_row)
-
-
 def with_road_rows(params, **coefficients):
     """A copy of ``params`` whose road-load ``coefficients`` (e.g. ``c_n_per_mps2``)
-    are replaced, as numbers or as arrays over the batch (one value per row). The
-    copy is built without re-running the parameters' scalar validation, as each
-    value is the caller's (e.g. a validated coefficient times a drafting ratio)."""
+    are replaced, as numbers or as arrays over the batch (one value per row: a
+    batched leaf, :mod:`evgym.physics.batching`). The copy is built without
+    re-running the parameters' scalar validation, as each value is the caller's
+    (e.g. a validated coefficient times a drafting ratio)."""
     road = copy.copy(params.road)
     for name, value in coefficients.items():
         getattr(road, name)  # an unknown coefficient raises AttributeError here

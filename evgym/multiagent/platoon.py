@@ -559,6 +559,44 @@ class PlatoonParallelEnv(ParallelEnv):
         return a0 * (self.accel_max_mps2 if a0 >= 0.0 else self.decel_max_mps2)
 
     def step(self, actions: dict):
+        live, act = self._checked_actions(actions)
+        road = self._kinematics(live, act)
+        vehicle = self._step_vehicles(live, act, road)
+        terms = {i: self._reward_terms(i, road, vehicle[i]) for i in live}
+        if self.fleet_weight > 0.0:
+            mean = float(np.mean([terms[i]["energy"] for i in live]))
+            for i in live:
+                terms[i]["fleet"] = self.fleet_weight * mean
+        infos = {self.possible_agents[i - 1]: self._step_info(i, act[i], road, vehicle[i])
+                 for i in live}
+
+        # advance the road
+        k1 = road["k1"]
+        self._x, self._v, self._a = road["x1"], road["v1"], road["acc"]
+        self._k = k1
+        truncate = k1 >= self._end
+        rewards, terminations, truncations, obs = {}, {}, {}, {}
+        for i in live:
+            agent = self.possible_agents[i - 1]
+            term = bool(road["collided"][i] or vehicle[i]["battery_empty"])
+            terminations[agent] = term
+            truncations[agent] = bool(truncate and not term)
+            rewards[agent] = float(sum(terms[i].values()))
+            infos[agent]["rewards"] = dict(terms[i])
+            if term:
+                self._alive[i] = False
+        self._powertrain = self._powertrain_features()
+        for i in live:
+            obs[self.possible_agents[i - 1]] = self._observe(i)
+        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
+        self._history["time_s"].append(float(self._cycle.time_s[k1]
+                                             - self._cycle.time_s[self._start]))
+        self._history["gap_m"].append(self._gaps().tolist())
+        self._history["speed_mps"].append(self._v.tolist())
+        return obs, rewards, terminations, truncations, infos
+
+    def _checked_actions(self, actions) -> tuple[list[int], dict[int, np.ndarray]]:
+        """(vehicle indices of the live agents, their validated actions)."""
         if not self._started:
             raise RuntimeError("call reset() before step()")
         if not self.agents:
@@ -573,7 +611,6 @@ class PlatoonParallelEnv(ParallelEnv):
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"no action for live agent(s) {missing}")
-        dt = self.dt_s
         live = [self._index[a] + 1 for a in self.agents]  # vehicle indices
         act = {}
         for i in live:
@@ -582,8 +619,13 @@ class PlatoonParallelEnv(ParallelEnv):
                 act[i] = check_action(self.action_space(agent), actions[agent]).reshape(-1)
             except ValueError as e:
                 raise ValueError(f"agent {agent!r}: {e}") from None
+        return live, act
 
-        # kinematics: speeds linear over the step, positions exact
+    def _kinematics(self, live: list[int], act: dict[int, np.ndarray]) -> dict[str, Any]:
+        """The road over the step: speeds linear in time, positions exact; each live
+        follower's vehicle ahead, gaps before / after, the least gap in between, and
+        who collides with whom."""
+        dt = self.dt_s
         k1 = min(self._k + 1, self._end)
         v0 = self._v.copy()
         v1 = v0.copy()
@@ -593,7 +635,6 @@ class PlatoonParallelEnv(ParallelEnv):
             v1[i] = min(max(v0[i] + cmd * dt, 0.0), self.speed_max_mps)
         acc = (v1 - v0) / dt
         x1 = self._x + 0.5 * (v0 + v1) * dt
-
         pred = {i: self._pred(i) for i in live}
         gap0 = {i: self._x[pred[i]] - self._x[i] - self._len[pred[i]] for i in live}
         gap1 = {i: x1[pred[i]] - x1[i] - self._len[pred[i]] for i in live}
@@ -614,111 +655,107 @@ class PlatoonParallelEnv(ParallelEnv):
                 if pred[i] > 0:
                     collided[pred[i]] = True
                     hit_by.setdefault(pred[i], []).append(i)
+        return dict(k1=k1, v0=v0, v1=v1, acc=acc, x1=x1, pred=pred, gap0=gap0, gap1=gap1,
+                    min_gap=min_gap, collided=collided, hit_by=hit_by)
 
-        # physics: one batched step of the single-agent core per vehicle, each follower
-        # on its own speeds and with the aero drag its gap leaves (drafting)
+    def _step_vehicles(self, live: list[int], act: dict[int, np.ndarray],
+                       road: dict[str, Any]) -> dict[int, dict[str, Any]]:
+        """One batched step of the single-agent core per vehicle, each follower on its
+        own speeds and with the aero drag its gap leaves (drafting); per live
+        follower, what the platoon takes from it."""
         live_set = set(live)
-        infos: dict[str, dict] = {}
-        terms: dict[int, dict[str, float]] = {}
-        energy_terms: dict[int, float] = {}
+        pred, gap0, gap1 = road["pred"], road["gap0"], road["gap1"]
         ratio = {i: float(self.drafting.ratio(0.5 * (gap0[i] + gap1[i]), self._len[pred[i]]))
                  for i in live}
+        out: dict[int, dict[str, Any]] = {}
         for core, rows in self._groups:
             m = rows.size
             a = np.zeros((m, self._n_act))
-            sv0, sv1, drag = np.zeros(m), np.zeros(m), np.ones(m)
+            v0, v1, drag = np.zeros(m), np.zeros(m), np.ones(m)
             ends = np.zeros(m, dtype=bool)
             for r, f in enumerate(rows):  # a removed follower stands (its rows are unused)
                 i = f + 1
                 if i in live_set:
-                    a[r], sv0[r], sv1[r], drag[r], ends[r] = (act[i], v0[i], v1[i], ratio[i],
-                                                              collided[i])
-            (_, battery_empty, _, core_terms, out), result = core.step_followers(
-                a, sv0, sv1, drag, ends)
+                    a[r], v0[r], v1[r], drag[r], ends[r] = (
+                        act[i], road["v0"][i], road["v1"][i], ratio[i], road["collided"][i])
+            (_, empty, _, terms, info), result = core.step_followers(a, v0, v1, drag, ends)
             for r, f in enumerate(rows):
                 i = f + 1
-                if i not in live_set:
-                    continue
-                fuel_j = float(out["fuel_j"][r]) if core.is_volt else 0.0
-                batt_j = float(out["batt_energy_j"][r])
-                soc_corr_j = float(out["soc_correction_j"][r]) if core.is_volt else 0.0
-                safe = float(self.safe_gap_m(v1[i]))
-                jerk = (acc[i] - self._a[i]) / dt
-                t = {
-                    "energy": -(fuel_j + batt_j) / ENERGY_UNIT_J,
-                    "unmet": float(core_terms["unmet"][r]),
-                    "shift": float(core_terms[core.shift_term][r]),
-                    "soc_correction": -soc_corr_j / ENERGY_UNIT_J,
-                    "headway": (-self.headway_penalty * min((safe - gap1[i]) / safe, 1.0)
-                                if gap1[i] < safe and safe > 0.0 else 0.0),
-                    "max_gap": (-self.max_gap_penalty * (gap1[i] - self.max_gap_m)
-                                / self.max_gap_m if gap1[i] > self.max_gap_m else 0.0),
-                    "jerk": -self.jerk_penalty * jerk * jerk,
-                    "collision": -self.collision_penalty if collided[i] else 0.0,
-                    "fleet": 0.0,
-                    "gap_cost": -self.gap_cost_j_per_m * (gap1[i] - gap0[i]) / ENERGY_UNIT_J,
-                }
-                terms[i] = t
-                energy_terms[i] = t["energy"]
-                self._wheel_w[i] = float(out["wheel_power_w"][r])
-                infos[self.possible_agents[f]] = {
-                    "vehicle": self.followers[f].name,
-                    "time_s": float(self._cycle.time_s[k1] - self._cycle.time_s[self._start]),
-                    "position_m": float(x1[i]),
-                    "speed_mps": float(v1[i]),
-                    "accel_mps2": float(acc[i]),
-                    "accel_cmd_mps2": float(self._accel_command(float(act[i][0]))),
-                    "jerk_mps3": float(jerk),
-                    "gap_m": float(gap1[i]),
-                    "min_gap_m": float(min_gap[i]),
-                    "safe_gap_m": safe,
-                    "pred_speed_mps": float(v1[pred[i]]),
-                    "pred_accel_mps2": float(acc[pred[i]]),
-                    "pred": "leader" if pred[i] == 0 else self.possible_agents[pred[i] - 1],
-                    "drag_ratio": ratio[i],
-                    "aero_power_w": float(result.aero_power_w[r]),
-                    "wheel_power_w": self._wheel_w[i],
-                    "fuel_g": float(out["fuel_g"][r]) if core.is_volt else 0.0,
-                    "fuel_j": fuel_j,
-                    "batt_energy_j": batt_j,
-                    "energy_j": fuel_j + batt_j,
-                    "unmet_energy_j": float(out["unmet_energy_j"][r]),
-                    "soc_correction_j": soc_corr_j,
-                    "distance_m": float(0.5 * (v0[i] + v1[i]) * dt),
-                    "collided": bool(collided[i]),
-                    "collided_with": self._collision_partners(i, pred[i], min_gap[i], hit_by),
-                    "battery_empty": bool(battery_empty[r]),
-                    **self._follower_state(f),
-                }
-        if self.fleet_weight > 0.0:
-            mean = float(np.mean(list(energy_terms.values())))
-            for i in live:
-                terms[i]["fleet"] = self.fleet_weight * mean
+                if i in live_set:
+                    out[i] = {
+                        "fuel_g": float(info["fuel_g"][r]) if core.is_volt else 0.0,
+                        "fuel_j": float(info["fuel_j"][r]) if core.is_volt else 0.0,
+                        "batt_energy_j": float(info["batt_energy_j"][r]),
+                        "unmet_energy_j": float(info["unmet_energy_j"][r]),
+                        "soc_correction_j": (float(info["soc_correction_j"][r]) if core.is_volt
+                                             else 0.0),
+                        "unmet": float(terms["unmet"][r]),
+                        "shift": float(terms[core.shift_term][r]),
+                        "battery_empty": bool(empty[r]),
+                        "wheel_power_w": float(info["wheel_power_w"][r]),
+                        "aero_power_w": float(result.aero_power_w[r]),
+                        "drag_ratio": ratio[i],
+                    }
+                    self._wheel_w[i] = out[i]["wheel_power_w"]
+        return out
 
-        # advance the road
-        self._x, self._v, self._a = x1, v1, acc
-        self._k = k1
-        truncate = k1 >= self._end
-        rewards, terminations, truncations, obs = {}, {}, {}, {}
-        for i in live:
-            agent = self.possible_agents[i - 1]
-            term = bool(collided[i] or infos[agent]["battery_empty"])
-            terminations[agent] = term
-            truncations[agent] = bool(truncate and not term)
-            rewards[agent] = float(sum(terms[i].values()))
-            infos[agent]["rewards"] = dict(terms[i])
-        for i in live:
-            if terminations[self.possible_agents[i - 1]]:
-                self._alive[i] = False
-        self._powertrain = self._powertrain_features()
-        for i in live:
-            obs[self.possible_agents[i - 1]] = self._observe(i)
-        self.agents = [a for a in self.agents if not (terminations[a] or truncations[a])]
-        self._history["time_s"].append(float(self._cycle.time_s[k1]
-                                             - self._cycle.time_s[self._start]))
-        self._history["gap_m"].append(self._gaps().tolist())
-        self._history["speed_mps"].append(self._v.tolist())
-        return obs, rewards, terminations, truncations, infos
+    def _reward_terms(self, i: int, road: dict[str, Any], veh: dict[str, Any]) -> dict:
+        """Reward terms of follower ``i`` (1-based) for the step (module doc, Reward)."""
+        gap0, gap1 = road["gap0"][i], road["gap1"][i]
+        acc = road["acc"][i]
+        safe = float(self.safe_gap_m(road["v1"][i]))
+        jerk = (acc - self._a[i]) / self.dt_s
+        return {
+            "energy": -(veh["fuel_j"] + veh["batt_energy_j"]) / ENERGY_UNIT_J,
+            "unmet": veh["unmet"],
+            "shift": veh["shift"],
+            "soc_correction": -veh["soc_correction_j"] / ENERGY_UNIT_J,
+            "headway": (-self.headway_penalty * min((safe - gap1) / safe, 1.0)
+                        if gap1 < safe and safe > 0.0 else 0.0),
+            "max_gap": (-self.max_gap_penalty * (gap1 - self.max_gap_m) / self.max_gap_m
+                        if gap1 > self.max_gap_m else 0.0),
+            "jerk": -self.jerk_penalty * jerk * jerk,
+            "collision": -self.collision_penalty if road["collided"][i] else 0.0,
+            "fleet": 0.0,
+            "gap_cost": -self.gap_cost_j_per_m * (gap1 - gap0) / ENERGY_UNIT_J,
+        }
+
+    def _step_info(self, i: int, act: np.ndarray, road: dict[str, Any],
+                   veh: dict[str, Any]) -> dict[str, Any]:
+        """Info of follower ``i`` (1-based) after the step (without its rewards)."""
+        j = road["pred"][i]
+        v0, v1, acc = road["v0"], road["v1"], road["acc"]
+        fuel_j, batt_j = veh["fuel_j"], veh["batt_energy_j"]
+        return {
+            "vehicle": self.followers[i - 1].name,
+            "time_s": float(self._cycle.time_s[road["k1"]] - self._cycle.time_s[self._start]),
+            "position_m": float(road["x1"][i]),
+            "speed_mps": float(v1[i]),
+            "accel_mps2": float(acc[i]),
+            "accel_cmd_mps2": float(self._accel_command(float(act[0]))),
+            "jerk_mps3": float((acc[i] - self._a[i]) / self.dt_s),
+            "gap_m": float(road["gap1"][i]),
+            "min_gap_m": float(road["min_gap"][i]),
+            "safe_gap_m": float(self.safe_gap_m(v1[i])),
+            "pred_speed_mps": float(v1[j]),
+            "pred_accel_mps2": float(acc[j]),
+            "pred": "leader" if j == 0 else self.possible_agents[j - 1],
+            "drag_ratio": veh["drag_ratio"],
+            "aero_power_w": veh["aero_power_w"],
+            "wheel_power_w": veh["wheel_power_w"],
+            "fuel_g": veh["fuel_g"],
+            "fuel_j": fuel_j,
+            "batt_energy_j": batt_j,
+            "energy_j": fuel_j + batt_j,
+            "unmet_energy_j": veh["unmet_energy_j"],
+            "soc_correction_j": veh["soc_correction_j"],
+            "distance_m": float(0.5 * (v0[i] + v1[i]) * self.dt_s),
+            "collided": bool(road["collided"][i]),
+            "collided_with": self._collision_partners(i, j, road["min_gap"][i],
+                                                      road["hit_by"]),
+            "battery_empty": veh["battery_empty"],
+            **self._follower_state(i - 1),
+        }
 
     def _collision_partners(self, i, j, min_gap, hit_by) -> list[str]:
         out = []

@@ -299,7 +299,7 @@ def _idm_a0(env, infos):
     return dict(zip(agents, a0, strict=True))
 
 
-def _platoon_trace(powertrain, ambient_c, init_soc, tail):
+def _platoon_trace(powertrain, ambient_c, init_soc, tail, **kwargs):
     """(speed trace, per-step infos) of each follower of a Volt (SOC ``init_soc``, None: its
     CS target) + two-speed Bolt (SOC 0.9) platoon;
     ``tail``: the powertrain part of every action (a[1:])."""
@@ -309,7 +309,7 @@ def _platoon_trace(powertrain, ambient_c, init_soc, tail):
     env = platoon_v0.parallel_env(vehicles=("volt", "bolt2"), cycles=[head],
                                   powertrain=powertrain, ambient_c=ambient_c,
                                   init_soc=None if init_soc is None else (init_soc, 0.9),
-                                  drafting=False)
+                                  drafting=False, **kwargs)
     _, infos = env.reset(seed=0)
     speeds = {a: [infos[a]["speed_mps"]] for a in env.agents}
     steps = {a: [] for a in env.agents}
@@ -382,6 +382,24 @@ def test_follower_is_the_single_agent_env_on_its_speed_trace(powertrain, ambient
     assert fuel > 5.0, fuel
     if powertrain == "agent":
         assert {s["mode"] for s in volt} == {LER}
+
+
+def test_follower_engine_floor_is_the_volt_envs():
+    # mode_engine_min_power_w reaches the platoon's built-in engine request as the env's
+    speeds, platoon = _platoon_trace("agent", -5.0, 0.5, (1.0, 0.0),
+                                     mode_engine_min_power_w=30e3)
+    volt = _single_env_trace(
+        lambda **kw: VoltPHEVEnv(ambient_c=-5.0, init_soc=0.5, mode_engine_min_power_w=30e3,
+                                 **kw), speeds["follower_1"], lambda core: LER)
+    steps = platoon["follower_1"]
+    for key in ("fuel_g", "batt_energy_j", "soc"):
+        np.testing.assert_allclose([s[key] for s in steps], [s[key] for s in volt],
+                                   rtol=1e-12, atol=1e-9, err_msg=key)
+    # the floor holds the engine at >= 30 kW where the demand asks for less
+    assert min(s["engine_power_request_w"] for s in volt) >= 30e3
+    with pytest.raises(ValueError, match="mode_engine_min_power_w"):
+        platoon_v0.parallel_env(vehicles=("volt",), powertrain="agent+power",
+                                mode_engine_min_power_w=30e3)
 
 
 # --------------------------------------------------------------------------- SB3 adapter

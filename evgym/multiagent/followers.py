@@ -30,7 +30,7 @@ from evgym.envs.volt_env import (
 )
 from evgym.vehicles.bev import BEVParams
 from evgym.vehicles.rows import with_road_rows
-from evgym.vehicles.volt import N_MODES, VoltParams
+from evgym.vehicles.volt import MODE_NAMES, N_MODES, VoltParams
 
 MAX_GEARS = 2  # gear one-hot slots of the padded observation
 
@@ -39,8 +39,7 @@ POWERTRAIN_FEATURES = (
     ("wheel_power", -10.0, 10.0), ("soc", 0.0, 1.0), ("batt_temp", -2.0, 2.0),
     ("is_volt", 0.0, 1.0), *((f"gear_{i}", 0.0, 1.0) for i in range(MAX_GEARS)),
     ("engine_speed", 0.0, 1.2), ("engine_on", 0.0, 1.0), ("coolant", -1.0, 1.5),
-    ("catalyst", -0.125, 1.5), *((f"mode_{m}", 0.0, 1.0) for m in
-                                 ("EV1", "EV2", "LER", "FER", "HER")),
+    ("catalyst", -0.125, 1.5), *((f"mode_{m}", 0.0, 1.0) for m in MODE_NAMES),
     ("time_since_switch", 0.0, 1.0),
 )
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from evgym.physics.batching import map_param_leaves
 from evgym.vehicles.bev import BEVControls, BEVParams, BEVState, StepDemand, bev_step
 from evgym.vehicles.rows import repeat_rows
 
@@ -35,7 +36,9 @@ def best_gear(params: BEVParams, state: BEVState, demand: StepDemand,
     tiled = repeat_rows(state, g)
     d = repeat_rows(demand, g)
     gears = np.tile(np.arange(g), n)
-    res, _ = bev_step(params, tiled, d, BEVControls(gear=gears, regen_fraction=np.ones(n * g)))
+    # parameters given per row (arrays over the batch) are repeated with the rows
+    res, _ = bev_step(map_param_leaves(params, lambda a: np.repeat(a, g, axis=0)), tiled, d,
+                      BEVControls(gear=gears, regen_fraction=np.ones(n * g)))
     cost = (res.batt_power_w + 10.0 * res.unmet_power_w).reshape(n, g)
     cost = cost + np.where(res.gear_overridden.reshape(n, g), 1e9, 0.0)
     keep = cost[np.arange(n), state.gear] <= cost.min(axis=1) + hysteresis_w

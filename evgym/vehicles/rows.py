@@ -13,6 +13,7 @@ env cores and the DP's forward pass pick or replace rows.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 
 import numpy as np
@@ -33,6 +34,21 @@ def map_rows(tree, fn: Callable[[np.ndarray], np.ndarray]):
 def repeat_rows(tree, reps: int):
     """Every row ``reps`` times in a row (row-major: row 0 ``reps`` times, then row 1, ...)."""
     return map_rows(tree, lambda a: np.repeat(a, reps, axis=0))
+
+
+def with_road_rows(params, **coefficients):
+    """A copy of ``params`` whose road-load ``coefficients`` (e.g. ``c_n_per_mps2``)
+    are replaced, as numbers or as arrays over the batch (one value per row: a
+    batched leaf, :mod:`evgym.physics.batching`). The copy is built without
+    re-running the parameters' scalar validation, as each value is the caller's
+    (e.g. a validated coefficient times a drafting ratio)."""
+    road = copy.copy(params.road)
+    for name, value in coefficients.items():
+        getattr(road, name)  # an unknown coefficient raises AttributeError here
+        object.__setattr__(road, name, value)
+    out = copy.copy(params)
+    object.__setattr__(out, "road", road)
+    return out
 
 
 def take_rows(tree, idx):

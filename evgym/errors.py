@@ -7,7 +7,7 @@ from :class:`EvgymUserError`:
 - :class:`evgym.config.ConfigError`: a configuration file or mapping;
 - :class:`evgym.cycles.cycle.CycleFormatError`: a drive cycle;
 - :class:`evgym.discrepancy.logs.LogFormatError`: a measured log;
-- :class:`evgym.cli.UserError`: a command-line request;
+- :class:`evgym.commands.UserError` (also `evgym.cli.UserError`): a command-line request;
 - :class:`EvgymUserError` itself for any other bad value (an unknown cycle
   name, an effect outside its bounds, ...).
 

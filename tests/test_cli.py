@@ -62,23 +62,24 @@ def short_cycle(tmp_path):
 
 def test_import_is_light():
     """evgym.cli adds only standard-library modules to what ``import evgym`` loads
-    (and evgym.tables, its text tables, which imports nothing else)."""
+    (and evgym.commands, the commands' shared helpers, and evgym.tables, the text
+    tables, which import nothing else)."""
     code = ("import sys, evgym; before = set(sys.modules); import evgym.cli; "
             "new = sorted(m for m in set(sys.modules) - before "
             "if m.split('.')[0] in ('evgym', 'agents', 'matplotlib', 'numpy', 'scipy')); "
-            "assert new == ['evgym.cli', 'evgym.tables'], new; "
+            "assert new == ['evgym.cli', 'evgym.commands', 'evgym.tables'], new; "
             "assert 'matplotlib' not in sys.modules, 'matplotlib imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_agent_choices_match_controllers():
-    from evgym.cli import VOLT_AGENTS, _agent_names, _volt_controller
+    from evgym.commands.vehicle_args import VOLT_AGENTS, agent_names, volt_controller
     from evgym.controllers.bev import CONTROLLERS
 
-    assert set(_agent_names()) == set(CONTROLLERS)
+    assert set(agent_names()) == set(CONTROLLERS)
     from evgym.controllers.volt import volt_supervisor
 
-    assert [_volt_controller(a) for a in VOLT_AGENTS] == [volt_supervisor]
+    assert [volt_controller(a) for a in VOLT_AGENTS] == [volt_supervisor]
 
 
 def test_help_returns_zero(capsys):
@@ -396,7 +397,7 @@ def test_benchmark_full_json(capsys, tmp_path):
 def test_benchmark_agents_against_dp(capsys, tmp_path):
     """The agents section: every benchmark agent (and the bundled policies) of each
     vehicle on the held-out cycles, gap to the DP optimum of the same cycle."""
-    from evgym.cli import BENCHMARK_AGENTS, pretrained_agents
+    from evgym.commands.benchmark import BENCHMARK_AGENTS, pretrained_agents
 
     out_dir = tmp_path / "agents"
     data, err = run_json(capsys, "benchmark", "--out", str(out_dir), "--vehicle", "bolt2",

@@ -41,7 +41,9 @@ def test_user_errors_are_one_family_and_still_value_errors(cls):
 
 
 def test_internal_error_prints_traceback_and_its_own_exit_code(capsys, monkeypatch):
-    monkeypatch.setattr(cli, "cmd_cycles", broadcasting_bug)
+    from evgym.commands import cycles
+
+    monkeypatch.setattr(cycles, "run", broadcasting_bug)
     rc, out, err = run(capsys, "cycles")
     assert rc == EXIT_INTERNAL != EXIT_USER
     assert "Traceback (most recent call last)" in err
@@ -109,7 +111,9 @@ def test_os_error_of_a_file_names_the_file(capsys, monkeypatch):
     def missing(args):
         raise FileNotFoundError(2, "No such file or directory", "trace.csv")
 
-    monkeypatch.setattr(cli, "cmd_cycles", missing)
+    from evgym.commands import cycles
+
+    monkeypatch.setattr(cycles, "run", missing)
     rc, _, err = run(capsys, "cycles")
     assert rc == EXIT_USER
     assert err == "evgym: error: trace.csv: No such file or directory\n"

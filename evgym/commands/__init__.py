@@ -1,9 +1,65 @@
-"""CLI subcommands that live in their own modules: add_parser(subparsers), run(args)."""
+"""The ``evgym`` subcommands, one module each: ``add_parser(subparsers)`` adds the
+command's parser (and sets its ``func``), ``run(args)`` runs it and returns the exit
+status. This package holds what several of them share; importing it is cheap
+(standard library only, the rest is imported by the function that needs it), so
+that ``import evgym.cli`` stays light.
+"""
 
 import contextlib
+import json
 import math
+import sys
 
 from evgym.errors import EvgymUserError
+
+PROG = "evgym"
+
+
+class UserError(EvgymUserError):
+    """A problem with what the user asked for; reported as ``evgym: error: ...``."""
+
+
+def progress(message: str) -> None:
+    """A progress message: stderr, so that stdout holds only the result."""
+    print(message, file=sys.stderr, flush=True)
+
+
+def json_ready(obj):
+    """Plain JSON types; NumPy scalars converted, non-finite floats -> null."""
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, bool) or obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, int):
+        return obj
+    if hasattr(obj, "item"):  # NumPy scalar / 0-d array
+        return json_ready(obj.item())
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    return str(obj)
+
+
+def print_json(obj) -> None:
+    """``--json``: exactly one JSON object on stdout."""
+    sys.stdout.write(json.dumps(json_ready(obj), indent=2, allow_nan=False) + "\n")
+
+
+def clean(x: float, tol: float = 1e-9) -> float:
+    """Round float noise (-1e-15) to 0 for display."""
+    return 0.0 if abs(x) < tol else x
+
+
+def fmt(value, spec: str = ".2f") -> str:
+    """A table cell: ``value`` formatted with ``spec``; "-" for None and non-finite."""
+    if value is None:
+        return "-"
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return "-"
+        return format(value, spec)
+    return str(value)
 
 
 def read_logs_arg(logs_arg, log_format: str | None):

@@ -216,6 +216,12 @@ def _signature_rows(func: Callable) -> list[list[str]]:
     return rows
 
 
+def _option_rows(options_class) -> list[list[str]]:
+    """(argument, default, meaning) of every field of an env's options dataclass."""
+    return [[f"`{name}`", f"`{_default_text(default)}`", _md_cell(doc)]
+            for name, default, doc in options_class.docs()]
+
+
 def _default_text(value) -> str:
     if isinstance(value, float):
         return _fmt_num(value)
@@ -359,7 +365,10 @@ def env_page(d: EnvDoc) -> str:
                  + ".\n\nKeys of `info` after `step()`: " + ", ".join(f"`{k}`" for k in info)
                  + ".\n")
     lines.append("## Arguments\n")
-    lines.append(_table(["argument", "default"], _signature_rows(d.cls.__init__)))
+    lines.append(f"Keyword arguments of the env, its vector env and `gymnasium.make`: the "
+                 f"fields of `{d.cls.options_class.__module__}."
+                 f"{d.cls.options_class.__name__}`.\n")
+    lines.append(_table(["argument", "default", "meaning"], _option_rows(d.cls.options_class)))
     lines.append("\n`reset(options=...)` keys: " + ", ".join(
         f"`{k}`" for k in d.reset_option_keys) + ".\n")
     args_text = _section(sections, "arguments")

@@ -565,3 +565,75 @@ def test_nonuniform_cycle_needs_dt():
     with pytest.raises(ValueError, match="not uniformly sampled.*dt_s"):
         BoltBEVEnv(cycles=[odd])
     BoltBEVEnv(cycles=[odd], dt_s=1.0).reset(seed=0)
+
+
+# --------------------------------------------------------------------------- options
+
+
+def test_env_options_one_object_per_family():
+    """The single env, its vector env and gym.make take the fields of one options
+    dataclass per family; the signatures are the fields, defaults included."""
+    import dataclasses
+    import inspect
+
+    from evgym.envs.bev_env import BEVEnvOptions
+    from evgym.envs.volt_env import VoltEnvOptions, VoltPHEVEnv
+    from evgym.envs.volt_vector import VoltPHEVVectorEnv
+
+    for env_cls, vec_cls, opts in ((BoltBEVEnv, BoltBEVVectorEnv, BEVEnvOptions),
+                                   (Bolt2SpeedEnv, Bolt2SpeedVectorEnv, BEVEnvOptions),
+                                   (VoltPHEVEnv, VoltPHEVVectorEnv, VoltEnvOptions)):
+        fields = {f.name: f.default for f in dataclasses.fields(opts)}
+        single = inspect.signature(env_cls).parameters
+        vector = inspect.signature(vec_cls).parameters
+        assert {k: p.default for k, p in single.items()} == fields
+        assert list(vector)[0] == "num_envs"
+        assert {k: p.default for k, p in vector.items() if k != "num_envs"} == fields
+        assert all(doc for _, _, doc in opts.docs())
+    env = gym.make("evgym/VoltPHEV-v0", ambient_c=-5, cold_start=True)
+    assert env.unwrapped.options == VoltEnvOptions(ambient_c=-5, cold_start=True)
+    assert env.unwrapped.core.ambient_c == (-5.0, -5.0) and env.unwrapped.core.cold_start
+    env.close()
+    vec = gym.make_vec("evgym/VoltPHEV-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                       ambient_c=-5)
+    assert vec.unwrapped.options.ambient_c == -5 and vec.unwrapped.core.num_envs == 2
+    vec.close()
+
+
+@pytest.mark.parametrize(("env_id", "kwargs", "match"), [
+    ("evgym/VoltPHEV-v0", {"ambiant_c": 5.0}, r"unknown env option 'ambiant_c'; did you mean "
+                                               r"'ambient_c'\?"),
+    ("evgym/VoltPHEV-v0", {"shift_penalty": 0.1}, r"unknown env option 'shift_penalty'; did "
+                                                   r"you mean 'switch_penalty'\?"),
+    ("evgym/Bolt2Speed-v0", {"zzzz": 1}, r"unknown env option 'zzzz' \(options: vehicle, "),
+    ("evgym/VoltPHEV-v0", {"n_power_levels": 1}, "n_power_levels must be an integer >= 2"),
+    ("evgym/VoltPHEV-v0", {"cs_efficiency": 1.5}, r"cs_efficiency must lie in \(0, 1\]"),
+    ("evgym/VoltPHEV-v0", {"cold_start": 1}, "cold_start must be True or False"),
+    ("evgym/VoltPHEV-v0", {"action_mode": "control", "mode_engine_min_power_w": 5e3},
+     "mode_engine_min_power_w sets the built-in engine power of action_mode 'mode' only"),
+])
+def test_bad_env_options_name_the_option(env_id, kwargs, match):
+    from evgym.envs.options import EnvOptionsError
+    from evgym.errors import EvgymUserError
+
+    with pytest.raises(ValueError, match=match) as info:
+        gym.make(env_id, **kwargs)
+    unknown = "unknown env option" in match
+    assert isinstance(info.value, EnvOptionsError) == unknown
+    assert not unknown or isinstance(info.value, EvgymUserError)
+
+
+def test_env_options_are_checked_before_the_vehicle_loads():
+    """A value check that needs no vehicle runs when the options are built."""
+    from evgym.envs.bev_env import BEVEnvOptions
+    from evgym.envs.volt_env import VoltEnvOptions
+
+    with pytest.raises(ValueError, match="ambient_c must lie within"):
+        VoltEnvOptions(ambient_c=300.0)
+    with pytest.raises(ValueError, match="max_segment_s must be >= min_segment_s"):
+        BEVEnvOptions(min_segment_s=100.0, max_segment_s=50.0)
+    given = [30.0, 60.0]
+    opts = BEVEnvOptions(route_preview_s=given)
+    assert opts.route_preview_s is given and given == [30.0, 60.0]  # kept as given
+    assert opts.core_kwargs()["record_history"] is False
+    assert "render_mode" not in opts.core_kwargs()

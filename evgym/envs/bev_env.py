@@ -11,11 +11,23 @@ Reward unit: 1 reward unit = 10 kJ (2.78 Wh) of battery terminal energy
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 import numpy as np
 from gymnasium import spaces
 
 from evgym.controllers.bev import best_gear
-from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, _positive
+from evgym.envs.core import EpisodeCore, _positive
+from evgym.envs.options import (
+    DEFAULT_UNMET_PENALTY,
+    RENDER_MODES,  # noqa: F401 - defined here before the options moved out
+    EnvOptions,
+    _non_negative,
+    check_choice,
+    option,
+    options_signature,
+)
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import (
@@ -39,11 +51,6 @@ TIME_IN_GEAR_SCALE_S = 30.0  # time in gear / 30 s, clipped to [0, 1]
 # this penalty stands for drivability and wear, and keeps a policy from
 # toggling gears when they are nearly equal. Set it to 0 for pure energy.
 DEFAULT_SHIFT_PENALTY = 0.1
-# Assumption (ours): unmet demand weighs 10x battery energy, as the built-in
-# best_gear rule (evgym.controllers.bev) counts it.
-DEFAULT_UNMET_PENALTY = 10.0
-
-RENDER_MODES = (None, "rgb_array")
 ACTION_MODE_DOCS = {
     "regen": "Box([0], [1]) float32: regen fraction; the gear is the best_gear rule's "
              "(single-speed vehicles: the one gear)",
@@ -53,10 +60,21 @@ ACTION_MODE_DOCS = {
                   "fraction (a[1] + 1) / 2",
 }
 
+_check_choice = check_choice  # the name the Volt env imported
 
-def _check_choice(value, name: str, choices) -> None:
-    if value not in choices:
-        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+
+@dataclasses.dataclass(frozen=True)
+class BEVEnvOptions(EnvOptions):
+    """The arguments of the Bolt envs (``BoltBEVEnv``, ``Bolt2SpeedEnv`` and their
+    vector envs): :class:`~evgym.envs.options.EnvOptions` plus the shift penalty.
+    ``vehicle`` and ``action_mode`` default to the env's (``None``)."""
+
+    vehicle: Any = option(None, "bundled vehicle name or YAML path (None: the env's, "
+                                "\"bolt\" or \"bolt2\")")
+    action_mode: str | None = option(None, "what an action sets (None: the env's default; "
+                                           "see Action)")
+    shift_penalty: float = option(DEFAULT_SHIFT_PENALTY, "reward units per shift "
+                                                         "(assumption)", _non_negative)
 
 
 class BEVCore(EpisodeCore):
@@ -209,24 +227,20 @@ class BEVCore(EpisodeCore):
         return self.draw_dashboard(i, panels, f"{self.params.name} [{self.action_mode}]")
 
 
-def build_bev_core(env_cls, num_envs: int, *, vehicle=None, action_mode=None, cycles=None,
-                   init_soc=0.9, ambient_c=None, batt_temp_c=None, random_segment=False,
-                   min_segment_s=DEFAULT_MIN_SEGMENT_S, max_segment_s=None, dt_s=None,
-                   preview_s=5.0, route_preview_s=(), shift_penalty=DEFAULT_SHIFT_PENALTY,
-                   unmet_penalty=DEFAULT_UNMET_PENALTY, render_mode=None) -> BEVCore:
-    """The core of ``env_cls`` (its defaults and action modes) for ``num_envs`` envs."""
-    _check_choice(render_mode, "render_mode", RENDER_MODES)
-    return BEVCore(
-        num_envs,
-        vehicle=env_cls.DEFAULT_VEHICLE if vehicle is None else vehicle,
-        action_mode=env_cls.DEFAULT_ACTION_MODE if action_mode is None else action_mode,
-        action_modes=env_cls.ACTION_MODES, shift_penalty=shift_penalty,
-        unmet_penalty=unmet_penalty, cycles=cycles, init_soc=init_soc, ambient_c=ambient_c,
-        batt_temp_c=batt_temp_c, random_segment=random_segment, min_segment_s=min_segment_s,
-        max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
-        route_preview_s=route_preview_s,
-        record_history=render_mode is not None,
-    )
+def build_bev_core(env_cls, num_envs: int, options: BEVEnvOptions | None = None,
+                   **kwargs) -> BEVCore:
+    """The core of ``env_cls`` (its defaults and action modes) for ``num_envs`` envs,
+    from ``options`` or the keyword arguments of :class:`BEVEnvOptions`."""
+    if options is None:
+        options = BEVEnvOptions.from_kwargs(kwargs)
+    elif kwargs:
+        raise TypeError("give either options or keyword arguments, not both")
+    core_kwargs = options.core_kwargs()
+    if core_kwargs["vehicle"] is None:
+        core_kwargs["vehicle"] = env_cls.DEFAULT_VEHICLE
+    if core_kwargs["action_mode"] is None:
+        core_kwargs["action_mode"] = env_cls.DEFAULT_ACTION_MODE
+    return BEVCore(num_envs, action_modes=env_cls.ACTION_MODES, **core_kwargs)
 
 
 class _BEVEnv(CoreEnv):
@@ -235,20 +249,14 @@ class _BEVEnv(CoreEnv):
     DEFAULT_VEHICLE = "bolt"
     ACTION_MODES: tuple[str, ...] = ("regen",)
     DEFAULT_ACTION_MODE = "regen"
+    options_class = BEVEnvOptions
 
-    def __init__(self, *, vehicle=None, action_mode=None, cycles=None, init_soc=0.9,
-                 ambient_c=None, batt_temp_c=None, random_segment=False,
-                 min_segment_s=DEFAULT_MIN_SEGMENT_S, max_segment_s=None, dt_s=None,
-                 preview_s=5.0, route_preview_s=(), shift_penalty=DEFAULT_SHIFT_PENALTY,
-                 unmet_penalty=DEFAULT_UNMET_PENALTY, render_mode=None):
-        self.core = build_bev_core(
-            type(self), 1, vehicle=vehicle, action_mode=action_mode, cycles=cycles,
-            init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
-            random_segment=random_segment, min_segment_s=min_segment_s,
-            max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
-            route_preview_s=route_preview_s,
-            shift_penalty=shift_penalty, unmet_penalty=unmet_penalty, render_mode=render_mode)
-        self._adopt_core(render_mode)
+    def __init__(self, **options):
+        self.options = BEVEnvOptions.from_kwargs(options)
+        self.core = build_bev_core(type(self), 1, self.options)
+        self._adopt_core(self.options.render_mode)
+
+    __init__.__signature__ = options_signature(BEVEnvOptions)
 
 
 class BoltBEVEnv(_BEVEnv):
@@ -302,16 +310,11 @@ class BoltBEVEnv(_BEVEnv):
         ``terminated`` when the SOC reaches the battery's ``soc_min``.
 
     Arguments
-        ``vehicle`` (bundled name or YAML path, default ``"bolt"``),
-        ``action_mode``, ``cycles`` (names, CSV paths or DriveCycles; default
-        ``["wltc3b"]``), ``init_soc``, ``ambient_c``, ``batt_temp_c`` (each a number
-        or a ``(low, high)`` range drawn per episode), ``random_segment``,
-        ``min_segment_s``, ``max_segment_s``, ``dt_s``, ``preview_s`` (5),
-        ``route_preview_s`` (horizons in s of a navigation-style route preview,
-        default none; see :class:`evgym.envs.core.EpisodeCore`),
-        ``shift_penalty`` (0.1 unit per shift, assumption), ``unmet_penalty``
-        (10 per unit of unmet energy, assumption), ``render_mode``
-        (``None`` or ``"rgb_array"``: a 480x640x3 uint8 dashboard).
+        Keyword arguments, the fields of :class:`BEVEnvOptions` (each with its
+        default, meaning and check; ``gymnasium.make(id, **kwargs)`` and the vector
+        envs take the same). A bad value, or an unknown name, raises ValueError
+        naming the argument. The route preview is described in
+        :class:`evgym.envs.core.EpisodeCore`.
         ``reset(options=...)`` takes ``cycle`` (name or index in the set),
         ``init_soc``, ``ambient_c``, ``batt_temp_c`` and ``random_segment`` for
         one episode.

@@ -29,16 +29,12 @@ Semantics (Gymnasium 1.x):
 
 from __future__ import annotations
 
+import inspect
+
 from gymnasium.vector import AutoresetMode
 
-from evgym.envs.bev_env import (
-    DEFAULT_SHIFT_PENALTY,
-    DEFAULT_UNMET_PENALTY,
-    Bolt2SpeedEnv,
-    BoltBEVEnv,
-    build_bev_core,
-)
-from evgym.envs.core import DEFAULT_MIN_SEGMENT_S
+from evgym.envs.bev_env import BEVEnvOptions, Bolt2SpeedEnv, BoltBEVEnv, build_bev_core
+from evgym.envs.options import options_signature
 from evgym.envs.vector_base import CoreVectorEnv
 
 
@@ -48,20 +44,15 @@ class _BEVVectorEnv(CoreVectorEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
     single_env_class = BoltBEVEnv
+    options_class = BEVEnvOptions
 
-    def __init__(self, num_envs: int = 1, *, vehicle=None, action_mode=None, cycles=None,
-                 init_soc=0.9, ambient_c=None, batt_temp_c=None, random_segment=False,
-                 min_segment_s=DEFAULT_MIN_SEGMENT_S, max_segment_s=None, dt_s=None,
-                 preview_s=5.0, route_preview_s=(), shift_penalty=DEFAULT_SHIFT_PENALTY,
-                 unmet_penalty=DEFAULT_UNMET_PENALTY, render_mode=None):
-        self.core = build_bev_core(
-            self.single_env_class, num_envs, vehicle=vehicle, action_mode=action_mode,
-            cycles=cycles, init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
-            random_segment=random_segment, min_segment_s=min_segment_s,
-            max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
-            route_preview_s=route_preview_s,
-            shift_penalty=shift_penalty, unmet_penalty=unmet_penalty, render_mode=render_mode)
-        self._setup_from_core(render_mode)
+    def __init__(self, num_envs: int = 1, **options):
+        self.options = BEVEnvOptions.from_kwargs(options)
+        self.core = build_bev_core(self.single_env_class, num_envs, self.options)
+        self._setup_from_core(self.options.render_mode)
+
+    __init__.__signature__ = options_signature(BEVEnvOptions, leading=[inspect.Parameter(
+        "num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=1)])
 
 
 class BoltBEVVectorEnv(_BEVVectorEnv):

@@ -132,13 +132,25 @@ def _positive(value, name: str, allow_none: bool = False, allow_zero: bool = Fal
     return x
 
 
+def _flag(value, name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def _horizon_list(value, name: str = "route_preview_s") -> tuple[float, ...]:
+    """Route preview horizons [s]: a sequence of distinct positive numbers."""
+    if isinstance(value, (str, bytes)) or np.ndim(value) != 1:
+        raise ValueError(f"{name} must be a list of horizons in seconds, got {value!r}")
+    out = tuple(_positive(h, f"{name} entry") for h in value)
+    if len(set(out)) != len(out):
+        raise ValueError(f"{name} has repeated horizons: {list(value)!r}")
+    return out
+
+
 def _horizons(value, dt_s: float) -> tuple[float, ...]:
     """Route preview horizons [s]: a sequence of distinct numbers of at least one step."""
-    if isinstance(value, (str, bytes)) or np.ndim(value) != 1:
-        raise ValueError(f"route_preview_s must be a list of horizons in seconds, got {value!r}")
-    out = tuple(_positive(h, "route_preview_s entry") for h in value)
-    if len(set(out)) != len(out):
-        raise ValueError(f"route_preview_s has repeated horizons: {list(value)!r}")
+    out = _horizon_list(value)
     short = [h for h in out if round(h / dt_s) < 1]
     if short:
         raise ValueError(f"route_preview_s horizons {short} are shorter than one step "
@@ -330,9 +342,7 @@ class EpisodeCore(ABC):
         self.cycles, self.dt_s = load_cycle_set(cycles, dt_s)
         self.cycle_names = [c.name for c in self.cycles]
         self._cycle_name_array = np.array(self.cycle_names, dtype=object)
-        if not isinstance(random_segment, (bool, np.bool_)):
-            raise ValueError(f"random_segment must be True or False, got {random_segment!r}")
-        self.random_segment = bool(random_segment)
+        self.random_segment = _flag(random_segment, "random_segment")
         self.min_segment_s = _positive(min_segment_s, "min_segment_s")
         self.max_segment_s = _positive(max_segment_s, "max_segment_s", allow_none=True)
         if self.max_segment_s is not None and self.max_segment_s < self.min_segment_s:

@@ -12,6 +12,9 @@ unit of the BEV envs).
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Any
+
 import numpy as np
 from gymnasium import spaces
 
@@ -19,14 +22,20 @@ from evgym.controllers.volt import mode_engine_power_w
 from evgym.envs.bev_env import (
     BATT_TEMP_BOUNDS,
     BATT_TEMP_SCALE_C,
-    DEFAULT_UNMET_PENALTY,
     ENERGY_UNIT_J,
     POWER_BOUNDS,
     POWER_SCALE_W,
-    RENDER_MODES,
-    _check_choice,
 )
-from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, _positive
+from evgym.envs.core import EpisodeCore, _flag, _positive
+from evgym.envs.options import (
+    AMBIENT_CHECK,
+    DEFAULT_UNMET_PENALTY,
+    EnvOptions,
+    _number_or_range,
+    check_choice,
+    option,
+    options_signature,
+)
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import StepDemand
@@ -95,10 +104,67 @@ def _non_negative(value, name: str) -> float:
     return _positive(value, name, allow_zero=True)
 
 
-def _flag(value, name: str) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name} must be True or False, got {value!r}")
-    return bool(value)
+def _action_mode(value, name: str = "action_mode") -> str:
+    check_choice(value, name, tuple(ACTION_MODE_DOCS))
+    return value
+
+
+def _power_levels(value, name: str = "n_power_levels") -> int:
+    if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 2:
+        raise ValueError(f"{name} must be an integer >= 2, got {value!r}")
+    return int(value)
+
+
+def _cs_efficiency(value, name: str = "cs_efficiency") -> float:
+    eff = _non_negative(value, name)
+    if not 0.0 < eff <= 1.0:
+        raise ValueError(f"{name} must lie in (0, 1], got {value!r}")
+    return eff
+
+
+def _check_engine_floor(floor: float, action_mode: str) -> None:
+    """``mode_engine_min_power_w`` > 0 sets the built-in request of ``"mode"`` only."""
+    if floor > 0.0 and action_mode != "mode":
+        raise ValueError("mode_engine_min_power_w sets the built-in engine power of "
+                         f"action_mode 'mode' only; action_mode is {action_mode!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class VoltEnvOptions(EnvOptions):
+    """The arguments of the Volt env and its vector env:
+    :class:`~evgym.envs.options.EnvOptions` with the Volt's defaults (vehicle
+    ``"volt"``, action mode ``"mode"``, initial SOC the charge-sustaining target,
+    22 degC), plus the engine power levels, the engine's start state, the
+    switch penalty and the end-of-episode SOC correction."""
+
+    vehicle: Any = option("volt", "bundled vehicle name or YAML path, or a VoltParams")
+    action_mode: str = option("mode", "what an action sets (see Action)", _action_mode)
+    init_soc: Any = option(None, "initial SOC, a number or a (low, high) range drawn per "
+                                 "episode (None: the charge-sustaining target, 0.17)",
+                           _number_or_range(0.0, 1.0, none_ok=True))
+    ambient_c: Any = option(DEFAULT_AMBIENT_C, "ambient temperature in degC, a number or a "
+                                               "range; None: the cycle's ambient column, "
+                                               "else 20", AMBIENT_CHECK)
+    n_power_levels: int = option(DEFAULT_N_POWER_LEVELS, "engine power levels of "
+                                                         "\"mode+power\" and \"control\"",
+                                 _power_levels)
+    cold_start: bool = option(False, "True: coolant and catalyst at the episode's starting "
+                                     "ambient; False: warm engine, catalyst lit", _flag)
+    switch_penalty: float = option(DEFAULT_SWITCH_PENALTY, "reward units per mode switch "
+                                                           "(assumption)", _non_negative)
+    soc_correction: bool = option(True, "charge the SOC deficit at the episode end as fuel "
+                                        "(SAE J1711 style)", _flag)
+    cs_efficiency: float = option(DEFAULT_CS_EFFICIENCY, "engine-to-battery efficiency of "
+                                                         "the SOC correction (assumption)",
+                                  _cs_efficiency)
+    mode_engine_min_power_w: float = option(0.0, "least engine power of the \"mode\" "
+                                                 "action's built-in request (W); any other "
+                                                 "action mode rejects a value > 0",
+                                            _non_negative)
+
+    def check_together(self) -> None:
+        super().check_together()
+        _check_engine_floor(float(self.mode_engine_min_power_w), self.action_mode)
 
 
 class VoltCore(EpisodeCore):
@@ -119,29 +185,20 @@ class VoltCore(EpisodeCore):
                  mode_engine_min_power_w=0.0, init_soc=None, **core_kwargs):
         params = vehicle_params(vehicle, kinds=("volt",))
         self.params = params
-        _check_choice(action_mode, "action_mode", tuple(ACTION_MODE_DOCS))
-        self.action_mode = action_mode
-        if (not isinstance(n_power_levels, (int, np.integer)) or isinstance(n_power_levels, bool)
-                or n_power_levels < 2):
-            raise ValueError(f"n_power_levels must be an integer >= 2, got {n_power_levels!r}")
-        self.n_power_levels = int(n_power_levels)
+        self.action_mode = _action_mode(action_mode)
+        self.n_power_levels = _power_levels(n_power_levels)
         self.cold_start = _flag(cold_start, "cold_start")
         self.soc_correction = _flag(soc_correction, "soc_correction")
         self.switch_penalty = _non_negative(switch_penalty, "switch_penalty")
         self.unmet_penalty = _non_negative(unmet_penalty, "unmet_penalty")
-        eff = _non_negative(cs_efficiency, "cs_efficiency")
-        if not 0.0 < eff <= 1.0:
-            raise ValueError(f"cs_efficiency must lie in (0, 1], got {cs_efficiency!r}")
-        self.cs_efficiency = eff
+        self.cs_efficiency = _cs_efficiency(cs_efficiency)
         self.target_soc = float(params.charge_sustaining.target_soc)
         self.engine_max_power_w = float(params.drive_unit.engine_max_power_w)
         floor = _non_negative(mode_engine_min_power_w, "mode_engine_min_power_w")
         if floor > self.engine_max_power_w:
             raise ValueError(f"mode_engine_min_power_w must be at most the engine's "
                              f"{self.engine_max_power_w:g} W, got {mode_engine_min_power_w!r}")
-        if floor > 0.0 and action_mode != "mode":
-            raise ValueError("mode_engine_min_power_w sets the built-in engine power of "
-                             f"action_mode 'mode' only; action_mode is {action_mode!r}")
+        _check_engine_floor(floor, action_mode)
         self.mode_engine_min_power_w = floor
         self.batt_nominal_energy_j = float(params.battery.nominal_energy_wh) * 3600.0
         self.fuel_lhv_j_per_g = float(params.engine.fuel_lhv_j_per_kg) * 1e-3
@@ -340,27 +397,15 @@ class VoltCore(EpisodeCore):
         return self.draw_dashboard(i, panels, f"{self.params.name} [{self.action_mode}]")
 
 
-def build_volt_core(num_envs: int, *, vehicle="volt", action_mode="mode",
-                    n_power_levels=DEFAULT_N_POWER_LEVELS, cycles=None, init_soc=None,
-                    ambient_c=DEFAULT_AMBIENT_C, batt_temp_c=None, cold_start=False,
-                    random_segment=False, min_segment_s=DEFAULT_MIN_SEGMENT_S,
-                    max_segment_s=None, dt_s=None, preview_s=5.0, route_preview_s=(),
-                    switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
-                    soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
-                    mode_engine_min_power_w=0.0, render_mode=None) -> VoltCore:
-    """The :class:`VoltCore` of the Volt envs for ``num_envs`` envs."""
-    _check_choice(render_mode, "render_mode", RENDER_MODES)
-    return VoltCore(
-        num_envs, vehicle=vehicle, action_mode=action_mode, n_power_levels=n_power_levels,
-        cold_start=cold_start, switch_penalty=switch_penalty, unmet_penalty=unmet_penalty,
-        soc_correction=soc_correction, cs_efficiency=cs_efficiency,
-        mode_engine_min_power_w=mode_engine_min_power_w, cycles=cycles, init_soc=init_soc,
-        ambient_c=ambient_c, batt_temp_c=batt_temp_c,
-        random_segment=random_segment, min_segment_s=min_segment_s,
-        max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
-        route_preview_s=route_preview_s,
-        record_history=render_mode is not None,
-    )
+def build_volt_core(num_envs: int, options: VoltEnvOptions | None = None,
+                    **kwargs) -> VoltCore:
+    """The :class:`VoltCore` of the Volt envs for ``num_envs`` envs, from ``options``
+    or the keyword arguments of :class:`VoltEnvOptions`."""
+    if options is None:
+        options = VoltEnvOptions.from_kwargs(kwargs)
+    elif kwargs:
+        raise TypeError("give either options or keyword arguments, not both")
+    return VoltCore(num_envs, **options.core_kwargs())
 
 
 class VoltPHEVEnv(CoreEnv):
@@ -482,23 +527,11 @@ class VoltPHEVEnv(CoreEnv):
         when the SOC reaches the battery's ``soc_min`` (0.15).
 
     Arguments
-        ``vehicle`` (bundled name or YAML path, or a VoltParams; default ``"volt"``),
-        ``action_mode``, ``n_power_levels`` (11; ``"mode+power"`` and ``"control"``),
-        ``cycles`` (names, CSV paths or DriveCycles; default ``["wltc3b"]``),
-        ``init_soc`` (default the charge-sustaining target 0.17), ``ambient_c``
-        (default 22 degC; ``None`` uses the cycle's ambient column, else 20),
-        ``batt_temp_c`` (default: the ambient) -- each a number or a ``(low,
-        high)`` range drawn per episode --, ``cold_start`` (False: warm engine,
-        coolant at the 90 degC thermostat and catalyst lit; True: coolant and
-        catalyst at the episode's starting ambient), ``random_segment``,
-        ``min_segment_s``, ``max_segment_s``, ``dt_s``, ``preview_s`` (5),
-        ``route_preview_s`` (horizons in s of a navigation-style route preview,
-        default none; see :class:`evgym.envs.core.EpisodeCore`), ``switch_penalty``,
-        ``unmet_penalty``, ``soc_correction`` (True),
-        ``cs_efficiency`` (0.3), ``mode_engine_min_power_w`` (0: the least
-        engine power of the ``"mode"`` action's built-in request; any other action
-        mode rejects a value > 0), ``render_mode`` (``None`` or ``"rgb_array"``: a
-        480x640x3 uint8 dashboard of speed, SOC, mode and engine power).
+        Keyword arguments, the fields of :class:`VoltEnvOptions` (each with its
+        default, meaning and check; ``gymnasium.make(id, **kwargs)`` and the vector
+        env take the same). A bad value, or an unknown name, raises ValueError
+        naming the argument. The route preview is described in
+        :class:`evgym.envs.core.EpisodeCore`.
         ``reset(options=...)`` takes ``cycle`` (name or index in the set),
         ``init_soc``, ``ambient_c``, ``batt_temp_c`` and ``random_segment`` for
         one episode. Episodes start in EV1 with the engine off.
@@ -507,21 +540,11 @@ class VoltPHEVEnv(CoreEnv):
     ACTION_MODES = tuple(ACTION_MODE_DOCS)
     DEFAULT_ACTION_MODE = "mode"
 
-    def __init__(self, *, vehicle="volt", action_mode="mode",
-                 n_power_levels=DEFAULT_N_POWER_LEVELS, cycles=None, init_soc=None,
-                 ambient_c=DEFAULT_AMBIENT_C, batt_temp_c=None, cold_start=False,
-                 random_segment=False, min_segment_s=DEFAULT_MIN_SEGMENT_S,
-                 max_segment_s=None, dt_s=None, preview_s=5.0, route_preview_s=(),
-                 switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
-                 soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
-                 mode_engine_min_power_w=0.0, render_mode=None):
-        self.core = build_volt_core(
-            1, vehicle=vehicle, action_mode=action_mode, n_power_levels=n_power_levels,
-            cycles=cycles, init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
-            cold_start=cold_start, random_segment=random_segment, min_segment_s=min_segment_s,
-            max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
-            route_preview_s=route_preview_s,
-            switch_penalty=switch_penalty, unmet_penalty=unmet_penalty,
-            soc_correction=soc_correction, cs_efficiency=cs_efficiency,
-            mode_engine_min_power_w=mode_engine_min_power_w, render_mode=render_mode)
-        self._adopt_core(render_mode)
+    options_class = VoltEnvOptions
+
+    def __init__(self, **options):
+        self.options = VoltEnvOptions.from_kwargs(options)
+        self.core = build_volt_core(1, self.options)
+        self._adopt_core(self.options.render_mode)
+
+    __init__.__signature__ = options_signature(VoltEnvOptions)

@@ -28,18 +28,13 @@ Semantics are those of the Bolt vector envs (:mod:`evgym.envs.bev_vector`):
 
 from __future__ import annotations
 
+import inspect
+
 from gymnasium.vector import AutoresetMode
 
-from evgym.envs.bev_env import DEFAULT_UNMET_PENALTY
-from evgym.envs.core import DEFAULT_MIN_SEGMENT_S
+from evgym.envs.options import options_signature
 from evgym.envs.vector_base import CoreVectorEnv
-from evgym.envs.volt_env import (
-    DEFAULT_AMBIENT_C,
-    DEFAULT_CS_EFFICIENCY,
-    DEFAULT_N_POWER_LEVELS,
-    DEFAULT_SWITCH_PENALTY,
-    build_volt_core,
-)
+from evgym.envs.volt_env import VoltEnvOptions, build_volt_core
 
 
 class VoltPHEVVectorEnv(CoreVectorEnv):
@@ -47,22 +42,12 @@ class VoltPHEVVectorEnv(CoreVectorEnv):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
+    options_class = VoltEnvOptions
 
-    def __init__(self, num_envs: int = 1, *, vehicle="volt", action_mode="mode",
-                 n_power_levels=DEFAULT_N_POWER_LEVELS, cycles=None, init_soc=None,
-                 ambient_c=DEFAULT_AMBIENT_C, batt_temp_c=None, cold_start=False,
-                 random_segment=False, min_segment_s=DEFAULT_MIN_SEGMENT_S,
-                 max_segment_s=None, dt_s=None, preview_s=5.0, route_preview_s=(),
-                 switch_penalty=DEFAULT_SWITCH_PENALTY, unmet_penalty=DEFAULT_UNMET_PENALTY,
-                 soc_correction=True, cs_efficiency=DEFAULT_CS_EFFICIENCY,
-                 mode_engine_min_power_w=0.0, render_mode=None):
-        self.core = build_volt_core(
-            num_envs, vehicle=vehicle, action_mode=action_mode, n_power_levels=n_power_levels,
-            cycles=cycles, init_soc=init_soc, ambient_c=ambient_c, batt_temp_c=batt_temp_c,
-            cold_start=cold_start, random_segment=random_segment, min_segment_s=min_segment_s,
-            max_segment_s=max_segment_s, dt_s=dt_s, preview_s=preview_s,
-            route_preview_s=route_preview_s,
-            switch_penalty=switch_penalty, unmet_penalty=unmet_penalty,
-            soc_correction=soc_correction, cs_efficiency=cs_efficiency,
-            mode_engine_min_power_w=mode_engine_min_power_w, render_mode=render_mode)
-        self._setup_from_core(render_mode)
+    def __init__(self, num_envs: int = 1, **options):
+        self.options = VoltEnvOptions.from_kwargs(options)
+        self.core = build_volt_core(num_envs, self.options)
+        self._setup_from_core(self.options.render_mode)
+
+    __init__.__signature__ = options_signature(VoltEnvOptions, leading=[inspect.Parameter(
+        "num_envs", inspect.Parameter.POSITIONAL_OR_KEYWORD, default=1)])

@@ -40,6 +40,28 @@ def test_user_errors_are_one_family_and_still_value_errors(cls):
     assert issubclass(cls, ValueError)
 
 
+def test_cycle_and_log_errors_name_their_place_with_one_helper():
+    """CycleFormatError and LogFormatError are located errors, built by one Where."""
+    from evgym.cycles.cycle import _Where as CycleWhere
+    from evgym.discrepancy.logs import _Where as LogWhere
+    from evgym.errors import LocatedError, Where
+
+    cyc = CycleWhere(file="t.csv", rows=np.array([2, 3, 4]), columns={"speed_mps": "speed_kph"})
+    log = LogWhere("t.csv", np.array([2, 3, 4]), "row", 1)
+    assert isinstance(cyc, Where) and isinstance(log, Where)
+    e_cyc = cyc.at("bad", "speed_mps", 1)
+    e_log = log.at("bad", "speed_kph", 1)
+    assert isinstance(e_cyc, CycleFormatError) and isinstance(e_log, LogFormatError)
+    assert isinstance(e_cyc, LocatedError) and isinstance(e_log, LocatedError)
+    assert str(e_cyc) == str(e_log) == "t.csv: row 3, column 'speed_kph': bad"
+    assert str(log.at("bad", "soc", 0, 2)) == "t.csv: rows 2-4, column 'soc': bad"
+    assert str(log.header("no time")) == "t.csv: row 1: no time"
+    # arrays: the cycle names the index, the log (rows 0..n-1 as "index") the same way
+    assert str(CycleWhere().at("bad", "grade", 5)) == "<arrays>: index 5, column 'grade': bad"
+    assert str(LogWhere("<memory>", np.arange(9), "index").at("bad", "soc", 5)) == (
+        "<memory>: index 5, column 'soc': bad")
+
+
 def test_internal_error_prints_traceback_and_its_own_exit_code(capsys, monkeypatch):
     from evgym.commands import cycles
 

@@ -44,7 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evgym.errors import EvgymUserError
+from evgym.errors import EvgymUserError, LocatedError, Where
 
 __all__ = [
     "CycleFormatError",
@@ -127,65 +127,25 @@ _ALIASES = {"wltc_3b": "wltc3b", "wltc": "wltc3b"}
 # --------------------------------------------------------------------------- errors
 
 
-class CycleFormatError(EvgymUserError):
+class CycleFormatError(LocatedError):
     """A drive cycle (file or arrays) is malformed.
 
     The message starts with the file (or ``"<arrays>"``), then the row (as
     numbered in the file, header = row 1) or the array index, then the column,
-    where these apply. They are also available as attributes ``file``, ``row``,
-    ``index`` and ``column`` (``None`` when not applicable).
+    where these apply (:func:`evgym.errors.location_prefix`). They are also
+    available as attributes ``file``, ``row``, ``index`` and ``column`` (``None``
+    when not applicable).
     """
 
-    def __init__(
-        self,
-        message: str,
-        *,
-        file: str = ARRAYS_LABEL,
-        row: int | None = None,
-        column: str | None = None,
-        index: int | None = None,
-    ) -> None:
-        self.file = file
-        self.row = row
-        self.index = index
-        self.column = column
-        self.reason = message
-        super().__init__(_format_location(file, row, index, column) + message)
-
-
-def _format_location(file: str, row: int | None, index: int | None, column: str | None) -> str:
-    """Build the ``"file: row 3, column 'x': "`` prefix of an error message."""
-    parts = []
-    if row is not None:
-        parts.append(f"row {row}")
-    if index is not None:
-        parts.append(f"index {index}")
-    if column is not None:
-        parts.append(f"column {column!r}")
-    where = ", ".join(parts)
-    return f"{file}: {where}: " if where else f"{file}: "
+    default_file = ARRAYS_LABEL
 
 
 @dataclass(frozen=True)
-class _Where:
+class _Where(Where):
     """How to name a sample in error messages: file rows, or array indices."""
 
     file: str = ARRAYS_LABEL
-    rows: np.ndarray | None = None  # file row number of each sample
-    columns: dict[str, str] | None = None  # field -> column name in the file
-
-    def column(self, field: str) -> str:
-        """Name of ``field`` as the user wrote it."""
-        return (self.columns or {}).get(field, field)
-
-    def error(self, message: str, field: str | None = None, i: int | None = None):
-        """A :class:`CycleFormatError` about sample ``i`` of ``field``."""
-        column = None if field is None else self.column(field)
-        if i is None:
-            return CycleFormatError(message, file=self.file, column=column)
-        if self.rows is not None:
-            return CycleFormatError(message, file=self.file, row=int(self.rows[i]), column=column)
-        return CycleFormatError(message, file=self.file, index=int(i), column=column)
+    error_class = CycleFormatError
 
 
 # --------------------------------------------------------------------------- validation
@@ -196,9 +156,9 @@ def _as_vector(value, field: str, where: _Where) -> np.ndarray:
     try:
         arr = np.array(value, dtype=float, copy=True)
     except (TypeError, ValueError) as exc:
-        raise where.error(f"cannot convert to float: {exc}", field) from None
+        raise where.at(f"cannot convert to float: {exc}", field) from None
     if arr.ndim != 1:
-        raise where.error(f"expected a 1-D array, got shape {arr.shape}", field)
+        raise where.at(f"expected a 1-D array, got shape {arr.shape}", field)
     arr.setflags(write=False)
     return arr
 
@@ -213,7 +173,7 @@ def _check_finite(arr: np.ndarray, field: str, where: _Where) -> None:
     """Raise if any element is NaN or inf."""
     i = _first(~np.isfinite(arr))
     if i is not None:
-        raise where.error(f"NaN or inf is not allowed (got {arr[i]!r})", field, i)
+        raise where.at(f"NaN or inf is not allowed (got {arr[i]!r})", field, i)
 
 
 def _check_time(time_s: np.ndarray, where: _Where) -> None:
@@ -223,7 +183,7 @@ def _check_time(time_s: np.ndarray, where: _Where) -> None:
         return
     prev, cur = time_s[i], time_s[i + 1]
     kind = "duplicate time" if cur == prev else "time goes backwards"
-    raise where.error(
+    raise where.at(
         f"time must be strictly increasing; {kind}: {cur:g} follows {prev:g}", "time_s", i + 1
     )
 
@@ -232,17 +192,17 @@ def _check_range(arr, field, where, low, high, hint) -> None:
     """Raise if any element lies outside [low, high]."""
     i = _first((arr < low) | (arr > high))
     if i is not None:
-        raise where.error(f"value {arr[i]:g} is outside [{low:g}, {high:g}]; {hint}", field, i)
+        raise where.at(f"value {arr[i]:g} is outside [{low:g}, {high:g}]; {hint}", field, i)
 
 
 def _check_cycle_arrays(time_s, speed_mps, grade, ambient_c, where: _Where) -> None:
     """Validate already-converted cycle arrays; raise CycleFormatError naming the sample."""
     n = time_s.size
     if n < 2:
-        raise where.error(f"a cycle needs at least 2 samples, got {n}", "time_s")
+        raise where.at(f"a cycle needs at least 2 samples, got {n}", "time_s")
     for field, arr in (("speed_mps", speed_mps), ("grade", grade), ("ambient_c", ambient_c)):
         if arr is not None and arr.size != n:
-            raise where.error(f"length {arr.size} does not match time_s length {n}", field)
+            raise where.at(f"length {arr.size} does not match time_s length {n}", field)
     for field, arr in (
         ("time_s", time_s),
         ("speed_mps", speed_mps),
@@ -254,11 +214,11 @@ def _check_cycle_arrays(time_s, speed_mps, grade, ambient_c, where: _Where) -> N
     _check_time(time_s, where)
     i = _first(speed_mps < 0.0)
     if i is not None:
-        raise where.error(f"speed must be >= 0, got {speed_mps[i]:g}", "speed_mps", i)
+        raise where.at(f"speed must be >= 0, got {speed_mps[i]:g}", "speed_mps", i)
     if where.column("grade") == "grade_pct":  # a file's percent column: speak percent
         i = _first(np.abs(grade) > MAX_ABS_GRADE)
         if i is not None:
-            raise where.error(f"value {100.0 * grade[i]:g} % is outside +/-"
+            raise where.at(f"value {100.0 * grade[i]:g} % is outside +/-"
                               f"{100.0 * MAX_ABS_GRADE:g} %; no public road is that steep",
                               "grade", i)
     grade_hint = "grade is rise/run (0.03 = 3 %), was percent passed?"
@@ -841,17 +801,17 @@ def _build_cycle(values, rows, columns, *, label, name, source) -> DriveCycle:
     time_s = np.asarray(values["time_s"], dtype=float)
     speed = np.asarray(values["speed_mps"], dtype=float)
     if time_s.size < 2:
-        raise where.error(f"a cycle needs at least 2 data rows, got {time_s.size}", None, 0)
+        raise where.at(f"a cycle needs at least 2 data rows, got {time_s.size}", None, 0)
     _check_time(time_s, where)
     i = _first(speed < 0.0)
     if i is not None:
         raw = speed[i] / columns["speed_mps"].scale  # as written in the file
-        raise where.error(f"speed must be >= 0, got {raw:g}", "speed_mps", i)
+        raise where.at(f"speed must be >= 0, got {raw:g}", "speed_mps", i)
     _check_plausible_motion(time_s, speed, columns["speed_mps"].scale, where)
     if "altitude_m" in values:
         span = time_s[-1] - time_s[0]
         if not span <= ALTITUDE_MAX_SPAN_S:
-            raise where.error(f"the trace spans {span:g} s; a grade is derived from altitude "
+            raise where.at(f"the trace spans {span:g} s; a grade is derived from altitude "
                               f"over at most {ALTITUDE_MAX_SPAN_S:g} s (a 1 s grid)", "time_s",
                               time_s.size - 1)
         grade = grade_from_altitude(time_s, speed, np.asarray(values["altitude_m"]))
@@ -871,7 +831,7 @@ def _check_plausible_motion(time_s: np.ndarray, speed_mps: np.ndarray, scale: fl
     the step's end); ``scale`` converts the file's speed unit to m/s."""
     i = _first(speed_mps > MAX_SPEED_MPS)
     if i is not None:
-        raise where.error(
+        raise where.at(
             f"speed {speed_mps[i] / scale:g} ({speed_mps[i] * KPH_PER_MPS:g} km/h) at t = "
             f"{time_s[i]:g} s is above {MAX_SPEED_MPS * KPH_PER_MPS:g} km/h, faster than a "
             "road drive cycle goes; is the speed in the unit its column name says?",
@@ -879,7 +839,7 @@ def _check_plausible_motion(time_s: np.ndarray, speed_mps: np.ndarray, scale: fl
     accel = np.diff(speed_mps) / np.diff(time_s)
     k = _first(np.abs(accel) > MAX_ABS_ACCEL_MPS2)
     if k is not None:
-        raise where.error(
+        raise where.at(
             f"acceleration {accel[k]:g} m/s^2 ({accel[k] / 9.80665:.1f} g) from t = "
             f"{time_s[k]:g} s to {time_s[k + 1]:g} s is beyond +-{MAX_ABS_ACCEL_MPS2:g} "
             "m/s^2, more than road tyres can transmit; are time in s and speed in the unit "

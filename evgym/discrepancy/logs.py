@@ -71,7 +71,7 @@ from evgym.discrepancy.schema import (
     SPEED_COLUMNS,
     TIME_COLUMN,
 )
-from evgym.errors import EvgymUserError
+from evgym.errors import LocatedError, Where
 
 __all__ = [
     "GriddedLog",
@@ -116,80 +116,32 @@ _INITIAL_SIGNALS = ("soc", "coolant_c", "catalyst_c", "mode", "gear")
 # --------------------------------------------------------------------------- errors
 
 
-class LogFormatError(EvgymUserError):
+class LogFormatError(LocatedError):
     """A measured log (file, table or arrays) is malformed.
 
     The message starts with the file (``"<memory>"`` for arrays), then the row
     or row range and the column where these apply, e.g.
-    ``"drive.csv: row 7, column 'soc_pct': not a number: 'x'"``. For CSV the row
-    is the 1-based line of the file (comment and header lines count); for
-    Parquet it is the 0-based row index; for arrays the index. The parts are
-    also attributes: ``file``, ``row`` (first row), ``row_end`` (last row of a
-    range, else ``None``), ``column`` and ``reason`` (the message without the
-    location).
+    ``"drive.csv: row 7, column 'soc_pct': not a number: 'x'"``
+    (:func:`evgym.errors.location_prefix`). For CSV the row is the 1-based line
+    of the file (comment and header lines count); for Parquet it is the 0-based
+    row index; for arrays the index. The parts are also attributes: ``file``,
+    ``row`` (first row), ``row_end`` (last row of a range, else ``None``),
+    ``column`` and ``reason`` (the message without the location).
     """
 
-    def __init__(
-        self,
-        message: str,
-        *,
-        file: str = MEMORY_LABEL,
-        row: int | None = None,
-        column: str | None = None,
-        row_end: int | None = None,
-        row_word: str = "row",
-    ) -> None:
-        self.file = file
-        self.row = row
-        self.row_end = row_end
-        self.column = column
-        self.reason = message
-        parts = []
-        if row is not None:
-            if row_end is not None and row_end != row:
-                parts.append(f"{_plural(row_word)} {row}-{row_end}")
-            else:
-                parts.append(f"{row_word} {row}")
-        if column is not None:
-            parts.append(f"column {column!r}")
-        where = ", ".join(parts)
-        super().__init__(f"{file}: {where}: {message}" if where else f"{file}: {message}")
+    default_file = MEMORY_LABEL
 
 
 class MissingDependencyError(LogFormatError, ImportError):
     """An optional dependency (pyarrow) is needed for this file; catch as either base."""
 
 
-def _plural(word: str) -> str:
-    return {"row": "rows", "row index": "row indices", "index": "indices"}.get(word, word)
-
-
 @dataclass(frozen=True)
-class _Where:
+class _Where(Where):
     """How to name the rows of one table in error messages."""
 
-    file: str
     rows: np.ndarray  # location number of each data row
-    row_word: str = "row"  # "row" (CSV file line), "row index" (Parquet), "index" (arrays)
-    header_row: int | None = None  # CSV header line
-    meta_rows: Mapping[str, int] = field(default_factory=dict)  # CSV: metadata key -> line
-
-    def at(self, message: str, column: str | None = None, i: int | None = None,
-           j: int | None = None) -> LogFormatError:
-        """Error about data row ``i`` (to ``j``, inclusive) of ``column``."""
-        row = None if i is None else int(self.rows[i])
-        row_end = None if j is None else int(self.rows[j])
-        return LogFormatError(message, file=self.file, row=row, column=column, row_end=row_end,
-                              row_word=self.row_word)
-
-    def header(self, message: str, column: str | None = None) -> LogFormatError:
-        """Error about the column names (the header line, for CSV)."""
-        return LogFormatError(message, file=self.file, row=self.header_row, column=column)
-
-    def meta(self, message: str, key: str | None = None) -> LogFormatError:
-        """Error about a metadata entry (its comment line, for CSV)."""
-        row = self.meta_rows.get(key) if key is not None else None
-        return LogFormatError(message, file=self.file, row=row)
+    error_class = LogFormatError
 
 
 # --------------------------------------------------------------------------- log objects

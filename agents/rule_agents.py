@@ -39,19 +39,18 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.agents.protocol import Agent, register_agent
-from evgym.controllers.volt import (
+from evgym.controllers.volt import (  # er_mode_by_speed: also importable from here
     VoltSupervisorParams,
     _ev_mode,
-    _feasible_er_mode,
     _wheel_power_w,
+    er_mode_by_speed,
     volt_supervisor,
 )
-from evgym.physics import engine as eng
 from evgym.physics.inverter import inverter_loss_w, inverter_phase_current_a
 from evgym.physics.machine import machine_loss_w, max_torque_nm
 from evgym.vehicles.bev import BEVParams, BEVState, StepDemand
 from evgym.vehicles.kind import vehicle_kind
-from evgym.vehicles.volt import FER, HER, LER, N_MODES, VoltControls, VoltParams, VoltState
+from evgym.vehicles.volt import N_MODES, VoltControls, VoltParams, VoltState
 
 # (agent name, vehicle kind) -> env action mode the harness should use when the
 # agent is registered with ``action_mode=None`` (None here: the env's default).
@@ -116,21 +115,6 @@ class PowerFollowerParams:
     modes: VoltSupervisorParams = VoltSupervisorParams()  # EV/ER mode choice by speed, load
 
 
-def er_mode_by_speed(p: VoltParams, state: VoltState, demand: StepDemand, p_e, engine_on,
-                     s: VoltSupervisorParams):
-    """ER mode as the supervisor picks it: LER at low speed, HER at high speed, FER in
-    between where its fixed engine speed can give the power, then the feasibility
-    check of :mod:`evgym.controllers.volt` (one batched physics call over LER/FER/HER)."""
-    v = demand.v_mean_mps
-    w_fer = p.drive_unit.fer_engine_ratio * v / p.drive_unit.wheel_radius_m
-    fer_ok = ((w_fer >= p.drive_unit.engine_min_speed_radps)
-              & (p_e <= np.minimum(s.fer_max_power_w,
-                                   0.9 * eng.max_torque_nm(p.engine, w_fer) * w_fer)))
-    mode = np.where(v < s.ler_max_speed_mps, LER,
-                    np.where(v > s.her_min_speed_mps, HER, np.where(fer_ok, FER, LER)))
-    return _feasible_er_mode(p, state, demand, mode, p_e, engine_on, s)
-
-
 def power_follower(params: VoltParams, state: VoltState, demand: StepDemand,
                    pf: PowerFollowerParams | None = None) -> VoltControls:
     """Thermostat / power-follower supervisor of the Volt, batched.
@@ -147,7 +131,8 @@ def power_follower(params: VoltParams, state: VoltState, demand: StepDemand,
       ``[engine_min_power_w, engine max]``, on its optimal operating line, with no
       rate limit (the difference from the rule-based supervisor, which smooths
       the engine power and lets the battery buffer transients);
-    - ER mode by speed as the rule-based supervisor (:func:`er_mode_by_speed`).
+    - ER mode by speed as the rule-based supervisor
+      (:func:`evgym.controllers.volt.er_mode_by_speed`).
     """
     s = pf or PowerFollowerParams()
     p = params

@@ -144,6 +144,21 @@ def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
     p_lim = np.clip(p_e, p_prev - step, p_prev + step)
     p_e = np.where(state.engine_on, np.maximum(p_lim, s.engine_min_power_w), p_e)
 
+    n = soc.shape[0]
+    er_mode = er_mode_by_speed(p, state, demand, p_e, engine_on, s)
+    mode = np.where(engine_on, er_mode, _ev_mode(p, demand, wheel, s))
+    return VoltControls(mode=mode.astype(np.int64), engine_power_w=np.where(engine_on, p_e, 0.0),
+                        regen_fraction=np.ones(n))
+
+
+def er_mode_by_speed(p: VoltParams, state: VoltState, demand: StepDemand, p_e, engine_on,
+                     s: VoltSupervisorParams) -> np.ndarray:
+    """ER mode as the supervisor picks it for engine power ``p_e``: LER below
+    ``ler_max_speed_mps``, HER above ``her_min_speed_mps``, FER in between where its
+    fixed engine speed is in range and can give the power (below
+    ``fer_max_power_w`` and 90 % of the engine's torque there), else LER; then
+    :func:`_feasible_er_mode` (one batched physics call over LER/FER/HER) where the
+    engine runs. Used by :func:`volt_supervisor` and the agents' power follower."""
     v = demand.v_mean_mps
     w_ax = v / p.drive_unit.wheel_radius_m
     w_fer = p.drive_unit.fer_engine_ratio * w_ax
@@ -152,11 +167,7 @@ def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
                                    0.9 * eng.max_torque_nm(p.engine, w_fer) * w_fer)))
     er_mode = np.where(v < s.ler_max_speed_mps, LER,
                        np.where(v > s.her_min_speed_mps, HER, np.where(fer_ok, FER, LER)))
-    n = soc.shape[0]
-    er_mode = _feasible_er_mode(p, state, demand, er_mode, p_e, engine_on, s)
-    mode = np.where(engine_on, er_mode, _ev_mode(p, demand, wheel, s))
-    return VoltControls(mode=mode.astype(np.int64), engine_power_w=np.where(engine_on, p_e, 0.0),
-                        regen_fraction=np.ones(n))
+    return _feasible_er_mode(p, state, demand, er_mode, p_e, engine_on, s)
 
 
 _ER_MODES = np.array([LER, FER, HER])

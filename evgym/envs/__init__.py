@@ -18,16 +18,17 @@ from __future__ import annotations
 
 import gymnasium
 
-from evgym.envs.bev_env import BEVCore, Bolt2SpeedEnv, BoltBEVEnv
+from evgym.envs.bev_env import BEVCore, BEVEnvOptions, Bolt2SpeedEnv, BoltBEVEnv
 from evgym.envs.bev_vector import Bolt2SpeedVectorEnv, BoltBEVVectorEnv
 from evgym.envs.core import EpisodeCore
-from evgym.envs.volt_env import VoltCore, VoltPHEVEnv
+from evgym.envs.options import EnvOptions, EnvOptionsError
+from evgym.envs.volt_env import VoltCore, VoltEnvOptions, VoltPHEVEnv
 from evgym.envs.volt_vector import VoltPHEVVectorEnv
 
 __all__ = [
-    "ENV_IDS", "BEVCore", "Bolt2SpeedEnv", "Bolt2SpeedVectorEnv", "BoltBEVEnv",
-    "BoltBEVVectorEnv", "EpisodeCore", "VoltCore", "VoltPHEVEnv", "VoltPHEVVectorEnv",
-    "register_envs",
+    "ENV_IDS", "BEVCore", "BEVEnvOptions", "Bolt2SpeedEnv", "Bolt2SpeedVectorEnv",
+    "BoltBEVEnv", "BoltBEVVectorEnv", "EnvOptions", "EnvOptionsError", "EpisodeCore",
+    "VoltCore", "VoltEnvOptions", "VoltPHEVEnv", "VoltPHEVVectorEnv", "register_envs",
 ]
 
 # id -> (entry point, vector entry point)

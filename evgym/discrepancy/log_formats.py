@@ -399,15 +399,81 @@ def _fail(fmt: LogFormat, label: str, message: str, line: int | None = None,
     return LogFormatError(text, file=label, row=line, column=column)
 
 
-def _read_rows(path: Path, fmt: LogFormat, label: str):
+def _read_text(path: Path, fmt: LogFormat, label: str) -> str:
     try:
         with open(path, encoding=fmt.encoding, newline="") as fh:
             text = fh.read()
     except UnicodeDecodeError as exc:
         raise _fail(fmt, label, f"not {fmt.encoding} text (byte {exc.start}: {exc.reason})",
                     key="encoding") from None
-    if text.startswith("\ufeff"):
-        text = text[1:]
+    return text[1:] if text.startswith("\ufeff") else text
+
+
+class _Table:
+    """The data rows of an export, read by column: ``column(i)`` is the list of the
+    raw cells (text, as the CSV reader gives them) of column ``i``; ``array`` is the
+    cells as a 2-D text array when the fast reader read the file (else None)."""
+
+    def __init__(self, header, header_line, lines, rows=None, array=None):
+        self.header, self.header_line, self.lines = header, header_line, lines
+        self._rows, self.array = rows, array
+
+    def column(self, i: int) -> list[str]:
+        if self.array is not None:
+            return self.array[:, i].tolist()
+        return [row[i] for row in self._rows]
+
+
+# characters of a data region the fast reader takes on (anything else: a quote, a
+# space, a tab, a lone carriage return: the CSV reader reads the file)
+_FAST_BAD = ('"', " ", "\t", "\r")
+
+
+def _fast_table(text: str, fmt: LogFormat) -> _Table | None:
+    """The table of a plain export (no quoting, no blanks, one row per line, every row
+    as long as the header), split in bulk; None where the CSV reader is needed. It
+    gives the same cells and line numbers as :func:`_read_rows` on such a file."""
+    if fmt.decimal != "." or '"' in text:
+        return None
+    if "\r" in text:
+        if text.count("\r") != text.count("\r\n"):
+            return None
+        text = text.replace("\r\n", "\n")
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    h = fmt.header_row - 1
+    first = h + 1 + fmt.skip_rows
+    if len(lines) <= first:
+        return None
+    header = next(csv.reader([lines[h]], delimiter=fmt.delimiter))
+    ncols = len(header)
+    if ncols < 2 or not any(c.strip() for c in header):
+        return None
+    data = lines[first:]
+    d = fmt.delimiter
+    blob = "\n".join(data)
+    if any(bad in blob for bad in _FAST_BAD):
+        return None
+    if any(line.count(d) != ncols - 1 for line in data):
+        return None  # a short, long or blank row: the CSV reader names it
+    if d * (ncols - 1) in data:
+        return None  # a row of empty cells, which the CSV reader skips
+    cells = np.array(blob.replace("\n", d).split(d))
+    array = cells.reshape(len(data), ncols)
+    lines_no = np.arange(first + 1, first + 1 + len(data), dtype=int)
+    return _Table([c.strip() for c in header], h + 1, lines_no, array=array)
+
+
+def _read_table(path: Path, fmt: LogFormat, label: str) -> _Table:
+    text = _read_text(path, fmt, label)
+    table = _fast_table(text, fmt)
+    if table is not None:
+        return table
+    return _read_rows(text, fmt, label)
+
+
+def _read_rows(text: str, fmt: LogFormat, label: str) -> _Table:
     reader = csv.reader(io.StringIO(text), delimiter=fmt.delimiter)
     header = None
     rows: list[list[str]] = []
@@ -438,7 +504,8 @@ def _read_rows(path: Path, fmt: LogFormat, label: str):
     if not rows:
         raise _fail(fmt, label, "no data rows below the header", header_line,
                     key="header_row")
-    return [h.strip() for h in header], header_line, rows, np.asarray(lines, dtype=int)
+    return _Table([h.strip() for h in header], header_line, np.asarray(lines, dtype=int),
+                  rows=rows)
 
 
 def _find(header: list[str], col: str, fmt: LogFormat, label: str, header_line: int,
@@ -481,15 +548,15 @@ def _text(d: Decimal) -> str:
     return format(d, "f") if d != 0 else "0"
 
 
-def _time_cells(rows, i, lines, fmt, label, factor, offset) -> list[str]:
+def _time_cells(raw, lines, fmt, label, factor, offset) -> list[str]:
     """Time cells in seconds, each checked: a number, not empty, strictly increasing."""
     cells = []
     prev = None
-    for r, row in enumerate(rows):
+    for r, cell in enumerate(raw):
         try:
-            d = _decimal(row[i], fmt)
+            d = _decimal(cell, fmt)
         except ValueError as exc:
-            raise _fail(fmt, label, f"{exc}: {row[i]!r}", int(lines[r]), fmt.time.column,
+            raise _fail(fmt, label, f"{exc}: {cell!r}", int(lines[r]), fmt.time.column,
                         "time.column") from None
         if d is None:
             raise _fail(fmt, label, "empty time cell", int(lines[r]), fmt.time.column,
@@ -498,10 +565,10 @@ def _time_cells(rows, i, lines, fmt, label, factor, offset) -> list[str]:
         if prev is not None and t <= prev:
             kind = "duplicate time" if t == prev else "time goes backwards"
             raise _fail(fmt, label, f"time must be strictly increasing; {kind}: "
-                        f"{row[i].strip()} follows the line above", int(lines[r]),
+                        f"{cell.strip()} follows the line above", int(lines[r]),
                         fmt.time.column, "time.column")
         prev = t
-        cells.append(row[i].strip() if factor == 1 and offset == 0 and fmt.decimal == "."
+        cells.append(cell.strip() if factor == 1 and offset == 0 and fmt.decimal == "."
                      else _text(t))
     return cells
 
@@ -524,17 +591,131 @@ def _fast_float(cells: list[str]) -> np.ndarray | None:
     return out
 
 
+def _array_float(col: np.ndarray) -> np.ndarray | None:
+    """:func:`_fast_float` of a text array from the fast reader (no blanks in it): the
+    same floats, NaN where empty, None where a cell is not a finite number. Plain
+    decimals take the exact integer path (:func:`_exact_scaled`; a ``-0`` stays
+    -0.0, as float() reads it), anything else numpy's parser."""
+    exact = _exact_scaled([col], Decimal(1), Decimal(0), False, signed_zero=True)
+    if exact is not None:
+        return exact
+    empty = col == ""
+    try:
+        vals = col.astype(float) if not empty.any() else col[~empty].astype(float)
+    except ValueError:
+        return None
+    if not np.all(np.isfinite(vals)):
+        return None
+    if not empty.any():
+        return vals
+    out = np.full(col.shape, np.nan)
+    out[~empty] = vals
+    return out
+
+
+_MAX_DIGITS = 15  # decimal digits a cell may have for the integer path (< 2**53 / 9)
+
+
+def _decimal_ints(col: np.ndarray):
+    """Plain decimal cells (``-``, digits, one ``.``) of a text array as exact integers:
+    (mantissa, digits after the point, empty); None if any cell is written otherwise
+    (an exponent, a ``+``, ``nan``, too many digits): the Decimal path reads those."""
+    col = np.ascontiguousarray(col)
+    n = col.shape[0]
+    width = col.dtype.itemsize // 4
+    if width == 0:
+        return np.zeros(n, np.int64), np.zeros(n, np.int64), np.ones(n, bool)
+    cp = col.view(np.uint32).reshape(n, width)
+    empty = cp[:, 0] == 0
+    digit = (cp >= 48) & (cp <= 57)
+    dot = cp == 46
+    minus = cp == 45
+    if (not np.all(digit | dot | minus | (cp == 0)) or np.any(minus[:, 1:])
+            or np.any(dot.sum(axis=1) > 1)):
+        return None
+    ndig = digit.sum(axis=1)
+    if np.any(ndig[~empty] == 0) or np.any(ndig > _MAX_DIGITS):
+        return None
+    mant = np.zeros(n, np.int64)
+    for j in range(width):
+        mant = np.where(digit[:, j], mant * 10 + (cp[:, j].astype(np.int64) - 48), mant)
+    at = np.where(dot.any(axis=1), dot.argmax(axis=1), width)
+    frac = (digit & (np.arange(width) > at[:, None])).sum(axis=1)
+    return np.where(minus[:, 0], -mant, mant), frac.astype(np.int64), empty
+
+
+def _power_of_ten(d: Decimal) -> int | None:
+    """e where d == 10**e exactly, else None."""
+    sign, digits, exp = d.normalize().as_tuple()
+    return exp if sign == 0 and digits == (1,) else None
+
+
+def _exact_scaled(cols: list[np.ndarray], factor: Decimal, offset: Decimal,
+                  negate: bool, *, signed_zero: bool = False) -> np.ndarray | None:
+    """The Decimal conversion of :func:`convert_file` (sum of the columns x factor +
+    offset, negated), done on exact integers for a whole column: the same double as
+    ``float(text of the Decimal result)`` (both operands of the final division are
+    exact doubles, so IEEE division rounds as float() of the exact decimal does).
+    NaN where every column is empty. None (the Decimal path then reads the cells and
+    names a bad one) for a factor that is not a power of ten, an offset, a row where
+    only some of the columns are empty, or a cell the integer path does not take.
+    ``signed_zero`` (one column, factor 1: the text read as is): a ``-0`` cell gives
+    -0.0 as float() does; the Decimal path writes every zero as "0"."""
+    e = _power_of_ten(factor)
+    if e is None or offset != 0 or len(cols) > 9:
+        return None
+    parts = [_decimal_ints(c) for c in cols]
+    if any(p is None for p in parts):
+        return None
+    empty = parts[0][2]
+    if any(np.any(p[2] != empty) for p in parts[1:]):
+        return None
+    scale = np.max(np.stack([p[1] for p in parts]), axis=0)
+    total = np.zeros(empty.shape, np.int64)
+    for mant, frac, _ in parts:
+        shift = scale - frac
+        # each term below 10**15 (digits before the point + scale), so 9 of them
+        # stay below 2**53
+        ndig = np.floor(np.log10(np.maximum(np.abs(mant), 1))).astype(np.int64) + 1
+        if np.any(ndig + shift > _MAX_DIGITS):
+            return None
+        total = total + mant * 10 ** shift
+    if negate:
+        total = -total
+    power = e - scale  # value = total * 10**power
+    if np.any(np.abs(total).astype(float) * 10.0 ** np.maximum(power, 0) >= 2.0 ** 53):
+        return None
+    if np.any(power < -22):
+        return None
+    up = np.maximum(power, 0)
+    down = np.maximum(-power, 0)
+    out = (total * 10 ** up).astype(float) / (10 ** down).astype(float)
+    if signed_zero:
+        cp0 = np.ascontiguousarray(cols[0]).view(np.uint32)[::max(cols[0].dtype.itemsize // 4,
+                                                                   1)]
+        out[(total == 0) & (cp0 == 45)] = -0.0
+    out[empty] = np.nan
+    return out
+
+
 def convert_file(path: str | os.PathLike, log_format: str | os.PathLike | LogFormat,
-                 *, name: str | None = None) -> ConvertedLog:
-    """Read one foreign export with ``log_format`` into schema columns (module docstring)."""
+                 *, name: str | None = None, numeric: bool = False) -> ConvertedLog:
+    """Read one foreign export with ``log_format`` into schema columns (module docstring).
+
+    ``numeric``: where a column converts cleanly, give it as floats (NaN where
+    empty), the values :func:`to_measured` would parse from its text, exactly;
+    for reading logs (:func:`load_foreign_logs`), not for :func:`write_converted`.
+    """
     fmt = load_log_format(log_format)
     path = Path(path)
     label = str(path)
     if not path.is_file():
         raise FileNotFoundError(f"no such log file: {label}")
-    header, header_line, rows, lines = _read_rows(path, fmt, label)
-    n = len(rows)
-    columns: dict[str, list[str]] = {}
+    table = _read_table(path, fmt, label)
+    header, header_line, lines = table.header, table.header_line, table.lines
+    arr = table.array if numeric else None
+    n = int(lines.size)
+    columns: dict[str, Any] = {}
     origin: dict[str, tuple[str, str]] = {}
     empty: dict[str, int] = {}
     used: set[int] = set()
@@ -545,12 +726,15 @@ def convert_file(path: str | os.PathLike, log_format: str | os.PathLike | LogFor
             raise _missing(header, fmt.time.column, fmt, label, header_line, "time.column")
         used.add(i)
         factor, offset = UNITS["time"][fmt.time.unit]
-        cells = [row[i].strip() for row in rows]
+        raw = table.column(i)
+        cells = [c.strip() for c in raw]
         fast = None
         if factor == 1 and offset == 0 and fmt.decimal == ".":
             fast = _fast_float(cells)
         if fast is None or not np.all(np.diff(fast) > 0.0):
-            cells = _time_cells(rows, i, lines, fmt, label, factor, offset)
+            cells = _time_cells(raw, lines, fmt, label, factor, offset)
+        elif numeric:
+            cells = fast
         origin[TIME_COLUMN] = (fmt.time.column, "time.column")
     else:
         rate = Decimal(repr(float(fmt.time.sample_rate_hz)))
@@ -579,20 +763,33 @@ def convert_file(path: str | os.PathLike, log_format: str | os.PathLike | LogFor
         plain = (factor == 1 and offset == 0 and not negate and len(idx) == 1
                  and fmt.decimal == ".")
         if plain:  # written as read; the schema loader checks every cell
-            cells = [row[idx[0]].strip() for row in rows]
-            columns[out] = cells
+            fast = None if arr is None else _array_float(arr[:, idx[0]])
+            if fast is not None:
+                columns[out] = fast
+                empty[out] = int(np.isnan(fast).sum())
+            else:
+                cells = [c.strip() for c in table.column(idx[0])]
+                columns[out] = cells
+                empty[out] = cells.count("")
             origin[out] = (spec.columns[0], f"signals.{sig}")
-            empty[out] = cells.count("")
             continue
+        origin[out] = (" + ".join(spec.columns), f"signals.{sig}")
+        if arr is not None:
+            fast = _exact_scaled([arr[:, i] for i in idx], factor, offset, negate)
+            if fast is not None:
+                columns[out] = fast
+                empty[out] = int(np.isnan(fast).sum())
+                continue
+        raws = [table.column(i) for i in idx]
         cells = []
         n_empty = 0
-        for r, row in enumerate(rows):
+        for r, row in enumerate(zip(*raws, strict=True)):
             vals = []
-            for c, i in zip(spec.columns, idx, strict=True):
+            for c, cell in zip(spec.columns, row, strict=True):
                 try:
-                    vals.append(_decimal(row[i], fmt))
+                    vals.append(_decimal(cell, fmt))
                 except ValueError as exc:
-                    raise _fail(fmt, label, f"{exc}: {row[i]!r}", int(lines[r]), c,
+                    raise _fail(fmt, label, f"{exc}: {cell!r}", int(lines[r]), c,
                                 key) from None
             if all(v is None for v in vals):
                 cells.append("")
@@ -606,7 +803,6 @@ def convert_file(path: str | os.PathLike, log_format: str | os.PathLike | LogFor
             d = sum(vals, Decimal(0)) * factor + offset
             cells.append(_text(-d if negate else d))
         columns[out] = cells
-        origin[out] = (" + ".join(spec.columns), f"signals.{sig}")
         empty[out] = n_empty
     dropped = []
     extra_names: dict[str, str] = {}
@@ -628,7 +824,8 @@ def convert_file(path: str | os.PathLike, log_format: str | os.PathLike | LogFor
             raise _fail(fmt, label, f"unmapped column {col!r} cannot be kept: {why}; map it "
                         "under 'signals' or list it under 'ignore'", header_line, col, "ignore")
         extra_names[low] = col
-        columns[col] = [row[i].strip() for row in rows]
+        fast = None if arr is None else _array_float(arr[:, i])
+        columns[col] = fast if fast is not None else [c.strip() for c in table.column(i)]
         origin[col] = (col, "others")
     meta = {"name": name or path.stem, **dict(fmt.meta or {}),
             "log_format": fmt.name, "converted_from": path.name}
@@ -652,7 +849,7 @@ def to_measured(conv: ConvertedLog, *, max_gap_s: float = 5.0) -> MeasuredLog:
     try:
         columns = {}
         for key, cells in conv.columns.items():
-            fast = _fast_float(cells)
+            fast = cells if isinstance(cells, np.ndarray) else _fast_float(cells)
             columns[key] = cells if fast is None else fast
         return _build_log(conv.name, conv.source, where, columns, dict(conv.meta), max_gap_s)
     except LogFormatError as exc:
@@ -686,8 +883,8 @@ def _input_files(paths: Iterable[str | os.PathLike] | str | os.PathLike) -> list
     return files
 
 
-def convert_files(paths, log_format, *, max_gap_s: float = 5.0,
-                  check: bool = True) -> list[tuple[ConvertedLog, MeasuredLog]]:
+def convert_files(paths, log_format, *, max_gap_s: float = 5.0, check: bool = True,
+                  numeric: bool = False) -> list[tuple[ConvertedLog, MeasuredLog]]:
     """Convert, validate and (``check``) plausibility-check every file of ``paths``.
 
     A folder stands for its ``*.csv`` / ``*.txt`` / ``*.tsv`` files in name order,
@@ -696,7 +893,7 @@ def convert_files(paths, log_format, *, max_gap_s: float = 5.0,
     fmt = load_log_format(log_format)
     out = []
     for f in _input_files(paths):
-        conv = convert_file(f, fmt)
+        conv = convert_file(f, fmt, numeric=numeric)
         log = to_measured(conv, max_gap_s=max_gap_s)
         if check:
             check_plausible(log, fmt)
@@ -706,7 +903,8 @@ def convert_files(paths, log_format, *, max_gap_s: float = 5.0,
 
 def load_foreign_logs(paths, log_format, *, max_gap_s: float = 5.0) -> list[MeasuredLog]:
     """Read foreign logs directly (what ``--log-format`` does on commands that read logs)."""
-    return [log for _, log in convert_files(paths, log_format, max_gap_s=max_gap_s)]
+    return [log for _, log in convert_files(paths, log_format, max_gap_s=max_gap_s,
+                                            numeric=True)]
 
 
 # --------------------------------------------------------------------------- plausibility

@@ -484,3 +484,65 @@ def test_cli_convert_json_summary(tmp_path, capsys):
     assert row["dropped_columns"] == ["GPS fix"] and row["empty_cells"] == {}
     assert row["check_columns"] == ["batt_power_w", "distance_m"]
     assert row["out"] == str(tmp_path / "acme_datalog.csv")
+
+
+# --------------------------------------------------------------------------- fast reader
+
+
+def _bits(a) -> np.ndarray:
+    a = np.asarray(a)
+    return a.view(np.uint64) if a.dtype == np.float64 else a
+
+
+def _same_log(a, b):
+    assert a.times.keys() == b.times.keys() and a.values.keys() == b.values.keys()
+    for k in a.times:
+        assert np.array_equal(_bits(a.times[k]), _bits(b.times[k])), k
+        assert np.array_equal(_bits(a.values[k]), _bits(b.values[k])), k
+    assert a.extras.keys() == b.extras.keys()
+    for k, (t, v) in a.extras.items():
+        assert np.array_equal(_bits(t), _bits(b.extras[k][0])), k
+        assert v.dtype == b.extras[k][1].dtype and np.array_equal(_bits(v),
+                                                                 _bits(b.extras[k][1])), k
+
+
+@pytest.mark.parametrize("path", [SUMMER, WINTER], ids=["summer", "winter"])
+def test_fast_reader_gives_the_csv_readers_values_bit_for_bit(path, monkeypatch):
+    """The bulk reader and the float columns of ``numeric=True`` change no value: the
+    converted text and the logs (every float's bits) equal the CSV reader's."""
+    import evgym.discrepancy.log_formats as lf
+
+    fast_text = convert_file(path, BMW)
+    fast_num = convert_file(path, BMW, numeric=True)
+    assert any(isinstance(c, np.ndarray) for c in fast_num.columns.values())
+    monkeypatch.setattr(lf, "_fast_table", lambda text, fmt: None)  # the CSV reader only
+    slow = convert_file(path, BMW)
+    assert list(slow.columns) == list(fast_text.columns) == list(fast_num.columns)
+    assert slow.columns == fast_text.columns  # the same text in every cell
+    assert np.array_equal(slow.lines, fast_text.lines) and slow.empty == fast_num.empty
+    _same_log(to_measured(slow), to_measured(fast_num))
+
+
+def test_fast_reader_keeps_signed_zero_and_falls_back_on_other_spellings(tmp_path):
+    """A cell that is not a plain decimal (an exponent, -0, a quoted cell) reads as the
+    CSV reader and float() read it; a bad cell is still named with its line."""
+    head = "Time [s];Velocity [km/h];Battery Current [A];Battery Voltage [V]\n"
+    rows = [f"{i};{30 + i};{'-0' if i == 2 else '-1.5e1'};3.9e2" for i in range(40)]
+    p = tmp_path / "t.csv"
+    p.write_text(head + "\n".join(rows) + "\n", encoding="cp1252")
+    fmt = {"name": "t", "delimiter": ";", "time": {"column": "Time [s]", "unit": "s"},
+           "signals": {"speed": {"column": "Velocity [km/h]", "unit": "km/h"},
+                       "batt_current": {"column": "Battery Current [A]", "unit": "A",
+                                        "sign": "discharge_negative"},
+                       "batt_voltage": {"column": "Battery Voltage [V]", "unit": "V"}}}
+    fmt = log_format_from_mapping(fmt)
+    num = convert_file(p, fmt, numeric=True)
+    txt = convert_file(p, fmt)
+    a, b = to_measured(num), to_measured(txt)
+    assert np.array_equal(_bits(a.values["batt_current_a"]), _bits(b.values["batt_current_a"]))
+    assert b.values["batt_current_a"][0] == 15.0 and b.values["batt_voltage_v"][0] == 390.0
+    rows[7] = "7;37;x;390"
+    p.write_text(head + "\n".join(rows) + "\n", encoding="cp1252")
+    with pytest.raises(LogFormatError) as exc:
+        convert_file(p, fmt, numeric=True)
+    assert exc.value.row == 9 and "Battery Current" in str(exc.value)

@@ -255,7 +255,55 @@ def load_log_format(name_or_path: str | os.PathLike | LogFormat) -> LogFormat:
         hint = f"; did you mean '{close[0]}'?" if close else ""
         raise ConfigError(f"unknown log format '{text}'{hint} (bundled: {', '.join(names)}; "
                           "or give the path of a format YAML)")
-    return log_format_from_mapping(read_yaml(path), source=str(path))
+    return log_format_from_mapping(_read_format(path, ()), source=str(path))
+
+
+def _read_format(path: Path, seen: tuple[str, ...]) -> dict:
+    """A format YAML's mapping with ``extends:`` resolved.
+
+    ``extends: NAME|PATH`` (a bundled format or a path relative to the file) takes
+    that format's keys; the file's own keys override them, except ``signals``,
+    merged signal by signal (``SIGNAL: null`` removes one: a signal this logger
+    does not record), and ``ignore``, the union of both lists.
+    """
+    data = read_yaml(path)
+    if not isinstance(data, dict) or "extends" not in data:
+        return data
+    parent = data.pop("extends")
+    if not isinstance(parent, str) or not parent.strip():
+        raise ConfigError(f"{path}: key 'extends' must name a log format (a bundled name "
+                          f"or a YAML path), got {shown(parent)}")
+    bundled = configs_dir() / FORMATS_DIR / f"{parent}.yaml"
+    target = (bundled if "/" not in parent and os.sep not in parent and bundled.is_file()
+              else (path.parent / parent))
+    if not target.is_file():
+        names = ", ".join(bundled_log_formats())
+        raise ConfigError(f"{path}: key 'extends' = {parent!r}: no such log format (bundled: "
+                          f"{names}; or a YAML path relative to this file)")
+    key = str(target.resolve())
+    if key in seen or key == str(path.resolve()):
+        raise ConfigError(f"{path}: key 'extends' makes a cycle through {target}")
+    base = _read_format(target, (*seen, str(path.resolve())))
+    if not isinstance(base, dict):
+        raise ConfigError(f"{target}: a log format must be a mapping")
+    merged = {**base, **{k: v for k, v in data.items() if k not in ("signals", "ignore")}}
+    own = data.get("signals") or {}
+    if not isinstance(own, dict):
+        raise ConfigError(f"{path}: key 'signals' must be a mapping")
+    signals = dict(base.get("signals") or {})
+    for sig, spec in own.items():
+        if spec is None:
+            if sig not in signals:
+                raise ConfigError(f"{path}: key 'signals.{sig}': null removes a signal of "
+                                  f"the format it extends ({parent}), which has no {sig!r}")
+            del signals[sig]
+        else:
+            signals[sig] = spec
+    merged["signals"] = signals
+    ignore = [*(base.get("ignore") or []), *(data.get("ignore") or [])]
+    if ignore:
+        merged["ignore"] = list(dict.fromkeys(ignore))
+    return merged
 
 
 def _unit(value: str) -> str:

@@ -546,3 +546,24 @@ def test_fast_reader_keeps_signed_zero_and_falls_back_on_other_spellings(tmp_pat
     with pytest.raises(LogFormatError) as exc:
         convert_file(p, fmt, numeric=True)
     assert exc.value.row == 9 and "Battery Current" in str(exc.value)
+
+
+def test_extends_merges_signals_removes_null_ones_and_refuses_bad_parents(tmp_path):
+    child = tmp_path / "child.yaml"
+    child.write_text(f"extends: {BMW}\nname: child\nsignals:\n  hvac_power: null\n"
+                     "  soc: {column: 'displayed SoC [%]', unit: '%'}\n"
+                     "ignore: ['AirCon Power [kW]']\n", encoding="utf-8")
+    fmt = load_log_format(child)
+    base = load_log_format(BMW)
+    assert "hvac_power" not in fmt.signals and fmt.signals["soc"].column == ("displayed SoC [%]",)
+    assert fmt.signals["speed"] == base.signals["speed"] and fmt.delimiter == ";"
+    assert set(base.ignore) | {"AirCon Power [kW]"} == set(fmt.ignore)
+    child.write_text(f"extends: {BMW}\nname: c\nsignals:\n  grade: null\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"signals.grade.*has no 'grade'"):
+        load_log_format(child)
+    child.write_text("extends: child.yaml\nname: c\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="cycle"):
+        load_log_format(child)
+    child.write_text("extends: nowhere\nname: c\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match="no such log format"):
+        load_log_format(child)

@@ -50,7 +50,8 @@ from evgym.discrepancy.schema import COLUMNS
 from evgym.errors import EvgymUserError
 
 __all__ = ["Diagnosis", "FittedEffect", "PreparedLog", "diagnose", "prepare_logs",
-           "binned_residuals", "energy_errors", "DIAGNOSIS_SIGNALS", "REGIME_BINS"]
+           "binned_residuals", "energy_errors", "unexplained_residual", "DIAGNOSIS_SIGNALS",
+           "REGIME_BINS", "UNEXPLAINED_GAP"]
 
 # Signals compared, by vehicle kind (those a log lacks are skipped).
 DIAGNOSIS_SIGNALS = {
@@ -64,6 +65,16 @@ ENERGY_LABEL = {"bev": "battery energy", "volt": "fuel + battery energy"}
 # the signals that energy is computed from (energy_errors): every log needs them
 ENERGY_INPUTS = {"bev": ("batt_current_a", "batt_voltage_v"),
                  "volt": ("fuel_rate_gps", "batt_current_a", "batt_voltage_v")}
+# The gap left after the fit above which the report calls the residual unexplained and
+# says where it sits: 2 % of the trip energy. ASSUMPTION of ours: about the spread of a
+# well-calibrated BEV model on measured trips (bev_calibration_from_can reports 1-3 %
+# per trip), so a residual above it is model error, not measurement noise.
+UNEXPLAINED_GAP = 0.02
+# battery power residual (measured - model, W): where the unexplained residual sits
+POWER_RESIDUAL = "batt_power_w"
+# windows in which the residual is located in time (log, start - end)
+WINDOW_S = 60.0
+N_WINDOWS = 5
 # shortest log, in steps: each signal's noise level comes from the step-to-step
 # differences of its residual (_noise_sigma), which one step does not have
 MIN_STEPS = 2
@@ -77,6 +88,9 @@ class PreparedLog:
     measured: dict[str, np.ndarray]  # per step, canonical names
     regimes: dict[str, np.ndarray]  # per step: speed, accel, ambient, time since start...
     held_out: bool = False
+    # the logged climate power's standstill check (validate.hvac_check): ok, implausible
+    # (then hvac_w is not compared), unchecked or absent
+    hvac_check: str = "absent"
 
     @property
     def n_steps(self) -> int:
@@ -119,6 +133,10 @@ class Diagnosis:
     energy_gaps: dict[str, tuple[float, float]] = field(default_factory=dict)  # key: before, after
     signal_gap_before: dict[str, float] = field(default_factory=dict)
     signal_gap_after: dict[str, float] = field(default_factory=dict)
+    # battery power residual (W) per log, before / after: where an unexplained residual is
+    power_before: dict[str, np.ndarray] = field(default_factory=dict)
+    power_after: dict[str, np.ndarray] = field(default_factory=dict)
+    unexplained_gap: float = UNEXPLAINED_GAP
 
     @property
     def selected_names(self) -> list[str]:
@@ -143,6 +161,7 @@ class Diagnosis:
             "holdout": self.holdout,
             "signals": list(self.signals),
             "logs": self.per_log,
+            "unexplained": unexplained_residual(self),
         }
 
 
@@ -201,12 +220,23 @@ def prepare_logs(logs, vehicle, *, dt_s: float = 1.0, controls: str = "auto",
         v = np.asarray(g.speed_mps)
         t = np.asarray(g.time_s)
         regimes = {"speed_mps": 0.5 * (v[1:] + v[:-1]), "accel_mps2": np.diff(v) / g.dt_s,
+                   "grade": np.asarray(inp.grade, dtype=float),
                    "ambient_c": np.asarray(g.ambient_c),
                    "time_since_start_s": t[1:] - t[0]}
         if "eng_speed_radps" in g.signals:
             regimes["engine_on"] = (np.asarray(g.signals["eng_speed_radps"]) > 10.0) * 1.0
         measured = {k: np.asarray(val, dtype=float) for k, val in g.signals.items()}
-        out.append(PreparedLog(g.name, g.source, inp, measured, regimes))
+        check = "absent"
+        if kind == "bev" and "hvac_w" in measured:
+            # the check evgym validate makes: at standstill the battery feeds the climate
+            # unit, so a logged climate power above the battery power there is a signal
+            # not to fit an HVAC effect on (the i3 data set warns of such files)
+            from evgym.discrepancy.validate import hvac_check
+
+            check = hvac_check(g, measured["batt_current_a"] * measured["batt_voltage_v"])[0]
+            if check == "implausible":
+                del measured["hvac_w"]
+        out.append(PreparedLog(g.name, g.source, inp, measured, regimes, hvac_check=check))
     names = [p.name for p in out]
     if holdout == "every-third":
         if len(out) >= 3:
@@ -419,13 +449,20 @@ def _jacobian(problem: _Problem, plist, theta, base_values):
     return _jacobians(problem, [(plist, theta, base_values)])[0]
 
 
+def _sensitive(J) -> np.ndarray:
+    """Columns of a Jacobian the logs respond to (a parameter whose change moves no
+    signal, e.g. the A/C slope on logs below the A/C-on temperature, is not fitted)."""
+    scale = np.linalg.norm(J, axis=0)
+    return scale > 1e-12 * max(float(np.max(scale, initial=0.0)), 1e-300)
+
+
 def _bounded_step(J, r, theta, plist):
     from scipy.optimize import lsq_linear
 
     lo = np.array([p.lo for _, p in plist]) - theta
     hi = np.array([p.hi for _, p in plist]) - theta
     scale = np.linalg.norm(J, axis=0)
-    ok = scale > 1e-12 * max(float(np.max(scale, initial=0.0)), 1e-300)
+    ok = _sensitive(J)
     delta = np.zeros(len(theta))
     if not np.any(ok):
         return delta, ok
@@ -483,7 +520,7 @@ def _fit_many(problem: _Problem, jobs, iterations: int):
                 std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
             except np.linalg.LinAlgError:
                 pass
-        out.append((theta, st["plist"], z1, std))
+        out.append((theta, st["plist"], z1, std, J))
     return out
 
 
@@ -491,12 +528,15 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
              threshold: float = 10.0, ambiguity: float = 0.1, max_effects: int = 3,
              candidates: int = 5, iterations: int = 3, dt_s: float = 1.0,
              controls: str = "auto", holdout: str = "every-third", block_s: float = 10.0,
+             unexplained_gap: float = UNEXPLAINED_GAP,
              progress: Callable[[str], None] | None = None) -> Diagnosis:
     """Name, fit and check the effects that explain the logs (module doc).
 
     mapping: the model's vehicle mapping (YAML content, ``extends`` resolved);
     logs: :class:`~evgym.discrepancy.logs.MeasuredLog` objects; effects: the
     candidate names (default: every registered effect that applies).
+    unexplained_gap: the gap after the fit above which the residual is reported as
+    unexplained, with where it sits (:func:`unexplained_residual`).
     """
     from evgym.discrepancy.effects import effect_names
     from evgym.vehicles.loader import vehicle_from_mapping
@@ -563,7 +603,8 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
             col += k
             pred = r - Jn @ delta
             gain = float(np.dot(r, r) - np.dot(pred, pred))
-            linear.append((gain, n, _dbic(z_at, _unflat(pred, z_at), k)[0]))
+            k_fit = int(_sensitive(Jn).sum()) if np.any(Jn) else k
+            linear.append((gain, n, _dbic(z_at, _unflat(pred, z_at), k_fit)[0]))
         linear.sort(key=lambda x: x[0], reverse=True)
         say("  linearised: " + ", ".join(f"{n} {lin:.0f}" for _, n, lin in linear[:5]))
         # refine the best few; after the first round only those whose linearised
@@ -574,9 +615,14 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
         if shortlist:
             say(f"  fitting {', '.join(shortlist)}")
         jobs = [(selected + [n], {**fitted_values, n: current[n]}) for n in shortlist]
-        for n, (theta, pl, z1, std) in zip(shortlist, _fit_many(problem, jobs, iterations),
-                                           strict=True):
-            score, explained = _dbic(z_now, z1, len(get_effect(n).params))
+        for n, (theta, pl, z1, std, J_fit) in zip(shortlist,
+                                                  _fit_many(problem, jobs, iterations),
+                                                  strict=True):
+            k_n = len(get_effect(n).params)
+            # BIC counts the parameters fitted: those the logs respond to
+            if J_fit is not None and J_fit.shape[1] >= k_n:
+                k_n = max(int(_sensitive(J_fit)[-k_n:].sum()), 1)
+            score, explained = _dbic(z_now, z1, k_n)
             scored.append((score, n, _values_dict(pl, theta), _values_dict(pl, std),
                            explained, z1))
         scored.sort(key=lambda t: t[0], reverse=True)
@@ -609,8 +655,10 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
     # before / after on every log (one batch of two)
     say("replaying every log with the fitted model")
     per_log, res_before, res_after, regimes = [], {}, {}, {}
+    pow_before, pow_after = {}, {}
     both = stack_params([base, after])
-    sims, _ = run_logs(both, [p.inputs for p in prepared], 2, record=signals)
+    record = tuple(dict.fromkeys([*signals, "batt_current_a", "batt_voltage_v"]))
+    sims, _ = run_logs(both, [p.inputs for p in prepared], 2, record=record)
     for p, sig in zip(prepared, sims, strict=True):
         m0 = {s: sig[s][0] for s in signals}
         m1 = {s: sig[s][1] for s in signals}
@@ -620,8 +668,12 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
         res_before[p.name] = {s: p.measured[s] - m0[s] for s in signals if s in p.measured}
         res_after[p.name] = {s: p.measured[s] - m1[s] for s in signals if s in p.measured}
         regimes[p.name] = p.regimes
+        p_meas = p.measured["batt_current_a"] * p.measured["batt_voltage_v"]
+        pow_before[p.name] = p_meas - sig["batt_current_a"][0] * sig["batt_voltage_v"][0]
+        pow_after[p.name] = p_meas - sig["batt_current_a"][1] * sig["batt_voltage_v"][1]
         per_log.append({
             "name": p.name, "source": p.source, "held_out": p.held_out,
+            "hvac_check": p.hvac_check,
             "ambient_c": float(np.mean(p.inputs.ambient_c)),
             "energy_error_before": e0, "energy_error_after": e1,
             "rms_before": {s: float(np.sqrt(np.mean(v ** 2))) for s, v in
@@ -662,6 +714,7 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
         gap_before=gap("energy_error_before"), gap_after=gap("energy_error_after"),
         per_log=per_log, signals=signals, threshold=threshold, mapping_after=mapping_after,
         residuals_before=res_before, residuals_after=res_after, regimes=regimes,
+        power_before=pow_before, power_after=pow_after, unexplained_gap=unexplained_gap,
         holdout=("held-out logs" if any(p.held_out for p in prepared)
                  else "none: in-sample gap, on the fitting logs"))
 
@@ -673,6 +726,9 @@ REGIME_BINS = {
                   ("72-108 km/h", 20.0, 30.0), (">108 km/h", 30.0, np.inf)],
     "accel_mps2": [("braking (< -0.1 m/s2)", -np.inf, -0.1), ("steady", -0.1, 0.1),
                    ("accelerating (> 0.1 m/s2)", 0.1, np.inf)],
+    "grade": [("downhill < -4 %", -np.inf, -0.04), ("-4..-1 %", -0.04, -0.01),
+              ("flat -1..+1 %", -0.01, 0.01), ("+1..+4 %", 0.01, 0.04),
+              ("uphill > +4 %", 0.04, np.inf)],
     "ambient_c": [("< 0 C", -np.inf, 0.0), ("0-10 C", 0.0, 10.0), ("10-20 C", 10.0, 20.0),
                   ("20-30 C", 20.0, 30.0), (">= 30 C", 30.0, np.inf)],
     "engine_on": [("engine off", -0.5, 0.5), ("engine on", 0.5, 1.5)],
@@ -714,3 +770,87 @@ def _per_log(z, prepared, s):
     """Residual list of signal s aligned with ``prepared`` (None where missing)."""
     it = iter(z[s])
     return [next(it) if s in p.measured else None for p in prepared]
+
+
+# regimes the unexplained residual is located in (the issue's speed, grade, temperature;
+# acceleration and time since start too)
+UNEXPLAINED_REGIMES = ("speed_mps", "grade", "ambient_c", "accel_mps2", "time_since_start_s")
+
+
+def _power_bins(diag: Diagnosis, regime: str) -> list[dict]:
+    x, rb, ra = [], [], []
+    for name, reg in diag.regimes.items():
+        if regime not in reg or name not in diag.power_after:
+            continue
+        x.append(np.asarray(reg[regime], dtype=float))
+        rb.append(diag.power_before[name])
+        ra.append(diag.power_after[name])
+    if not x:
+        return []
+    x, rb, ra = np.concatenate(x), np.concatenate(rb), np.concatenate(ra)
+    total = float(np.sum(np.abs(ra))) or 1.0
+    rows = []
+    for label, lo, hi in REGIME_BINS[regime]:
+        m = (x >= lo) & (x < hi)
+        if np.any(m):
+            rows.append({"bin": label, "steps": int(m.sum()),
+                         "mean_before_w": float(rb[m].mean()),
+                         "mean_after_w": float(ra[m].mean()),
+                         "rms_after_w": float(np.sqrt(np.mean(ra[m] ** 2))),
+                         "share_abs_after": float(np.sum(np.abs(ra[m])) / total)})
+    return rows
+
+
+def _power_windows(diag: Diagnosis, n: int = N_WINDOWS) -> list[dict]:
+    """The ``n`` windows of WINDOW_S with the largest mean |power residual| after the fit."""
+    cands = []
+    for d in diag.per_log:
+        name = d["name"]
+        if name not in diag.power_after:
+            continue
+        r = diag.power_after[name]
+        reg = diag.regimes[name]
+        dt = float(np.median(np.diff(reg["time_since_start_s"]))) if len(r) > 1 else 1.0
+        w = max(int(round(WINDOW_S / max(dt, 1e-9))), 1)
+        for i in range(0, max(len(r) - w + 1, 1), w):
+            sl = slice(i, i + w)
+            cands.append({"log": name, "start_s": float(reg["time_since_start_s"][sl][0] - dt),
+                          "end_s": float(reg["time_since_start_s"][sl][-1]),
+                          "mean_after_w": float(np.mean(r[sl])),
+                          "mean_speed_kph": float(3.6 * np.mean(reg["speed_mps"][sl])),
+                          "mean_grade_pct": float(100 * np.mean(reg["grade"][sl]))
+                          if "grade" in reg else float("nan")})
+    cands.sort(key=lambda c: abs(c["mean_after_w"]), reverse=True)
+    return cands[:n]
+
+
+def unexplained_residual(diag: Diagnosis) -> dict:
+    """What the fit leaves: the gap after it and where the residual sits.
+
+    ``material`` is true when the gap after the fit (held-out, or in sample) is above
+    ``diag.unexplained_gap``: the logs then hold a discrepancy that the named effects
+    (or, with nothing named, no effect of the library) explain. ``bins``: the battery
+    power residual (measured - model, W) by speed, grade, ambient temperature,
+    acceleration and time since start (mean before and after the fit, RMS after, and
+    the bin's share of the summed |residual| after); ``windows``: the 60 s windows
+    with the largest mean residual after, with the log and time. ``flat_grade`` is
+    true when no log has a grade outside -1..+1 %: a log without altitude (or a flat
+    route) cannot locate a residual by grade.
+    """
+    gap = diag.gap_after
+    material = bool(np.isfinite(gap) and gap > diag.unexplained_gap)
+    grades = [np.asarray(r["grade"]) for r in diag.regimes.values() if "grade" in r]
+    flat = bool(grades) and all(np.all(np.abs(g) < 0.01) for g in grades)
+    if not material:
+        verdict = "explained" if diag.selected else "no discrepancy beyond the threshold"
+    elif diag.selected:
+        verdict = "partly explained: a residual remains after the named effects"
+    else:
+        verdict = "unexplained: no library effect explains it"
+    return {
+        "material": material, "verdict": verdict, "gap_after": gap,
+        "threshold": diag.unexplained_gap, "named": diag.selected_names,
+        "signal": "battery power residual (measured - model) [W]", "flat_grade": flat,
+        "bins": {r: _power_bins(diag, r) for r in UNEXPLAINED_REGIMES},
+        "windows": _power_windows(diag),
+    }

@@ -508,6 +508,53 @@ def _regime_section(diag) -> list[str]:
     return lines
 
 
+_REGIME_NAMES = {"speed_mps": "speed", "grade": "grade", "ambient_c": "ambient",
+                 "accel_mps2": "acceleration", "time_since_start_s": "time since start"}
+
+
+def _unexplained_section(diag) -> list[str]:
+    """What the fit leaves and where it sits (diagnose.unexplained_residual)."""
+    from evgym.discrepancy.diagnose import unexplained_residual
+
+    u = unexplained_residual(diag)
+    gap = 100.0 * u["gap_after"]
+    lines = ["## Residual left", ""]
+    if not u["material"]:
+        lines += [f"Gap after the fit {_fmt(gap)} %, within {100 * u['threshold']:g} %: "
+                  f"{u['verdict']}.", ""]
+        return lines
+    named = ", ".join(u["named"])
+    lines += [f"**{u['verdict'][0].upper() + u['verdict'][1:]}.** The gap after the fit is "
+              f"{_fmt(gap)} % (above {100 * u['threshold']:g} %)"
+              + (f" with {named} named" if named else ", and no effect passes the "
+                 "threshold: none is named rather than the nearest wrong one") + ".", "",
+              "Where it sits: battery power residual (measured - model, W) over all logs' "
+              "steps, by regime; *share* is the bin's part of the summed |residual| after "
+              "the fit.", ""]
+    if u["flat_grade"]:
+        lines += ["No log has a grade outside -1..+1 %: logs without altitude (or a flat "
+                  "route) cannot place a residual by grade; a residual that follows the "
+                  "route (the windows below) rather than speed or temperature points at "
+                  "the missing elevation.", ""]
+    lines += ["| regime | bin | steps | mean before [W] | mean after [W] | RMS after [W] | "
+              "share |", "|---|---|---:|---:|---:|---:|---:|"]
+    for regime, rows in u["bins"].items():
+        for r in rows:
+            lines.append(f"| {_REGIME_NAMES.get(regime, regime)} | {r['bin']} | {r['steps']} "
+                         f"| {r['mean_before_w']:.0f} | {r['mean_after_w']:.0f} | "
+                         f"{r['rms_after_w']:.0f} | {100 * r['share_abs_after']:.0f} % |")
+    lines += ["", f"The {len(u['windows'])} windows of 60 s with the largest mean residual "
+              "after the fit:", "",
+              "| log | from [s] | to [s] | mean residual [W] | mean speed [km/h] | "
+              "mean grade [%] |", "|---|---:|---:|---:|---:|---:|"]
+    for w in u["windows"]:
+        lines.append(f"| {_md(w['log'])} | {w['start_s']:.0f} | {w['end_s']:.0f} | "
+                     f"{w['mean_after_w']:+.0f} | {w['mean_speed_kph']:.0f} | "
+                     f"{_fmt(w['mean_grade_pct'], '+.1f')} |")
+    lines.append("")
+    return lines
+
+
 def write_report(diag, out_dir: str | os.PathLike, *, title: str | None = None) -> Path:
     """Write ``report.md`` and its PNGs into ``out_dir`` (created if needed).
 
@@ -544,6 +591,7 @@ def write_report(diag, out_dir: str | os.PathLike, *, title: str | None = None) 
              f"- Named effects: {', '.join(diag.selected_names) or 'none'} "
              f"(threshold dBIC > {diag.threshold:g})", ""]
     lines += _effects_section(diag)
+    lines += _unexplained_section(diag)
     lines += _per_log_section(diag)
     lines += _regime_section(diag)
 

@@ -116,5 +116,14 @@ def run(args) -> int:
                      if e.ambiguous_with else ""))
     else:
         print("  nothing named: no effect explains the residual beyond noise")
+    left = result["unexplained"]
+    if left["material"]:
+        most = [max(left["bins"][k], key=lambda r: r["share_abs_after"])
+                for k in ("speed_mps", "grade", "ambient_c") if left["bins"].get(k)]
+        print(f"  residual left: {left['verdict']} (gap {100 * left['gap_after']:.2f} % > "
+              f"{100 * left['threshold']:g} %); most of it at "
+              + ", ".join(f"{r['bin']} ({100 * r['share_abs_after']:.0f} %, mean "
+                          f"{r['mean_after_w']:+.0f} W)" for r in most)
+              + "; see the report's 'Residual left'")
     print(f"report: {report}\nfitted model: {config}")
     return 0

@@ -12,6 +12,12 @@
 - ``bolt_energy.png``: battery energy per km of the single-speed Bolt (max-regen)
   and the two-speed Bolt (best-gear) on every bundled cycle at 20 degC from SOC 0.9
   (``evgym simulate --vehicle bolt|bolt2 --cycle C``).
+- ``i3_winter_heater.png``: the winter heater case of docs/discrepancy.md: the 13
+  winter BMW i3 trips read without their climate columns, diagnosed with the i3
+  without ``hvac_load``; per trip the battery energy error against ambient
+  temperature before and after the fit (held-out trips filled). It runs that
+  diagnosis on ../shared/data/real_logs/bmw_i3 (about 1 min on 2 cores), or reads
+  its ``--json`` output given as ``--winter-json FILE``.
 
 The figures are small PNGs (about 100 dpi), committed beside this script.
 """
@@ -153,14 +159,79 @@ def bolt_energy(out: Path) -> Path:
     return path
 
 
-FIGURES = {"volt_udds": volt_udds, "gap_to_dp": gap_to_dp, "bolt_energy": bolt_energy}
+I3_LOGS = ROOT.parent / "shared" / "data" / "real_logs" / "bmw_i3"
+# the trips of no fit (bmw_i3.yaml fit_logs: the odd-numbered ones are the fit set)
+I3_WINTER_HELD_OUT = "TripB02,TripB06,TripB16,TripB18,TripB20,TripB22"
+WINTER_JSON: Path | None = None
+
+
+def _winter_diagnosis() -> dict:
+    """``evgym diagnose --vehicle bmw_i3 --without hvac_load --log-format
+    bmw-i3-dataport-no-climate --logs <winter trips> --holdout <held out> --json``."""
+    import json
+
+    if WINTER_JSON is not None:
+        return json.loads(WINTER_JSON.read_text(encoding="utf-8"))
+    from evgym.commands.synth_logs import vehicle_mapping
+    from evgym.discrepancy.diagnose import diagnose
+    from evgym.discrepancy.effects import remove_effects
+    from evgym.discrepancy.log_formats import load_foreign_logs
+    from evgym.vehicles.loader import vehicle_from_mapping
+
+    mapping, _ = vehicle_mapping("bmw_i3", None)
+    mapping = remove_effects(mapping, vehicle_from_mapping(mapping), ["hvac_load"])
+    logs = load_foreign_logs(sorted(I3_LOGS.glob("TripB*.csv")), "bmw-i3-dataport-no-climate")
+    return diagnose(mapping, logs, holdout=I3_WINTER_HELD_OUT).to_dict()
+
+
+def i3_winter_heater(out: Path) -> Path:
+    d = _winter_diagnosis()
+    logs = d["logs"]
+    amb = np.array([x["ambient_c"] for x in logs])
+    before = np.array([100 * x["energy_error_before"]["energy"] for x in logs])
+    after = np.array([100 * x["energy_error_after"]["energy"] for x in logs])
+    held = np.array([bool(x["held_out"]) for x in logs])
+    first = d["effects"][0] if d["selected"] else None
+    fig, ax = plt.subplots(figsize=(6.0, 3.2))
+    for err, color, label in ((before, "tab:red", "i3 without hvac_load"),
+                              (after, "tab:blue", "after the diagnosis")):
+        ax.scatter(amb[~held], err[~held], s=22, facecolors="none", edgecolors=color, lw=1.0)
+        ax.scatter(amb[held], err[held], s=22, color=color, label=label)
+    for a, b0, b1 in zip(amb, before, after, strict=True):
+        ax.plot([a, a], [b0, b1], color="0.75", lw=0.6, zorder=0)
+    ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_xlabel("trip mean ambient temperature [°C]", fontsize=8)
+    ax.set_ylabel("battery energy error [%]", fontsize=8)
+    named = ", ".join(d["selected"]) or "nothing"
+    sub = (f"first: {first['name']} {first['params']['heater_w_per_c']:.0f} W/K"
+           if first and first["name"] == "hvac_load" else f"named: {named}")
+    ax.set_title("BMW i3, 13 winter trips without climate columns: "
+                 f"held-out gap {100 * d['gap_before']:.1f} % -> {100 * d['gap_after']:.1f} %"
+                 f"\n{sub} (filled: held out; open: fit)", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.legend(fontsize=7, frameon=False, loc="lower right")
+    ax.grid(alpha=0.3, lw=0.5)
+    fig.tight_layout()
+    path = out / "i3_winter_heater.png"
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path
+
+
+FIGURES = {"volt_udds": volt_udds, "gap_to_dp": gap_to_dp, "bolt_energy": bolt_energy,
+           "i3_winter_heater": i3_winter_heater}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "img")
     ap.add_argument("--only", nargs="+", choices=list(FIGURES), default=list(FIGURES))
+    ap.add_argument("--winter-json", type=Path, default=None,
+                    help="i3_winter_heater: read this diagnose --json output instead of "
+                         "running the diagnosis")
     args = ap.parse_args(argv)
+    global WINTER_JSON
+    WINTER_JSON = args.winter_json
     args.out.mkdir(parents=True, exist_ok=True)
     for name in args.only:
         path = FIGURES[name](args.out)

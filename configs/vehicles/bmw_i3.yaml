@@ -82,14 +82,14 @@ battery:
   n_parallel: 1
   cell_capacity_ah: 60.0       # [i3]
   ocv_soc:    [0.0,  0.05, 0.10, 0.20, 0.30, 0.40, 0.50, 0.60, 0.70, 0.80, 0.90, 1.00]
-  ocv_cell_v: [3.206, 3.556, 3.676, 3.766, 3.816, 3.889, 3.931, 3.959, 4.033, 4.081, 4.082, 4.192]
-  # ^ [FIT] python benchmarks/fit_bmw_i3_ocv.py: the Bolt's generic NMC/graphite shape
+  # [FIT] python benchmarks/fit_bmw_i3_ocv.py: the Bolt's generic NMC/graphite shape
   #   (3.00 ... 4.17 V, an assumption) plus a piecewise-linear offset in SOC fitted
   #   to the terminal-voltage residual of the 15 fit trips (least squares over their
   #   18 839 s, 1 s steps). The trips reach SOC 0.3-0.9; the nodes below 0.3 and at
   #   1.0 take the offset of the nearest reached node (ASSUMPTION). The Bolt's curve
   #   left the logged voltage 16 V (median; p90 24 V) above the model's, most at low
   #   SOC; this one 2.0 V (p90 6.7 V). Resistances stay as assumed below.
+  ocv_cell_v: [3.206, 3.556, 3.676, 3.766, 3.816, 3.889, 3.931, 3.959, 4.033, 4.081, 4.082, 4.192]
   ocv_temp_coeff_v_per_c: 0.0001   # ASSUMPTION: as the Bolt's
   hysteresis_cell_v: 0.0
   r0_cell_ohm: 0.0013          # ASSUMPTION: as the Bolt's cells (not fitted: the terminal energy compared by evgym validate does not depend on it)

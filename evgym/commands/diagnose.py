@@ -15,8 +15,10 @@ OUT/vehicle_fitted.yaml``). JSON keys: ``gap_before`` and ``gap_after``
 for a BEV, fuel + battery energy for the Volt; over the held-out logs, or in
 sample over the fitting logs when none is held out),
 ``gap_reduction``, ``effects`` (ranked: ``name``, ``score`` (dBIC), ``params``,
-``std``, ``explained``, ``ambiguous_with``), ``selected``, ``logs`` (per log
-errors before/after), ``threshold``, ``holdout``, ``report``, ``config``.
+``std``, ``explained``, ``ambiguous_with``, ``held_out_check``), ``selected``,
+``logs`` (per log errors before/after, ``hvac_check``), ``unexplained`` (the
+residual left: ``material``, ``verdict``, ``bins`` by speed, grade, ambient...,
+``windows``), ``threshold``, ``holdout``, ``report``, ``config``.
 """
 
 from __future__ import annotations
@@ -113,7 +115,8 @@ def run(args) -> int:
             vals = ", ".join(f"{k}={v:.4g}" for k, v in e.params.items())
             print(f"  named {e.name} ({vals}; dBIC {e.score:.1f})"
                   + (f", ambiguous with {', '.join(e.ambiguous_with)}"
-                     if e.ambiguous_with else ""))
+                     if e.ambiguous_with else "")
+                  + (", NOT confirmed on the held-out logs" if e.confirmed is False else ""))
     else:
         print("  nothing named: no effect explains the residual beyond noise")
     left = result["unexplained"]

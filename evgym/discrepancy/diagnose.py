@@ -105,11 +105,23 @@ class FittedEffect:
     score: float  # dBIC
     explained: float  # fraction of the normalised SSE it removes
     ambiguous_with: list[str] = field(default_factory=list)
+    # the held-out check of a named effect (diagnose: _held_out_checks): its gap signal's
+    # held-out gap without and with it, and whether it shrinks
+    held_out: dict = field(default_factory=dict)
+
+    @property
+    def confirmed(self) -> bool | None:
+        """True / False: the held-out gap of its signal shrinks / does not; None: no
+        held-out logs to check on."""
+        return self.held_out.get("confirmed")
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "score": self.score, "params": self.params,
-                "std": self.std, "explained": self.explained,
-                "ambiguous_with": list(self.ambiguous_with)}
+        out = {"name": self.name, "score": self.score, "params": self.params,
+               "std": self.std, "explained": self.explained,
+               "ambiguous_with": list(self.ambiguous_with)}
+        if self.held_out:
+            out["held_out_check"] = dict(self.held_out)
+        return out
 
 
 @dataclass
@@ -682,6 +694,7 @@ def diagnose(mapping: Mapping, logs, *, effects: Sequence[str] | None = None,
                           res_after[p.name].items()},
         })
     key = ENERGY_SIGNAL[kind]
+    _held_out_checks(mapping, base, prepared, results, signals, kind, say)
 
     def gap(which):
         vals = [d[which][key] for d in per_log if d["held_out"] or not any(
@@ -772,6 +785,51 @@ def _per_log(z, prepared, s):
     return [next(it) if s in p.measured else None for p in prepared]
 
 
+def _held_out_checks(mapping, base, prepared, results, signals, kind, say) -> None:
+    """Check each named effect on the held-out logs: the model with the effects named
+    up to it against the one without it, on the effect's gap signal (the energy
+    error's RMS over the held-out logs, or the RMS residual of the signal it moves).
+    A fit on the fitting logs can follow something that is not that effect (a
+    discrepancy that happens to correlate with its driver there); then it does not
+    carry over and ``confirmed`` is False. Nothing held out: no check (None)."""
+    from evgym.vehicles.loader import vehicle_from_mapping as build
+
+    held = [p for p in prepared if p.held_out]
+    if not results:
+        return
+    if not held:
+        for fe in results:
+            fe.held_out = {"confirmed": None, "reason": "no held-out logs"}
+        return
+    say(f"checking {len(results)} named effect(s) on {len(held)} held-out logs")
+    vals = {fe.name: fe.params for fe in results}
+    models = [base] + [build(apply_effects(mapping, base, {n: vals[n] for n in
+                                                           [f.name for f in results[:k]]}),
+                             "<check>") for k in range(1, len(results) + 1)]
+    record = tuple(dict.fromkeys([*signals, "batt_current_a", "batt_voltage_v"]))
+    sims, _ = run_logs(stack_params(models), [p.inputs for p in held], len(models),
+                       record=record)
+    lhv = base.engine.fuel_lhv_j_per_kg if kind == "volt" else None
+
+    def metric(member: int, target: str) -> float:
+        vals_ = []
+        for p, sig in zip(held, sims, strict=True):
+            model = {s: sig[s][member] for s in record}
+            if target == "energy":
+                vals_.append(energy_errors(kind, p.measured, model, p.inputs.dt_s,
+                                           lhv).get(ENERGY_SIGNAL[kind], float("nan")))
+            elif target in p.measured:
+                vals_.append(float(np.sqrt(np.mean((p.measured[target] - model[target]) ** 2))))
+        vals_ = [v for v in vals_ if np.isfinite(v)]
+        return float(np.sqrt(np.mean(np.square(vals_)))) if vals_ else float("nan")
+
+    for k, fe in enumerate(results, 1):
+        target = get_effect(fe.name).gap_signal
+        before, after = metric(k - 1, target), metric(k, target)
+        ok = bool(after < before) if np.isfinite(before) and np.isfinite(after) else None
+        fe.held_out = {"signal": target, "before": before, "after": after, "confirmed": ok}
+
+
 # regimes the unexplained residual is located in (the issue's speed, grade, temperature;
 # acceleration and time since start too)
 UNEXPLAINED_REGIMES = ("speed_mps", "grade", "ambient_c", "accel_mps2", "time_since_start_s")
@@ -841,15 +899,21 @@ def unexplained_residual(diag: Diagnosis) -> dict:
     material = bool(np.isfinite(gap) and gap > diag.unexplained_gap)
     grades = [np.asarray(r["grade"]) for r in diag.regimes.values() if "grade" in r]
     flat = bool(grades) and all(np.all(np.abs(g) < 0.01) for g in grades)
+    confirmed = [fe.name for fe in diag.selected if fe.confirmed is not False]
+    refuted = [fe.name for fe in diag.selected if fe.confirmed is False]
     if not material:
         verdict = "explained" if diag.selected else "no discrepancy beyond the threshold"
-    elif diag.selected:
+    elif confirmed:
         verdict = "partly explained: a residual remains after the named effects"
+    elif refuted:
+        verdict = ("unexplained: no library effect explains it (the named ones do not hold "
+                   "on the held-out logs)")
     else:
         verdict = "unexplained: no library effect explains it"
     return {
         "material": material, "verdict": verdict, "gap_after": gap,
         "threshold": diag.unexplained_gap, "named": diag.selected_names,
+        "confirmed": confirmed, "not_confirmed": refuted,
         "signal": "battery power residual (measured - model) [W]", "flat_grade": flat,
         "bins": {r: _power_bins(diag, r) for r in UNEXPLAINED_REGIMES},
         "windows": _power_windows(diag),

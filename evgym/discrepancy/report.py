@@ -409,6 +409,16 @@ def _score_text(score: float) -> str:
     return _fmt(score, ".1f")
 
 
+def _check_text(fe) -> str:
+    h = getattr(fe, "held_out", None) or {}
+    if h.get("confirmed") is None:
+        return "— (nothing held out)" if h else "—"
+    sig, b, a = h["signal"], h["before"], h["after"]
+    vals = (f"{100 * b:.2f} -> {100 * a:.2f} %" if sig == "energy"
+            else f"{b:.4g} -> {a:.4g} {_unit(sig)}")
+    return f"{'confirmed' if h['confirmed'] else 'NOT confirmed'} ({sig} {vals})"
+
+
 def _effects_section(diag) -> list[str]:
     thr = diag.threshold
     lines = ["## Effects", ""]
@@ -418,16 +428,20 @@ def _effects_section(diag) -> list[str]:
     else:
         lines += [f"Named (dBIC > {thr:g}, forward selection; parameters from the final "
                   "joint fit):", "",
-                  "| round | effect | dBIC | parameters | explained | ambiguous with | summary |",
-                  "|---:|---|---:|---|---:|---|---|"]
+                  "| round | effect | dBIC | parameters | explained | ambiguous with | "
+                  "held-out check | summary |",
+                  "|---:|---|---:|---|---:|---|---|---|"]
         for i, fe in enumerate(diag.selected, 1):
             eff = _effect_meta(fe.name)
             lines.append(
                 f"| {i} | **{_md(fe.name)}** | {_score_text(fe.score)} | "
                 f"{_md(_params_text(fe))} | {_fmt(100 * fe.explained, '.1f')} % | "
-                f"{_md(', '.join(fe.ambiguous_with) or '—')} | "
+                f"{_md(', '.join(fe.ambiguous_with) or '—')} | {_md(_check_text(fe))} | "
                 f"{_md(eff.summary if eff is not None else '')} |")
-        lines.append("")
+        lines += ["", "Held-out check: the held-out gap of the effect's signal (energy "
+                  "error RMS, or the RMS residual of the signal it moves) without and with "
+                  "it; an effect whose gap does not shrink there is *not confirmed*: the fit "
+                  "followed something else on the fitting logs.", ""]
     selected_round = {fe.name: i for i, fe in enumerate(diag.selected, 1)}
     # the first-round entries carry no alternatives; the named ones do
     ambiguous = {fe.name: list(fe.ambiguous_with) for fe in diag.selected}
@@ -524,6 +538,9 @@ def _unexplained_section(diag) -> list[str]:
                   f"{u['verdict']}.", ""]
         return lines
     named = ", ".join(u["named"])
+    if u.get("not_confirmed"):
+        named += (f" ({', '.join(u['not_confirmed'])} not confirmed on the held-out logs, "
+                  "see Effects)")
     lines += [f"**{u['verdict'][0].upper() + u['verdict'][1:]}.** The gap after the fit is "
               f"{_fmt(gap)} % (above {100 * u['threshold']:g} %)"
               + (f" with {named} named" if named else ", and no effect passes the "

@@ -85,6 +85,15 @@ def test_nominal_report_names_fitted_values_and_the_held_out_gap(tmp_path, capsy
             for k in e["params"]:
                 assert k in report
     assert res["unexplained"]["material"] == (res["gap_after"] > 0.02)
+    # every named effect is checked on the held-out trip; one whose gap grows there is
+    # not confirmed and the verdict does not count it as an explanation
+    for e in res["effects"][:len(res["selected"])]:
+        chk = e["held_out_check"]
+        assert chk["confirmed"] == (chk["after"] < chk["before"])
+        if e["name"] in res["unexplained"]["confirmed"]:
+            assert chk["confirmed"]
+    if res["selected"] and not res["unexplained"]["confirmed"]:
+        assert res["unexplained"]["verdict"].startswith("unexplained")
 
 
 def _with_hills(path: Path, out: Path, amp_m: float = 5.0, period_m: float = 500.0) -> Path:

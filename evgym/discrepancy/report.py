@@ -409,6 +409,16 @@ def _score_text(score: float) -> str:
     return _fmt(score, ".1f")
 
 
+def _check_text(fe) -> str:
+    h = getattr(fe, "held_out", None) or {}
+    if h.get("confirmed") is None:
+        return "— (nothing held out)" if h else "—"
+    sig, b, a = h["signal"], h["before"], h["after"]
+    vals = (f"{100 * b:.2f} -> {100 * a:.2f} %" if sig == "energy"
+            else f"{b:.4g} -> {a:.4g} {_unit(sig)}")
+    return f"{'confirmed' if h['confirmed'] else 'NOT confirmed'} ({sig} {vals})"
+
+
 def _effects_section(diag) -> list[str]:
     thr = diag.threshold
     lines = ["## Effects", ""]
@@ -418,16 +428,20 @@ def _effects_section(diag) -> list[str]:
     else:
         lines += [f"Named (dBIC > {thr:g}, forward selection; parameters from the final "
                   "joint fit):", "",
-                  "| round | effect | dBIC | parameters | explained | ambiguous with | summary |",
-                  "|---:|---|---:|---|---:|---|---|"]
+                  "| round | effect | dBIC | parameters | explained | ambiguous with | "
+                  "held-out check | summary |",
+                  "|---:|---|---:|---|---:|---|---|---|"]
         for i, fe in enumerate(diag.selected, 1):
             eff = _effect_meta(fe.name)
             lines.append(
                 f"| {i} | **{_md(fe.name)}** | {_score_text(fe.score)} | "
                 f"{_md(_params_text(fe))} | {_fmt(100 * fe.explained, '.1f')} % | "
-                f"{_md(', '.join(fe.ambiguous_with) or '—')} | "
+                f"{_md(', '.join(fe.ambiguous_with) or '—')} | {_md(_check_text(fe))} | "
                 f"{_md(eff.summary if eff is not None else '')} |")
-        lines.append("")
+        lines += ["", "Held-out check: the held-out gap of the effect's signal (energy "
+                  "error RMS, or the RMS residual of the signal it moves) without and with "
+                  "it; an effect whose gap does not shrink there is *not confirmed*: the fit "
+                  "followed something else on the fitting logs.", ""]
     selected_round = {fe.name: i for i, fe in enumerate(diag.selected, 1)}
     # the first-round entries carry no alternatives; the named ones do
     ambiguous = {fe.name: list(fe.ambiguous_with) for fe in diag.selected}
@@ -508,6 +522,56 @@ def _regime_section(diag) -> list[str]:
     return lines
 
 
+_REGIME_NAMES = {"speed_mps": "speed", "grade": "grade", "ambient_c": "ambient",
+                 "accel_mps2": "acceleration", "time_since_start_s": "time since start"}
+
+
+def _unexplained_section(diag) -> list[str]:
+    """What the fit leaves and where it sits (diagnose.unexplained_residual)."""
+    from evgym.discrepancy.diagnose import unexplained_residual
+
+    u = unexplained_residual(diag)
+    gap = 100.0 * u["gap_after"]
+    lines = ["## Residual left", ""]
+    if not u["material"]:
+        lines += [f"Gap after the fit {_fmt(gap)} %, within {100 * u['threshold']:g} %: "
+                  f"{u['verdict']}.", ""]
+        return lines
+    named = ", ".join(u["named"])
+    if u.get("not_confirmed"):
+        named += (f" ({', '.join(u['not_confirmed'])} not confirmed on the held-out logs, "
+                  "see Effects)")
+    lines += [f"**{u['verdict'][0].upper() + u['verdict'][1:]}.** The gap after the fit is "
+              f"{_fmt(gap)} % (above {100 * u['threshold']:g} %)"
+              + (f" with {named} named" if named else ", and no effect passes the "
+                 "threshold: none is named rather than the nearest wrong one") + ".", "",
+              "Where it sits: battery power residual (measured - model, W) over all logs' "
+              "steps, by regime; *share* is the bin's part of the summed |residual| after "
+              "the fit.", ""]
+    if u["flat_grade"]:
+        lines += ["No log has a grade outside -1..+1 %: logs without altitude (or a flat "
+                  "route) cannot place a residual by grade; a residual that follows the "
+                  "route (the windows below) rather than speed or temperature points at "
+                  "the missing elevation.", ""]
+    lines += ["| regime | bin | steps | mean before [W] | mean after [W] | RMS after [W] | "
+              "share |", "|---|---|---:|---:|---:|---:|---:|"]
+    for regime, rows in u["bins"].items():
+        for r in rows:
+            lines.append(f"| {_REGIME_NAMES.get(regime, regime)} | {r['bin']} | {r['steps']} "
+                         f"| {r['mean_before_w']:.0f} | {r['mean_after_w']:.0f} | "
+                         f"{r['rms_after_w']:.0f} | {100 * r['share_abs_after']:.0f} % |")
+    lines += ["", f"The {len(u['windows'])} windows of 60 s with the largest mean residual "
+              "after the fit:", "",
+              "| log | from [s] | to [s] | mean residual [W] | mean speed [km/h] | "
+              "mean grade [%] |", "|---|---:|---:|---:|---:|---:|"]
+    for w in u["windows"]:
+        lines.append(f"| {_md(w['log'])} | {w['start_s']:.0f} | {w['end_s']:.0f} | "
+                     f"{w['mean_after_w']:+.0f} | {w['mean_speed_kph']:.0f} | "
+                     f"{_fmt(w['mean_grade_pct'], '+.1f')} |")
+    lines.append("")
+    return lines
+
+
 def write_report(diag, out_dir: str | os.PathLike, *, title: str | None = None) -> Path:
     """Write ``report.md`` and its PNGs into ``out_dir`` (created if needed).
 
@@ -544,6 +608,7 @@ def write_report(diag, out_dir: str | os.PathLike, *, title: str | None = None) 
              f"- Named effects: {', '.join(diag.selected_names) or 'none'} "
              f"(threshold dBIC > {diag.threshold:g})", ""]
     lines += _effects_section(diag)
+    lines += _unexplained_section(diag)
     lines += _per_log_section(diag)
     lines += _regime_section(diag)
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.compiled import clip, kernel
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -32,6 +33,16 @@ class AuxParams:
     ac_w_per_c: float = param(0.0, unit="W/K", lo=0.0, hi=2000.0,
                               doc="AC power per degC above ac_on_above_c")
     ac_max_w: float = param(0.0, unit="W", lo=0.0, hi=20000.0, doc="AC compressor rating")
+
+
+@kernel
+def hvac_power_w_k(hvac_enabled: float, heater_off_above_c: float, heater_w_per_c: float,
+                   heater_max_w: float, ac_on_above_c: float, ac_w_per_c: float,
+                   ac_max_w: float, ambient_c: float) -> float:
+    """Scalar kernel of :func:`hvac_power_w` (``hvac_enabled`` 0 or 1)."""
+    heat = clip(heater_w_per_c * (heater_off_above_c - ambient_c), 0.0, heater_max_w)
+    cool = clip(ac_w_per_c * (ambient_c - ac_on_above_c), 0.0, ac_max_w)
+    return heat + cool if hvac_enabled != 0.0 else 0.0
 
 
 def hvac_power_w(p: AuxParams, ambient_c) -> np.ndarray:

@@ -48,6 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.compiled import clip, fmax, fmin, interp, kernel, sign
 from evgym.physics.road_load import KELVIN_OFFSET
 
 STEFAN_BOLTZMANN = 5.670374419e-8
@@ -261,3 +262,120 @@ def battery_step(p: BatteryParams, state: BatteryState, power_w, ambient_c, dt_s
                            cell_power_w=cell_power, loss_w=loss, unmet_w=req - applied,
                            heat_rejected_w=rejected)
     return result, BatteryState(soc=soc_next, v1_v=v1, v2_v=v2, temp_c=temp)
+
+
+# ----------------------------------------------------------------- compiled kernels
+#
+# The kernels take the battery's scalar parameters as one float64 row ``bp`` (the
+# values of BATTERY_ROW, in that order: fields and the derived capacity and heat
+# capacity) and its five tables as arrays; :func:`battery_row` builds the rows.
+
+BATTERY_ROW = (
+    "n_series", "n_parallel", "ocv_temp_coeff_v_per_c", "hysteresis_cell_v", "r0_cell_ohm",
+    "r1_cell_ohm", "c1_cell_f", "r2_cell_ohm", "c2_cell_f", "ref_temp_c", "arrhenius_theta_k",
+    "cell_v_min", "cell_v_max", "max_discharge_current_a", "max_charge_current_a",
+    "max_discharge_power_w", "max_charge_power_w", "soc_min", "soc_max", "surface_area_m2",
+    "convection_w_per_m2k", "emissivity", "resistance_growth", "capacity_c",
+    "heat_capacity_j_per_k",
+)
+(_NS, _NP, _OCV_TC, _HYST, _R0, _R1, _C1, _R2, _C2, _TREF, _THETA, _VMIN, _VMAX, _IDIS, _ICH,
+ _PDIS, _PCH, _SOC_MIN, _SOC_MAX, _AREA, _HCONV, _EPS, _RGROW, _CAP_C, _HEAT_C) = range(
+    len(BATTERY_ROW))
+
+
+def battery_row(p: BatteryParams) -> list:
+    """The values of :data:`BATTERY_ROW` (each a float or, for batched parameters, an
+    array over the batch), computed as the numpy properties compute them."""
+    return [getattr(p, name) for name in BATTERY_ROW]
+
+
+def battery_tables(p: BatteryParams) -> tuple[np.ndarray, ...]:
+    """(ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor) as float64 arrays."""
+    return tuple(np.ascontiguousarray(getattr(p, name), dtype=float) for name in
+                 ("ocv_soc", "ocv_cell_v", "rc_soc", "r_soc_factor", "c_soc_factor"))
+
+
+@kernel
+def pack_ocv_v_k(bp, ocv_soc, ocv_cell_v, soc: float, temp_c: float) -> float:
+    """Scalar kernel of :func:`pack_ocv_v`."""
+    cell = interp(clip(soc, 0.0, 1.0), ocv_soc, ocv_cell_v)
+    cell = cell + bp[_OCV_TC] * (temp_c - bp[_TREF])
+    return cell * bp[_NS]
+
+
+@kernel
+def pack_rc_k(bp, rc_soc, r_soc_factor, c_soc_factor, soc: float, temp_c: float):
+    """Scalar kernel of :func:`pack_rc`: (R0, R1, C1, R2, C2) of the pack."""
+    s = clip(soc, 0.0, 1.0)
+    t_k = temp_c + KELVIN_OFFSET
+    arr = np.exp(bp[_THETA] * (1.0 / t_k - 1.0 / (bp[_TREF] + KELVIN_OFFSET)))
+    rf = interp(s, rc_soc, r_soc_factor) * arr * (1.0 + bp[_RGROW])
+    cf = interp(s, rc_soc, c_soc_factor)
+    rs = bp[_NS] / bp[_NP]
+    cs = bp[_NP] / bp[_NS]
+    return (bp[_R0] * rs * rf, bp[_R1] * rs * rf, bp[_C1] * cs * cf, bp[_R2] * rs * rf,
+            bp[_C2] * cs * cf)
+
+
+@kernel
+def power_limits_w_k(bp, ocv_v: float, r0_ohm: float, soc: float, v1_v: float, v2_v: float,
+                     dt_s: float):
+    """Scalar kernel of :func:`power_limits_w` given OCV and R0 at the state;
+    ``dt_s`` <= 0 means no SOC-window cap. (max discharge, max charge) W, >= 0."""
+    hyst = bp[_HYST] * bp[_NS]
+    r0 = fmax(r0_ohm, 1e-9)
+    e_dis = ocv_v - hyst - v1_v - v2_v
+    e_ch = ocv_v + hyst - v1_v - v2_v
+    v_min, v_max = bp[_VMIN] * bp[_NS], bp[_VMAX] * bp[_NS]
+    i_dis = fmin(fmin(bp[_IDIS], fmax((e_dis - v_min) / r0, 0.0)), fmax(e_dis / (2.0 * r0), 0.0))
+    i_ch = fmin(bp[_ICH], fmax((v_max - e_ch) / r0, 0.0))
+    if dt_s > 0.0:
+        i_dis = fmin(i_dis, fmax(soc - bp[_SOC_MIN], 0.0) * bp[_CAP_C] / dt_s)
+        i_ch = fmin(i_ch, fmax(bp[_SOC_MAX] - soc, 0.0) * bp[_CAP_C] / dt_s)
+    p_dis = fmin(e_dis * i_dis - r0 * i_dis ** 2, bp[_PDIS])
+    p_ch = fmin(e_ch * i_ch + r0 * i_ch ** 2, bp[_PCH])
+    p_dis = fmax(p_dis, 0.0) if soc > bp[_SOC_MIN] else 0.0
+    p_ch = fmax(p_ch, 0.0) if soc < bp[_SOC_MAX] else 0.0
+    return p_dis, p_ch
+
+
+@kernel
+def _rc_advance_k(v: float, r: float, c: float, current: float, dt: float) -> float:
+    tau = fmax(r * c, 1e-12)
+    decay = np.exp(-dt / tau)
+    return v * decay + r * current * (1.0 - decay)
+
+
+@kernel
+def battery_step_k(bp, ocv_v: float, rc, p_dis_w: float, p_ch_w: float, soc: float,
+                   v1_v: float, v2_v: float, temp_c: float, power_w: float, ambient_c: float,
+                   dt_s: float, thermal_substeps: int):
+    """Scalar kernel of :func:`battery_step`, given the state's OCV, pack RC
+    ``(R0, R1, C1, R2, C2)`` and power limits.
+
+    Returns (applied power W, current A, terminal voltage V, OCV V, cell power W,
+    loss W, unmet W, heat rejected W, next SOC, next V1, next V2, next temperature degC).
+    """
+    r0, r1, c1, r2, c2 = rc
+    applied = clip(power_w, -p_ch_w, p_dis_w)
+    hyst = bp[_HYST] * bp[_NS] * sign(applied)
+    e = ocv_v - hyst - v1_v - v2_v
+    disc = fmax(e * e - 4.0 * r0 * applied, 0.0)
+    current = 2.0 * applied / (e + np.sqrt(disc))
+    v_t = e - r0 * current
+    cell_power = ocv_v * current
+    loss = (ocv_v - v_t) * current
+    soc_next = soc - current * dt_s / bp[_CAP_C]
+    v1 = _rc_advance_k(v1_v, r1, c1, current, dt_s)
+    v2 = _rc_advance_k(v2_v, r2, c2, current, dt_s)
+    temp = temp_c
+    h = dt_s / thermal_substeps
+    rejected = 0.0
+    for _ in range(thermal_substeps):
+        q_out = (bp[_HCONV] * bp[_AREA] * (temp - ambient_c)
+                 + bp[_EPS] * STEFAN_BOLTZMANN * bp[_AREA]
+                 * ((temp + KELVIN_OFFSET) ** 4.0 - (ambient_c + KELVIN_OFFSET) ** 4.0))
+        temp = temp + h * (loss - q_out) / bp[_HEAT_C]
+        rejected = rejected + q_out / thermal_substeps
+    return (applied, current, v_t, ocv_v, cell_power, loss, power_w - applied, rejected,
+            soc_next, v1, v2, temp)

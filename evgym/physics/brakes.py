@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.compiled import clip, fmax, fmin, kernel
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -30,6 +31,24 @@ class RegenParams:
     def __post_init__(self):
         if self.full_speed_mps < self.cutoff_speed_mps:
             raise ValueError("full_speed_mps must be >= cutoff_speed_mps")
+
+
+@kernel
+def regen_factor_k(cutoff_speed_mps: float, full_speed_mps: float, v_mps: float) -> float:
+    """Scalar kernel of :func:`regen_factor`."""
+    span = fmax(full_speed_mps - cutoff_speed_mps, 1e-9)
+    return clip((v_mps - cutoff_speed_mps) / span, 0.0, 1.0)
+
+
+@kernel
+def split_braking_w_k(cutoff_speed_mps: float, full_speed_mps: float, soc_max: float,
+                      brake_power_w: float, v_mps: float, fraction: float,
+                      soc: float) -> float:
+    """Scalar kernel of :func:`split_braking`: regenerative target power (W <= 0)."""
+    demand = fmin(brake_power_w, 0.0)
+    frac = clip(fraction, 0.0, 1.0)
+    allowed = 1.0 if soc < soc_max else 0.0
+    return demand * frac * regen_factor_k(cutoff_speed_mps, full_speed_mps, v_mps) * allowed
 
 
 def regen_factor(p: RegenParams, v_mps) -> np.ndarray:

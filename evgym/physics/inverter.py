@@ -31,7 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.machine import MachineParams, machine_loss_w, phase_current_a
+from evgym.physics.compiled import fmax, kernel
+from evgym.physics.machine import MachineParams, machine_loss_w, phase_current_a, phase_current_a_k
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -84,6 +85,32 @@ def coefficients_from_datasheet(*, threshold_v: float, resistance_ohm: float,
     switching = (3.0 * switching_hz * switching_energy_j / energy_current_a * MEAN_ABS_PER_RMS
                  * reference_voltage_v / energy_voltage_v)
     return conduction + switching, 3.0 * resistance_ohm
+
+
+@kernel
+def inverter_phase_current_a_k(torque_constant_nm_per_a: float,
+                               field_weakening_speed_radps: float,
+                               field_weakening_current_a: float, speed_radps: float,
+                               torque_nm: float, dc_voltage_v: float,
+                               machine_loss_w: float) -> float:
+    """Scalar kernel of :func:`inverter_phase_current_a` (the machine loss given)."""
+    ac_w = torque_nm * speed_radps + machine_loss_w
+    v_max = 3.0 * SIX_STEP_PHASE_RMS_PER_VDC * fmax(dc_voltage_v, 1e-9)
+    return fmax(phase_current_a_k(torque_constant_nm_per_a, field_weakening_speed_radps,
+                                  field_weakening_current_a, speed_radps, torque_nm),
+                np.abs(ac_w) / v_max)
+
+
+@kernel
+def inverter_loss_w_k(constant_loss_w: float, linear_loss_w_per_a: float,
+                      quadratic_loss_w_per_a2: float, reference_voltage_v: float,
+                      phase_current_a: float, dc_voltage_v: float, enabled: bool) -> float:
+    """Scalar kernel of :func:`inverter_loss_w`."""
+    if not enabled:
+        return 0.0
+    i = np.abs(phase_current_a)
+    v_ratio = dc_voltage_v / reference_voltage_v
+    return constant_loss_w + linear_loss_w_per_a * v_ratio * i + quadratic_loss_w_per_a2 * i * i
 
 
 def inverter_phase_current_a(machine: MachineParams, speed_radps, torque_nm, dc_voltage_v,

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.compiled import clip, fmax, fmin, kernel
 
 RPM_TO_RADPS = 2.0 * np.pi / 60.0
 
@@ -73,6 +74,45 @@ class MachineParams:
     @property
     def base_speed_radps(self) -> float:
         return self.peak_power_w / self.peak_torque_nm
+
+
+@kernel
+def max_torque_nm_k(peak_torque_nm: float, peak_power_w: float, max_speed_radps: float,
+                    speed_radps: float) -> float:
+    """Scalar kernel of :func:`max_torque_nm`."""
+    w = np.abs(speed_radps)
+    t = fmin(peak_torque_nm, peak_power_w / fmax(w, 1e-9))
+    return t if w <= max_speed_radps * (1.0 + 1e-9) else 0.0
+
+
+@kernel
+def phase_current_a_k(torque_constant_nm_per_a: float, field_weakening_speed_radps: float,
+                      field_weakening_current_a: float, speed_radps: float,
+                      torque_nm: float) -> float:
+    """Scalar kernel of :func:`phase_current_a`."""
+    w = np.abs(speed_radps)
+    i_q = np.abs(torque_nm) / torque_constant_nm_per_a
+    fw = clip(1.0 - field_weakening_speed_radps / fmax(w, 1e-9), 0.0, 1.0)
+    i_d = field_weakening_current_a * fw
+    return np.sqrt(i_q * i_q + i_d * i_d)
+
+
+@kernel
+def machine_loss_w_k(torque_constant_nm_per_a: float, field_weakening_speed_radps: float,
+                     field_weakening_current_a: float, stator_resistance_ohm: float,
+                     hysteresis_w_per_radps: float, eddy_w_per_radps2: float,
+                     windage_w_per_radps3: float, constant_loss_w: float, loss_scale: float,
+                     speed_radps: float, torque_nm: float) -> float:
+    """Scalar kernel of :func:`machine_loss_w`."""
+    w = np.abs(speed_radps)
+    i = phase_current_a_k(torque_constant_nm_per_a, field_weakening_speed_radps,
+                          field_weakening_current_a, w, torque_nm)
+    copper = 3.0 * stator_resistance_ohm * i * i
+    iron = hysteresis_w_per_radps * w + eddy_w_per_radps2 * w * w
+    windage = windage_w_per_radps3 * w ** 3.0
+    spinning = (w > 1e-6) or (np.abs(torque_nm) > 1e-9)
+    const = constant_loss_w if spinning else 0.0
+    return (copper + iron + windage + const) * loss_scale
 
 
 def max_torque_nm(p: MachineParams, speed_radps: np.ndarray) -> np.ndarray:

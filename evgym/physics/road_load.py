@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.compiled import kernel
 
 GRAVITY_MPS2 = 9.80665
 KELVIN_OFFSET = 273.15
@@ -124,6 +125,33 @@ def road_forces(
     rolling, aero, grade_n, inertia = (x if x.shape == shape else np.broadcast_to(x, shape).copy()
                                        for x in (rolling, aero, grade_n, inertia))
     return RoadForces(rolling_n=rolling, aero_n=aero, grade_n=grade_n, inertia_n=inertia)
+
+
+@kernel
+def road_forces_n(a_n: float, b_n_per_mps: float, c_n_per_mps2: float, c_ref_temp_c: float,
+                  mass_kg: float, rotating_mass_fraction: float, air_density_correction: float,
+                  air_density_exponent: float, rolling_temp_coeff_per_c: float,
+                  rolling_ref_temp_c: float, headwind_mps: float, grade_offset: float,
+                  extra_mass_kg: float, v_mean_mps: float, accel_mps2: float, grade: float,
+                  ambient_c: float):
+    """Scalar kernel of :func:`road_forces` (the parameters of :class:`RoadLoadParams`
+    as floats, ``air_density_correction`` 0 or 1): (rolling, aero, grade, inertia) N."""
+    v = v_mean_mps
+    moving = v > 1e-6
+    mass = mass_kg + extra_mass_kg
+    a = a_n * mass / mass_kg
+    a = a * (1.0 + rolling_temp_coeff_per_c * (rolling_ref_temp_c - ambient_c))
+    rolling = a + b_n_per_mps * v if moving else 0.0
+    v_air = v + headwind_mps
+    if air_density_correction != 0.0:
+        ratio = (c_ref_temp_c + KELVIN_OFFSET) / (ambient_c + KELVIN_OFFSET)
+        c = c_n_per_mps2 * ratio ** air_density_exponent
+    else:
+        c = c_n_per_mps2
+    aero = c * v_air * np.abs(v_air) if moving else 0.0
+    grade_n = mass * GRAVITY_MPS2 * np.sin(np.arctan(grade + grade_offset)) if moving else 0.0
+    inertia = mass * (1.0 + rotating_mass_fraction) * accel_mps2
+    return rolling, aero, grade_n, inertia
 
 
 def coast_down_decel_mps2(params: RoadLoadParams, v_mps: np.ndarray,

@@ -13,6 +13,7 @@ torque is zero.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -20,16 +21,13 @@ import numpy as np
 
 from evgym.config import param
 from evgym.physics import battery as batt
-from evgym.physics.auxiliaries import AuxParams, accessory_power_w, hvac_power_w
-from evgym.physics.brakes import RegenParams, split_braking
-from evgym.physics.gearbox import GearboxParams, gear_efficiency, gear_ratio
-from evgym.physics.inverter import InverterParams, inverter_loss_w, inverter_phase_current_a
-from evgym.physics.machine import (
-    MachineParams,
-    machine_loss_w,
-    max_torque_nm,
-)
-from evgym.physics.road_load import RoadLoadParams, road_forces
+from evgym.physics.auxiliaries import AuxParams, hvac_power_w_k
+from evgym.physics.brakes import RegenParams, split_braking_w_k
+from evgym.physics.compiled import clip, fmax, fmin, kernel
+from evgym.physics.gearbox import GearboxParams
+from evgym.physics.inverter import InverterParams, inverter_loss_w_k, inverter_phase_current_a_k
+from evgym.physics.machine import MachineParams, machine_loss_w_k, max_torque_nm_k
+from evgym.physics.road_load import RoadLoadParams, road_forces_n
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -131,126 +129,370 @@ def initial_state(p: BEVParams, batch: int, soc=0.9, temp_c=20.0, gear=0) -> BEV
     )
 
 
+# ----------------------------------------------------------------- parameter rows
+#
+# The compiled step takes the scalar parameters of a BEVParams as one float64 row per
+# parameter set (BEV_ROW names them, in order; a batched parameter object, whose
+# numeric leaves are arrays over the batch, gives one row per vehicle) and the
+# gearbox and battery tables as arrays. Derived values (torque constant, battery
+# capacity in C, heat capacity) come from the parameter objects' own properties.
+
+_ROAD_FIELDS = ("a_n", "b_n_per_mps", "c_n_per_mps2", "c_ref_temp_c", "mass_kg",
+                "rotating_mass_fraction", "air_density_correction", "air_density_exponent",
+                "rolling_temp_coeff_per_c", "rolling_ref_temp_c", "headwind_mps",
+                "grade_offset")
+_MACHINE_FIELDS = ("torque_constant_nm_per_a", "field_weakening_speed_radps",
+                   "field_weakening_current_a", "stator_resistance_ohm",
+                   "hysteresis_w_per_radps", "eddy_w_per_radps2", "windage_w_per_radps3",
+                   "constant_loss_w", "loss_scale", "peak_torque_nm", "peak_power_w",
+                   "max_speed_radps", "rotor_inertia_kgm2")
+_INVERTER_FIELDS = ("constant_loss_w", "linear_loss_w_per_a", "quadratic_loss_w_per_a2",
+                    "reference_voltage_v")
+_REGEN_FIELDS = ("cutoff_speed_mps", "full_speed_mps", "soc_max")
+_AUX_FIELDS = ("accessory_w", "hvac_enabled", "heater_off_above_c", "heater_w_per_c",
+               "heater_max_w", "ac_on_above_c", "ac_w_per_c", "ac_max_w")
+_GEARBOX_FIELDS = ("extra_mass_kg", "wheel_radius_m", "extra_loss_fraction")
+
+BEV_ROW = (tuple(f"road.{f}" for f in _ROAD_FIELDS)
+           + tuple(f"gearbox.{f}" for f in _GEARBOX_FIELDS)
+           + tuple(f"machine.{f}" for f in _MACHINE_FIELDS)
+           + tuple(f"inverter.{f}" for f in _INVERTER_FIELDS)
+           + tuple(f"regen.{f}" for f in _REGEN_FIELDS)
+           + tuple(f"aux.{f}" for f in _AUX_FIELDS)
+           + tuple(f"battery.{f}" for f in batt.BATTERY_ROW))
+_RD = 0
+_GB = _RD + len(_ROAD_FIELDS)
+_MC = _GB + len(_GEARBOX_FIELDS)
+_IV = _MC + len(_MACHINE_FIELDS)
+_RG = _IV + len(_INVERTER_FIELDS)
+_AX = _RG + len(_REGEN_FIELDS)
+_BT = _AX + len(_AUX_FIELDS)
+_NROW = _BT + len(batt.BATTERY_ROW)
+
+
+class BEVKernelParams(NamedTuple):
+    """A :class:`BEVParams` as the compiled step takes it."""
+
+    rows: np.ndarray  # (1 or B, len(BEV_ROW)) float64
+    ratios: np.ndarray
+    efficiencies: np.ndarray
+    ocv_soc: np.ndarray
+    ocv_cell_v: np.ndarray
+    rc_soc: np.ndarray
+    r_soc_factor: np.ndarray
+    c_soc_factor: np.ndarray
+
+
+_KERNEL_PARAMS: dict[int, tuple] = {}
+
+
+def kernel_params(p: BEVParams) -> BEVKernelParams:
+    """The compiled step's view of ``p`` (built once per parameter object, then cached).
+
+    Batched leaves (arrays over the batch, :func:`evgym.physics.batching.is_batched_leaf`)
+    give one row each; ``ValueError`` if batched leaves disagree on the batch size.
+    """
+    key = id(p)
+    hit = _KERNEL_PARAMS.get(key)
+    if hit is not None and hit[0]() is p:
+        return hit[1]
+    values = ([getattr(p.road, f) for f in _ROAD_FIELDS]
+              + [getattr(p.gearbox, f) for f in _GEARBOX_FIELDS]
+              + [getattr(p.machine, f) for f in _MACHINE_FIELDS]
+              + [getattr(p.inverter, f) for f in _INVERTER_FIELDS]
+              + [getattr(p.regen, f) for f in _REGEN_FIELDS]
+              + [getattr(p.aux, f) for f in _AUX_FIELDS]
+              + batt.battery_row(p.battery))
+    arrays = [np.asarray(v, dtype=float).reshape(-1) for v in values]
+    sizes = {a.size for a in arrays} - {1}
+    if len(sizes) > 1:
+        bad = {name: a.shape for name, a in zip(BEV_ROW, arrays, strict=True) if a.size != 1}
+        raise ValueError(f"batched BEV parameters disagree on the batch size: {bad}")
+    n_rows = sizes.pop() if sizes else 1
+    rows = np.ascontiguousarray(np.stack([np.broadcast_to(a, (n_rows,)) for a in arrays],
+                                         axis=1))
+    tables = [np.ascontiguousarray(p.gearbox.ratios, dtype=float),
+              np.ascontiguousarray(p.gearbox.efficiencies, dtype=float),
+              *batt.battery_tables(p.battery)]
+    out = BEVKernelParams(rows, *tables)
+    if len(_KERNEL_PARAMS) > 256:  # parameter objects come and go (sensitivity rounds)
+        _KERNEL_PARAMS.clear()
+    _KERNEL_PARAMS[key] = (weakref.ref(p), out)
+    return out
+
+
+# ----------------------------------------------------------------- compiled kernels
+
+@kernel
+def feasible_gear_k(ratios, wheel_radius_m: float, max_speed_radps: float, requested: int,
+                    v_mps: float):
+    """Scalar kernel of :func:`feasible_gear`: (gear, overridden)."""
+    n = ratios.shape[0]
+    req = min(max(requested, 0), n - 1)
+    w_lim = max_speed_radps * (1.0 + 1e-9)
+    if v_mps / wheel_radius_m * ratios[req] <= w_lim:
+        return req, False
+    for g in range(req, n):
+        if v_mps / wheel_radius_m * ratios[g] <= w_lim:
+            return g, g != req
+    return n - 1, n - 1 != req
+
+
+@kernel
+def _feasible_gear_batch(rows, ratios, requested, v_mps, gear_out, overridden_out):
+    shared = rows.shape[0] == 1
+    for i in range(v_mps.shape[0]):
+        q = rows[0] if shared else rows[i]
+        g, o = feasible_gear_k(ratios, q[_GB + 1], q[_MC + 11], requested[i], v_mps[i])
+        gear_out[i] = g
+        overridden_out[i] = o
+
+
+@kernel
+def _traction_electrical_w_k(q, w: float, torque: float, v_dc: float):
+    """(electrical power, machine loss, inverter loss) W at machine speed and torque."""
+    m = _MC
+    loss = machine_loss_w_k(q[m], q[m + 1], q[m + 2], q[m + 3], q[m + 4], q[m + 5], q[m + 6],
+                            q[m + 7], q[m + 8], w, torque)
+    enabled = np.abs(torque) > 1e-9
+    i_ph = inverter_phase_current_a_k(q[m], q[m + 1], q[m + 2], w, torque, v_dc, loss)
+    inv = inverter_loss_w_k(q[_IV], q[_IV + 1], q[_IV + 2], q[_IV + 3], i_ph, v_dc, enabled)
+    loss = loss if enabled else 0.0
+    return torque * w + loss + inv, loss, inv
+
+
+# rows of the float output of the compiled step (the float fields of BEVStepResult)
+_OUT_FIELDS = ("wheel_power_w", "rolling_power_w", "aero_power_w", "grade_power_w",
+               "kinetic_power_w", "friction_brake_w", "regen_wheel_w", "sync_power_w",
+               "gearbox_loss_w", "mot_speed_radps", "mot_torque_nm", "mot_loss_w",
+               "inv_loss_w", "accessory_w", "hvac_w", "batt_power_w", "batt_current_a",
+               "batt_voltage_v", "batt_loss_w", "cell_power_w", "soc", "batt_temp_c",
+               "unmet_wheel_w", "unmet_batt_w")
+_N_OUT = len(_OUT_FIELDS)
+# rows of the float state output: soc, v1, v2, temperature, time in gear
+_N_STATE = 5
+
+
+@kernel
+def bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
+                 c_soc_factor, v0_mps: float, v1_mps: float, grade: float, ambient_c: float,
+                 hvac_given: bool, hvac_in_w: float, dt: float, soc: float, rc1_v: float,
+                 rc2_v: float, temp_c: float, gear_old: int, time_in_gear_s: float,
+                 gear_req: int, regen_fraction: float, out, state_out, i: int):
+    """One vehicle's step (parameter row ``q``): writes column ``i`` of ``out``
+    (:data:`_OUT_FIELDS`) and ``state_out`` (SOC, V1, V2, temperature, time in gear);
+    returns (gear, overridden, shifted)."""
+    bp = q[_BT:]
+    v = 0.5 * (v0_mps + v1_mps)
+    accel = (v1_mps - v0_mps) / dt
+    extra = q[_GB]
+    radius = q[_GB + 1]
+    rolling_n, aero_n, grade_n, inertia_n = road_forces_n(
+        q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7], q[8], q[9], q[10], q[11], extra, v,
+        accel, grade, ambient_c)
+    wheel = (rolling_n + aero_n + grade_n + inertia_n) * v
+    m_eq = (q[4] + extra) * (1.0 + q[5])
+    kinetic = 0.5 * m_eq * (v1_mps ** 2 - v0_mps ** 2) / dt
+
+    # gear and rotor synchronisation (at the step's start speed)
+    gear, overridden = feasible_gear_k(ratios, radius, q[_MC + 11], gear_req,
+                                       fmax(v0_mps, v1_mps))
+    shifted = gear != gear_old
+    r_old, r_new = ratios[gear_old], ratios[gear]
+    w0 = v0_mps / radius
+    sync = 0.5 * q[_MC + 12] * w0 ** 2 * (r_new ** 2 - r_old ** 2) / dt
+
+    w = v / radius * r_new
+    eta = efficiencies[gear] * (1.0 - q[_GB + 2])
+    t_max = max_torque_nm_k(q[_MC + 9], q[_MC + 10], q[_MC + 11], w)
+    w_safe = fmax(w, 1e-9)
+    moving = w > 1e-6
+
+    # traction side
+    mech_req = fmax(wheel, 0.0) / eta
+    t_trac = mech_req / w_safe if moving else 0.0
+    t_trac_c = clip(t_trac, -t_max, t_max)
+
+    # braking side: regen target, limited by machine torque and battery charge power
+    brake = fmin(wheel, 0.0)
+    regen_target = split_braking_w_k(q[_RG], q[_RG + 1], q[_RG + 2], brake, v, regen_fraction,
+                                     soc)
+    t_regen = regen_target * eta / w_safe if moving else 0.0
+    t_regen = fmax(t_regen, -t_max)
+    v_dc = batt.pack_ocv_v_k(bp, ocv_soc, ocv_cell_v, soc, temp_c)
+    rc = batt.pack_rc_k(bp, rc_soc, r_soc_factor, c_soc_factor, soc, temp_c)
+    p_dis_max, p_ch_max = batt.power_limits_w_k(bp, v_dc, rc[0], soc, rc1_v, rc2_v, dt)
+    a = _AX
+    if hvac_given:
+        hvac = hvac_in_w
+    else:
+        hvac = hvac_power_w_k(q[a + 1], q[a + 2], q[a + 3], q[a + 4], q[a + 5], q[a + 6],
+                              q[a + 7], ambient_c)
+    loads = q[a] + hvac
+    charge_floor = -(p_ch_max + loads + sync)  # most negative traction power the bus takes
+    # If the bus cannot take the regenerated power, solve f(x) = loss(-x) - x w - floor = 0
+    # for the braking torque x = -T >= 0 by Newton's method. f is convex in x, so
+    # starting on the safe side (x0 from the no-torque loss, f(x0) >= 0) every
+    # iterate stays at or below the root: the bus is never asked to take too much.
+    elec, _, _ = _traction_electrical_w_k(q, w, t_regen, v_dc)
+    if elec < charge_floor and t_regen < 0.0:
+        _, m0, i0 = _traction_electrical_w_k(q, w, -0.0, v_dc)
+        x = fmax((-charge_floor + (m0 + i0)) / w_safe, 0.0)
+        x = fmin(x, -t_regen)
+        h = 1e-3
+        for _ in range(4):  # fixed count
+            _, m1, i1 = _traction_electrical_w_k(q, w, -x, v_dc)
+            resid = (m1 + i1) - x * w - charge_floor
+            _, m2, i2 = _traction_electrical_w_k(q, w, -(x + h), v_dc)
+            _, m3, i3 = _traction_electrical_w_k(q, w, -fmax(x - h, 0.0), v_dc)
+            slope = ((m2 + i2) - (m3 + i3)) / (h + fmin(x, h)) - w
+            step = -resid / fmin(slope, -1e-9) if slope < -1e-9 else 0.0
+            x = clip(x + step, 0.0, -t_regen)
+        t_regen = -x
+
+    braking = wheel < 0.0
+    torque = t_regen if braking else t_trac_c
+    through = torque * w  # what the gearbox passes towards the wheels
+    at_wheel = through * eta if through >= 0.0 else through / eta
+    gb_loss = np.abs(through - at_wheel)
+    unmet_wheel = 0.0 if braking else fmax(wheel - at_wheel, 0.0)
+    regen_wheel = at_wheel if braking else 0.0
+    friction = at_wheel - wheel if braking else 0.0
+
+    elec, mot_loss, inv_loss = _traction_electrical_w_k(q, w, torque, v_dc)
+    # what the bus cannot take of an upshift's rotor energy is burnt in the synchroniser
+    sync_bus = fmax(sync, -fmax(p_ch_max + loads + elec, 0.0))
+    gb_loss = gb_loss + (sync_bus - sync)
+    request = elec + loads + sync_bus
+    (b_power, b_current, b_voltage, _, b_cell, b_loss, b_unmet, _, soc_next, rc1_next,
+     rc2_next, temp_next) = batt.battery_step_k(bp, v_dc, rc, p_dis_max, p_ch_max, soc, rc1_v,
+                                                rc2_v, temp_c, request, ambient_c, dt, 1)
+    out[0, i] = wheel
+    out[1, i] = rolling_n * v
+    out[2, i] = aero_n * v
+    out[3, i] = grade_n * v
+    out[4, i] = kinetic
+    out[5, i] = friction
+    out[6, i] = regen_wheel
+    out[7, i] = sync
+    out[8, i] = gb_loss
+    out[9, i] = w
+    out[10, i] = torque
+    out[11, i] = mot_loss
+    out[12, i] = inv_loss
+    out[13, i] = loads - hvac
+    out[14, i] = hvac
+    out[15, i] = b_power
+    out[16, i] = b_current
+    out[17, i] = b_voltage
+    out[18, i] = b_loss
+    out[19, i] = b_cell
+    out[20, i] = soc_next
+    out[21, i] = temp_next
+    out[22, i] = unmet_wheel
+    out[23, i] = b_unmet
+    state_out[0, i] = soc_next
+    state_out[1, i] = rc1_next
+    state_out[2, i] = rc2_next
+    state_out[3, i] = temp_next
+    state_out[4, i] = dt if shifted else time_in_gear_s + dt
+    return gear, overridden, shifted
+
+
+@kernel
+def bev_step_batch(rows, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
+                   c_soc_factor, v0_mps, v1_mps, grade, ambient_c, hvac_given: bool, hvac_w,
+                   dt: float, soc, rc1_v, rc2_v, temp_c, gear, time_in_gear_s, gear_req,
+                   regen_fraction, out, state_out, gear_out, flags_out):
+    """The step of every vehicle of a batch (1-D inputs of one length B; ``rows`` one
+    parameter row or B); ``flags_out`` rows: overridden, shifted."""
+    shared = rows.shape[0] == 1
+    for i in range(v0_mps.shape[0]):
+        q = rows[0] if shared else rows[i]
+        g, o, s = bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc,
+                               r_soc_factor, c_soc_factor, v0_mps[i], v1_mps[i], grade[i],
+                               ambient_c[i], hvac_given, hvac_w[i], dt, soc[i], rc1_v[i],
+                               rc2_v[i], temp_c[i], gear[i], time_in_gear_s[i], gear_req[i],
+                               regen_fraction[i], out, state_out, i)
+        gear_out[i] = g
+        flags_out[0, i] = o
+        flags_out[1, i] = s
+
+
+# ----------------------------------------------------------------- numpy-facing API
+
 def feasible_gear(p: BEVParams, requested, v_mps) -> tuple[np.ndarray, np.ndarray]:
     """Requested gear, or the nearest higher gear that keeps the machine in speed.
 
     Returns (gear, overridden). If no gear is feasible the highest gear is used
     (the machine envelope then gives zero torque and the demand is unmet).
     """
-    req = np.clip(np.asarray(requested, dtype=np.int64), 0, p.n_gears - 1)
-    ratios = np.asarray(p.gearbox.ratios)
-    # a gear axis after the batch: batched parameters (one value per row) get one too
-    radius = np.asarray(p.gearbox.wheel_radius_m, dtype=float)[..., None]
-    w_max = np.asarray(p.machine.max_speed_radps, dtype=float)[..., None]
-    speeds = np.asarray(v_mps, dtype=float)[..., None] / radius * ratios
-    ok = speeds <= w_max * (1.0 + 1e-9)
-    idx = np.arange(p.n_gears)
-    candidates = ok & (idx >= req[..., None])
-    first = np.where(candidates.any(axis=-1), np.argmax(candidates, axis=-1), p.n_gears - 1)
-    gear = np.where(np.take_along_axis(ok, req[..., None], axis=-1)[..., 0], req, first)
-    return gear, gear != req
+    kp = kernel_params(p)
+    req = np.asarray(requested, dtype=np.int64)
+    v = np.asarray(v_mps, dtype=float)
+    shape = np.broadcast_shapes(req.shape, v.shape, kp.rows.shape[:1] if
+                                kp.rows.shape[0] > 1 else ())
+    n = int(np.prod(shape))
+    gear = np.empty(n, dtype=np.int64)
+    over = np.empty(n, dtype=bool)
+    _feasible_gear_batch(kp.rows, kp.ratios, _flat(req, shape, np.int64), _flat(v, shape),
+                         gear, over)
+    return gear.reshape(shape), over.reshape(shape)
 
 
-def _traction_electrical_w(p: BEVParams, w, torque, v_dc):
-    loss = machine_loss_w(p.machine, w, torque)
-    inv = inverter_loss_w(p.inverter, inverter_phase_current_a(p.machine, w, torque, v_dc, loss),
-                          v_dc, np.abs(torque) > 1e-9)
-    loss = np.where(np.abs(torque) > 1e-9, loss, 0.0)
-    return torque * w + loss + inv, loss, inv
+def _flat(a, shape, dtype=float) -> np.ndarray:
+    """``a`` broadcast to ``shape``, as a contiguous 1-D array of ``dtype``."""
+    a = np.asarray(a, dtype=dtype)
+    if a.shape != shape:
+        a = np.broadcast_to(a, shape)
+    return np.ascontiguousarray(a).reshape(-1)
 
 
 def bev_step(p: BEVParams, state: BEVState, demand: StepDemand,
              controls: BEVControls) -> tuple[BEVStepResult, BEVState]:
-    """Advance every vehicle of the batch by one step of ``demand.dt_s``."""
-    dt = demand.dt_s
-    v = demand.v_mean_mps
-    extra = p.gearbox.extra_mass_kg
-    f = road_forces(p.road, v, demand.accel_mps2, demand.grade, demand.ambient_c, extra)
-    wheel = f.total_n * v
-    m_eq = (p.road.mass_kg + extra) * (1.0 + p.road.rotating_mass_fraction)
-    kinetic = 0.5 * m_eq * (demand.v1_mps**2 - demand.v0_mps**2) / dt
+    """Advance every vehicle of the batch by one step of ``demand.dt_s``.
 
-    # gear and rotor synchronisation (at the step's start speed)
-    gear, overridden = feasible_gear(p, controls.gear, np.maximum(demand.v0_mps, demand.v1_mps))
-    shifted = gear != state.gear
-    r_old, r_new = gear_ratio(p.gearbox, state.gear), gear_ratio(p.gearbox, gear)
-    w0 = demand.v0_mps / p.gearbox.wheel_radius_m
-    sync = 0.5 * p.machine.rotor_inertia_kgm2 * w0**2 * (r_new**2 - r_old**2) / dt
+    The compiled kernel :func:`bev_step_batch` does the work; this wraps its inputs
+    (any shapes that broadcast together, and batched parameters) and its outputs.
+    """
+    kp = kernel_params(p)
+    b = state.battery
+    inputs = (demand.v0_mps, demand.v1_mps, demand.grade, demand.ambient_c, b.soc, b.v1_v,
+              b.v2_v, b.temp_c, state.gear, state.time_in_gear_s, controls.gear,
+              controls.regen_fraction)
+    hvac_given = demand.hvac_w is not None
+    shapes = [np.shape(x) for x in inputs]
+    if hvac_given:
+        shapes.append(np.shape(demand.hvac_w))
+    if kp.rows.shape[0] > 1:
+        shapes.append(kp.rows.shape[:1])
+    shape = np.broadcast_shapes(*shapes)
+    n = int(np.prod(shape))
+    (v0, v1, grade, amb, soc, rc1, rc2, temp, gear, tig, req, frac) = (
+        _flat(x, shape, np.int64 if k in (8, 10) else float) for k, x in enumerate(inputs))
+    hvac = _flat(demand.hvac_w, shape) if hvac_given else v0
+    out = np.empty((_N_OUT, n))
+    state_out = np.empty((_N_STATE, n))
+    gear_out = np.empty(n, dtype=np.int64)
+    flags = np.empty((2, n), dtype=bool)
+    bev_step_batch(kp.rows, kp.ratios, kp.efficiencies, kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc,
+                   kp.r_soc_factor, kp.c_soc_factor, v0, v1, grade, amb, hvac_given, hvac,
+                   float(demand.dt_s), soc, rc1, rc2, temp, gear, tig, req, frac, out,
+                   state_out, gear_out, flags)
+    return wrap_step_outputs(out, state_out, gear_out, flags, shape)
 
-    w = v / p.gearbox.wheel_radius_m * r_new
-    eta = gear_efficiency(p.gearbox, gear)
-    t_max = max_torque_nm(p.machine, w)
-    w_safe = np.maximum(w, 1e-9)
-    moving = w > 1e-6
 
-    # traction side
-    traction = np.maximum(wheel, 0.0)
-    mech_req = traction / eta
-    t_trac = np.where(moving, mech_req / w_safe, 0.0)
-    t_trac_c = np.clip(t_trac, -t_max, t_max)
-
-    # braking side: regen target, limited by machine torque and battery charge power
-    brake = np.minimum(wheel, 0.0)
-    regen_target = split_braking(p.regen, brake, v, controls.regen_fraction,
-                                 state.battery.soc)
-    t_regen = np.where(moving, regen_target * eta / w_safe, 0.0)
-    t_regen = np.maximum(t_regen, -t_max)
-    v_dc = batt.pack_ocv_v(p.battery, state.battery.soc, state.battery.temp_c)
-    _, p_ch_max = batt.power_limits_w(p.battery, state.battery, dt)
-    hvac = (hvac_power_w(p.aux, demand.ambient_c) if demand.hvac_w is None
-            else np.broadcast_to(np.asarray(demand.hvac_w, dtype=float), v.shape))
-    loads = accessory_power_w(p.aux, v.shape) + hvac
-    charge_floor = -(p_ch_max + loads + sync)  # most negative traction power the bus takes
-    # If the bus cannot take the regenerated power, solve f(x) = loss(-x) - x w - floor = 0
-    # for the braking torque x = -T >= 0 by Newton's method. f is convex in x, so
-    # starting on the safe side (x0 from the no-torque loss, f(x0) >= 0) every
-    # iterate stays at or below the root: the bus is never asked to take too much.
-    elec, _, _ = _traction_electrical_w(p, w, t_regen, v_dc)
-    over = (elec < charge_floor) & (t_regen < 0)
-
-    if np.any(over):  # skipped on the (common) steps where nothing is limited
-        def bus_loss(x):
-            _, m_loss, i_loss = _traction_electrical_w(p, w, -x, v_dc)
-            return m_loss + i_loss
-
-        x = np.maximum((-charge_floor + bus_loss(np.zeros_like(w))) / w_safe, 0.0)
-        x = np.minimum(x, -t_regen)
-        h = 1e-3
-        for _ in range(4):  # fixed count, batched
-            resid = bus_loss(x) - x * w - charge_floor
-            slope = (bus_loss(x + h) - bus_loss(np.maximum(x - h, 0.0))) / (
-                h + np.minimum(x, h)) - w
-            step = np.where(slope < -1e-9, -resid / np.minimum(slope, -1e-9), 0.0)
-            x = np.clip(x + step, 0.0, -t_regen)
-        t_regen = np.where(over, -x, t_regen)
-
-    braking = wheel < 0.0
-    torque = np.where(braking, t_regen, t_trac_c)
-    mech = torque * w
-    through = mech  # what the gearbox passes towards the wheels
-    at_wheel = np.where(through >= 0.0, through * eta, through / eta)
-    gb_loss = np.abs(through - at_wheel)
-    unmet_wheel = np.where(braking, 0.0, np.maximum(wheel - at_wheel, 0.0))
-    regen_wheel = np.where(braking, at_wheel, 0.0)
-    friction = np.where(braking, at_wheel - wheel, 0.0)
-
-    elec, mot_loss, inv_loss = _traction_electrical_w(p, w, torque, v_dc)
-    # what the bus cannot take of an upshift's rotor energy is burnt in the synchroniser
-    sync_bus = np.maximum(sync, -np.maximum(p_ch_max + loads + elec, 0.0))
-    gb_loss = gb_loss + (sync_bus - sync)
-    request = elec + loads + sync_bus
-    res_b, next_b = batt.battery_step(p.battery, state.battery, request, demand.ambient_c, dt)
-    result = BEVStepResult(
-        wheel_power_w=wheel, rolling_power_w=f.rolling_n * v, aero_power_w=f.aero_n * v,
-        grade_power_w=f.grade_n * v, kinetic_power_w=kinetic, friction_brake_w=friction,
-        regen_wheel_w=regen_wheel, gear=gear, gear_overridden=overridden, shifted=shifted,
-        sync_power_w=sync, gearbox_loss_w=gb_loss, mot_speed_radps=w, mot_torque_nm=torque,
-        mot_loss_w=mot_loss, inv_loss_w=inv_loss, accessory_w=loads - hvac, hvac_w=hvac,
-        batt_power_w=res_b.power_w, batt_current_a=res_b.current_a,
-        batt_voltage_v=res_b.voltage_v, batt_loss_w=res_b.loss_w,
-        cell_power_w=res_b.cell_power_w, soc=next_b.soc, batt_temp_c=next_b.temp_c,
-        unmet_wheel_w=unmet_wheel, unmet_batt_w=res_b.unmet_w,
-    )
-    next_state = BEVState(battery=next_b, gear=gear,
-                          time_in_gear_s=np.where(shifted, dt, state.time_in_gear_s + dt))
+def wrap_step_outputs(out, state_out, gear_out, flags, shape=None):
+    """(BEVStepResult, BEVState) over the arrays :func:`bev_step_batch` filled."""
+    if shape is not None and shape != out.shape[1:]:
+        out = out.reshape((_N_OUT, *shape))
+        state_out = state_out.reshape((_N_STATE, *shape))
+        gear_out = gear_out.reshape(shape)
+        flags = flags.reshape((2, *shape))
+    f = dict(zip(_OUT_FIELDS, out, strict=True))
+    result = BEVStepResult(gear=gear_out, gear_overridden=flags[0], shifted=flags[1], **f)
+    next_state = BEVState(
+        battery=batt.BatteryState(soc=state_out[0], v1_v=state_out[1], v2_v=state_out[2],
+                                  temp_c=state_out[3]),
+        gear=gear_out.copy(), time_in_gear_s=state_out[4])
     return result, next_state

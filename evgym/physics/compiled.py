@@ -1,0 +1,98 @@
+"""The compiler of evgym's physics (numba) and the scalar helpers every kernel shares.
+
+The physics is written once, as scalar kernels compiled with numba
+(docs/design.md "Compiled physics: the choice"): one function per component, plain
+floats in and out, units in the names. A vehicle step is a loop over the batch
+that calls them row by row (:mod:`evgym.vehicles.bev`); the numpy-facing functions
+of the components broadcast the same kernels over arrays
+(:func:`broadcast_kernel`).
+
+Compilation is cached on disk (``cache=True``: numba's ``__pycache__`` next to the
+sources, or ``NUMBA_CACHE_DIR``), so only the first process after an install or
+a change pays it. ``fastmath`` stays off: the kernels follow IEEE arithmetic in
+the order the formulas are written, which keeps results equal to the numpy
+reference within rounding.
+
+The helpers here reproduce numpy's semantics where numpy's differ from Python's:
+``fmax``/``fmin`` propagate NaN as ``np.maximum``/``np.minimum`` do, ``clip`` is
+``np.clip`` (max, then min), ``interp`` is ``np.interp`` (end values held).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+__all__ = ["broadcast_kernel", "clip", "fmax", "fmin", "interp", "kernel", "sign"]
+
+
+def kernel(fn):
+    """Compile ``fn`` as an evgym physics kernel (nopython, cached on disk, no fastmath)."""
+    return numba.njit(cache=True, nogil=True)(fn)
+
+
+@kernel
+def fmax(a: float, b: float) -> float:
+    """``np.maximum`` of two floats (NaN if either is NaN)."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a >= b else b
+
+
+@kernel
+def fmin(a: float, b: float) -> float:
+    """``np.minimum`` of two floats (NaN if either is NaN)."""
+    if a != a:
+        return a
+    if b != b:
+        return b
+    return a if a <= b else b
+
+
+@kernel
+def clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip(x, lo, hi)``: ``min(max(x, lo), hi)``."""
+    return fmin(fmax(x, lo), hi)
+
+
+@kernel
+def sign(x: float) -> float:
+    """``np.sign`` of a float (0 at 0, NaN at NaN)."""
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return x
+
+
+@kernel
+def interp(x: float, xp: np.ndarray, fp: np.ndarray) -> float:
+    """``np.interp(x, xp, fp)`` for increasing ``xp``: linear, end values held."""
+    n = xp.shape[0]
+    if x != x:
+        return x
+    if x <= xp[0]:
+        return fp[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    lo, hi = 0, n - 1
+    while hi - lo > 1:  # xp[lo] <= x < xp[hi]
+        mid = (lo + hi) >> 1
+        if xp[mid] <= x:
+            lo = mid
+        else:
+            hi = mid
+    slope = (fp[lo + 1] - fp[lo]) / (xp[lo + 1] - xp[lo])
+    return slope * (x - xp[lo]) + fp[lo]
+
+
+def broadcast_kernel(scalar_kernel, n_args: int):
+    """A numpy ufunc (broadcasting, float64) that applies ``scalar_kernel`` elementwise.
+
+    The numpy-facing component functions use it, so arrays (and batched
+    parameters) go through the very kernel the vehicle steps call.
+    """
+    sig = "float64(" + ", ".join(["float64"] * n_args) + ")"
+    return numba.vectorize([sig], cache=True, nopython=True)(scalar_kernel)

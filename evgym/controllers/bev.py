@@ -17,8 +17,23 @@ from __future__ import annotations
 
 import numpy as np
 
-from evgym.vehicles.bev import BEVControls, BEVParams, BEVState, StepDemand, bev_step
-from evgym.vehicles.rows import repeat_rows
+from evgym.physics.compiled import fmax, kernel
+from evgym.vehicles.bev import (
+    _N_OUT,
+    _N_STATE,
+    BEVControls,
+    BEVParams,
+    BEVState,
+    StepDemand,
+    bev_step_row,
+    kernel_params,
+)
+
+# Assumption (ours): unmet demand weighs 10x battery power in the gear choice; an
+# infeasible (overspeed) gear costs 1e9 W, so it is never chosen over a feasible one.
+UNMET_WEIGHT = 10.0
+INFEASIBLE_COST_W = 1e9
+DEFAULT_HYSTERESIS_W = 50.0
 
 
 def max_regen(params: BEVParams, state: BEVState, demand: StepDemand) -> BEVControls:
@@ -26,21 +41,71 @@ def max_regen(params: BEVParams, state: BEVState, demand: StepDemand) -> BEVCont
     return BEVControls(gear=state.gear.copy(), regen_fraction=np.ones(n))
 
 
+@kernel
+def best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
+                c_soc_factor, v0_mps: float, v1_mps: float, grade: float, ambient_c: float,
+                hvac_given: bool, hvac_w: float, dt: float, soc: float, rc1_v: float,
+                rc2_v: float, temp_c: float, gear: int, time_in_gear_s: float,
+                hysteresis_w: float, scratch, scratch_state) -> int:
+    """Scalar kernel of :func:`best_gear` for one vehicle (parameter row ``q``):
+    every gear is stepped with full regeneration into ``scratch`` (shape (_N_OUT, 1))
+    and the cheapest kept unless the current one is within ``hysteresis_w``."""
+    n = ratios.shape[0]
+    best, best_cost, cur_cost = 0, 0.0, 0.0
+    for g in range(n):
+        _, over, _ = bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc,
+                                  r_soc_factor, c_soc_factor, v0_mps, v1_mps, grade,
+                                  ambient_c, hvac_given, hvac_w, dt, soc, rc1_v, rc2_v,
+                                  temp_c, gear, time_in_gear_s, g, 1.0, scratch,
+                                  scratch_state, 0)
+        unmet = scratch[22, 0] + fmax(scratch[23, 0], 0.0)
+        cost = scratch[15, 0] + UNMET_WEIGHT * unmet
+        cost = cost + (INFEASIBLE_COST_W if over else 0.0)
+        if g == 0 or cost < best_cost:
+            best, best_cost = g, cost
+        if g == gear:
+            cur_cost = cost
+    return gear if cur_cost <= best_cost + hysteresis_w else best
+
+
+@kernel
+def _best_gear_batch(rows, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
+                     c_soc_factor, v0_mps, v1_mps, grade, ambient_c, hvac_given, hvac_w, dt,
+                     soc, rc1_v, rc2_v, temp_c, gear, time_in_gear_s, hysteresis_w, choice):
+    shared = rows.shape[0] == 1
+    scratch = np.empty((_N_OUT, 1))
+    scratch_state = np.empty((_N_STATE, 1))
+    for i in range(v0_mps.shape[0]):
+        q = rows[0] if shared else rows[i]
+        choice[i] = best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc,
+                                r_soc_factor, c_soc_factor, v0_mps[i], v1_mps[i], grade[i],
+                                ambient_c[i], hvac_given, hvac_w[i], dt, soc[i], rc1_v[i],
+                                rc2_v[i], temp_c[i], gear[i], time_in_gear_s[i],
+                                hysteresis_w, scratch, scratch_state)
+
+
 def best_gear(params: BEVParams, state: BEVState, demand: StepDemand,
-              hysteresis_w: float = 50.0) -> BEVControls:
+              hysteresis_w: float = DEFAULT_HYSTERESIS_W) -> BEVControls:
     """Gear with the lowest battery power (unmet demand counted heavily)."""
     n, g = state.gear.shape[0], params.n_gears
     if g == 1:
         return max_regen(params, state, demand)
-    tiled = repeat_rows(state, g)
-    d = repeat_rows(demand, g)
-    gears = np.tile(np.arange(g), n)
-    res, _ = bev_step(params, tiled, d, BEVControls(gear=gears, regen_fraction=np.ones(n * g)))
-    cost = (res.batt_power_w + 10.0 * res.unmet_power_w).reshape(n, g)
-    cost = cost + np.where(res.gear_overridden.reshape(n, g), 1e9, 0.0)
-    keep = cost[np.arange(n), state.gear] <= cost.min(axis=1) + hysteresis_w
-    choice = np.where(keep, state.gear, np.argmin(cost, axis=1))
-    return BEVControls(gear=choice.astype(np.int64), regen_fraction=np.ones(n))
+    kp = kernel_params(params)
+    b = state.battery
+
+    def f(a, dtype=float):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=dtype), (n,)))
+
+    hvac_given = demand.hvac_w is not None
+    v0 = f(demand.v0_mps)
+    choice = np.empty(n, dtype=np.int64)
+    _best_gear_batch(kp.rows, kp.ratios, kp.efficiencies, kp.ocv_soc, kp.ocv_cell_v,
+                     kp.rc_soc, kp.r_soc_factor, kp.c_soc_factor, v0, f(demand.v1_mps),
+                     f(demand.grade), f(demand.ambient_c), hvac_given,
+                     f(demand.hvac_w) if hvac_given else v0, float(demand.dt_s), f(b.soc),
+                     f(b.v1_v), f(b.v2_v), f(b.temp_c), f(state.gear, np.int64),
+                     f(state.time_in_gear_s), float(hysteresis_w), choice)
+    return BEVControls(gear=choice, regen_fraction=np.ones(n))
 
 
 CONTROLLERS = {"max-regen": max_regen, "best-gear": best_gear}

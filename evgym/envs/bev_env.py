@@ -14,16 +14,29 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from evgym.controllers.bev import best_gear
-from evgym.envs.core import DEFAULT_MIN_SEGMENT_S, EpisodeCore, _positive
+from evgym.controllers.bev import DEFAULT_HYSTERESIS_W, best_gear
+from evgym.envs import bev_kernels as bk
+from evgym.envs.core import (
+    ACCEL_SCALE_MPS2,
+    AMBIENT_SCALE_C,
+    DEFAULT_MIN_SEGMENT_S,
+    SPEED_SCALE_MPS,
+    EpisodeCore,
+    _positive,
+)
 from evgym.envs.single_base import CoreEnv
+from evgym.physics.battery import BatteryState
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import (
+    _N_OUT,
     BEVControls,
+    BEVState,
+    BEVStepResult,
     StepDemand,
     bev_step,
     feasible_gear,
     initial_state,
+    kernel_params,
 )
 from evgym.vehicles.kind import vehicle_params
 
@@ -201,6 +214,123 @@ class BEVCore(EpisodeCore):
             "gear": np.array(state.gear, dtype=np.int64),
             "time_in_gear_s": np.array(state.time_in_gear_s, dtype=float),
         }
+
+    # ---- compiled step (bev_kernels): the hooks above, fused into one call per step
+
+    _MODE_CODES = {"regen": bk.MODE_REGEN, "gear": bk.MODE_GEAR,
+                   "gear+regen": bk.MODE_GEAR_REGEN}
+
+    def _kernel_consts(self):
+        """What the compiled step needs besides the per-step arrays (built once)."""
+        consts = getattr(self, "_consts", None)
+        if consts is None:
+            kp = kernel_params(self.params)
+            tables = [kp.ratios, kp.efficiencies, kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc,
+                      kp.r_soc_factor, kp.c_soc_factor]
+            settings = np.zeros(bk.N_SETTINGS)
+            settings[bk.C_DT] = self.dt_s
+            settings[bk.C_MODE] = self._MODE_CODES[self.action_mode]
+            settings[bk.C_RULE] = float(self._gear_rule is not None)
+            settings[bk.C_HYSTERESIS] = DEFAULT_HYSTERESIS_W
+            settings[bk.C_SHIFT_PENALTY] = self.shift_penalty
+            settings[bk.C_UNMET_PENALTY] = self.unmet_penalty
+            settings[bk.C_ENERGY_UNIT] = ENERGY_UNIT_J
+            settings[bk.C_SOC_MIN] = self.soc_min
+            settings[bk.C_PREVIEW] = self.preview_steps
+            settings[bk.C_SCALES:] = (SPEED_SCALE_MPS, ACCEL_SCALE_MPS2, POWER_SCALE_W,
+                                      BATT_TEMP_SCALE_C, TIME_IN_GEAR_SCALE_S, AMBIENT_SCALE_C)
+            consts = self._consts = (
+                kp.rows, np.concatenate(tables), np.cumsum([t.size for t in tables]),
+                np.stack([self._speed, self._grade, self._amb, self._time_s]), settings,
+                np.stack([self.obs_low, self.obs_high]).astype(float),
+                int(self.route_steps.size))
+        return consts
+
+    def _route_columns(self, obs: np.ndarray, bounds: np.ndarray, n_route: int) -> None:
+        """Fill the route-preview columns of ``obs`` (clipped into ``bounds``)."""
+        if n_route:
+            obs[:, -n_route - 1:] = np.clip(self.route_features(), bounds[0, -n_route - 1:],
+                                            bounds[1, -n_route - 1:])
+
+    def step(self, actions: np.ndarray):
+        """:meth:`EpisodeCore.step` in one compiled call (:func:`bev_kernels.bev_env_step_k`).
+
+        Same results as the hooks (``controls_from_actions``, ``physics_step``,
+        ``reward_terms``, ``step_info``) and ``observe`` compute; the next
+        observation is made in the same call and kept for :meth:`observe`.
+        """
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        rows, tables, ends, cycles, settings, bounds, n_route = self._kernel_consts()
+        n = self.num_envs
+        st, b = self.state, self.state.battery
+        fb = np.empty((bk.N_FLOAT, n))
+        ib = np.empty((4, n), dtype=np.int64)
+        bb = np.empty((4, n), dtype=bool)
+        obs = np.empty((n, bounds.shape[1]), dtype=np.float32)
+        bk.bev_env_step_k(rows, tables, ends, cycles, self.cycle_index, self.k, self.end,
+                          self.amb_const, self.episode_step, b.soc, b.v1_v, b.v2_v, b.temp_c,
+                          st.gear, st.time_in_gear_s,
+                          np.asarray(actions, dtype=float).reshape(n, -1), settings, bounds,
+                          fb, ib, bb, obs)
+        f = list(fb)
+        gear = ib[bk.I_GEAR]
+        result = BEVStepResult(*f[:7], gear, bb[bk.B_OVERRIDDEN], bb[bk.B_SHIFTED],
+                               *f[7:_N_OUT])
+        s0 = bk.F_STATE
+        self.state = BEVState(battery=BatteryState(*f[s0:s0 + 4]), gear=gear.copy(),
+                              time_in_gear_s=f[s0 + 4])
+        d0 = bk.F_DEMAND
+        controls = BEVControls(gear=ib[bk.I_REQUESTED], regen_fraction=f[bk.F_FRAC])
+        self._last_physics = (StepDemand(*f[d0:d0 + 4], self.dt_s), controls, result)
+        self.k = ib[bk.I_K]
+        self.episode_step = ib[bk.I_EPISODE_STEP]
+        self._route_columns(obs, bounds, n_route)
+        self._next_obs = obs
+        self._now = f[bk.F_NOW:bk.F_NOW + 3]
+        r0, x0 = bk.F_REWARD, bk.F_EXTRA
+        terms = {"energy": f[r0 + 1], "shift": f[r0 + 2], "unmet": f[r0 + 3]}
+        info = {
+            "accel_mps2": f[x0], "wheel_power_w": result.wheel_power_w,
+            "batt_power_w": result.batt_power_w, "batt_energy_j": f[x0 + 1],
+            "batt_current_a": result.batt_current_a, "batt_voltage_v": result.batt_voltage_v,
+            "unmet_power_w": f[x0 + 2], "unmet_energy_j": f[x0 + 3],
+            "friction_brake_w": result.friction_brake_w, "regen_wheel_w": result.regen_wheel_w,
+            "mot_speed_radps": result.mot_speed_radps, "mot_torque_nm": result.mot_torque_nm,
+            "hvac_w": result.hvac_w, "shifted": result.shifted,
+            "gear_overridden": result.gear_overridden,
+            "gear_requested": controls.gear.copy(), "regen_fraction": f[bk.F_FRAC].copy(),
+        }
+        if self.record_history:
+            self._record_history(info, self.state)
+        return f[r0], bb[bk.B_TERMINATED], bb[bk.B_TRUNCATED], terms, info
+
+    def cycle_info(self) -> dict[str, np.ndarray]:
+        now = getattr(self, "_now", None)
+        if now is None:
+            return super().cycle_info()
+        return {"time_s": now[0].copy(), "speed_mps": now[1].copy(), "ambient_c": now[2].copy(),
+                "episode_step": self.episode_step.copy(),
+                "cycle": self._cycle_name_array[self.cycle_index]}
+
+    def reset_envs(self, indices, options=None) -> None:
+        self._next_obs = self._now = None  # what step() made no longer holds
+        super().reset_envs(indices, options)
+
+    def observe(self) -> np.ndarray:
+        """Observation of every env, float32 (num_envs, obs_dim), clipped into bounds."""
+        obs = getattr(self, "_next_obs", None)
+        if obs is not None:
+            return obs.copy()
+        rows, _, _, cycles, settings, bounds, n_route = self._kernel_consts()
+        st = self.state
+        obs = np.empty((self.num_envs, bounds.shape[1]), dtype=np.float32)
+        bk.bev_observe_k(rows, self.params.n_gears, cycles, self.cycle_index, self.k, self.end,
+                         self.amb_const, st.battery.soc, st.battery.temp_c, st.gear,
+                         st.time_in_gear_s, settings, bounds, obs)
+        self._route_columns(obs, bounds, n_route)
+        self._next_obs = obs
+        return obs.copy()
 
     def render_frame(self, i: int) -> np.ndarray:
         panels = [("soc", "SOC", 1.0), ("batt_power_w", "battery kW", 1e-3)]

@@ -609,14 +609,18 @@ class EpisodeCore(ABC):
         info = self.step_info(result, demand, controls)
         info.update(control_info)
         if self.record_history:
-            col = np.minimum(self.episode_step, next(iter(self.history.values())).shape[1] - 1)
-            rows = np.arange(self.num_envs)
-            state_info = self.state_info(next_state)
-            for key, trace in self.history.items():
-                src = info.get(key, state_info.get(key))
-                if src is not None:
-                    trace[rows, col] = np.asarray(src, dtype=float)
+            self._record_history(info, next_state)
         return reward, terminated, truncated, terms, info
+
+    def _record_history(self, info: dict, next_state) -> None:
+        """Write the step just taken into the traces of :attr:`history` (rendering)."""
+        col = np.minimum(self.episode_step, next(iter(self.history.values())).shape[1] - 1)
+        rows = np.arange(self.num_envs)
+        state_info = self.state_info(next_state)
+        for key, trace in self.history.items():
+            src = info.get(key, state_info.get(key))
+            if src is not None:
+                trace[rows, col] = np.asarray(src, dtype=float)
 
     def last_step_physics(self):
         """``(demand, controls, result)`` of the last :meth:`step`, or None before one.

@@ -16,6 +16,8 @@ from evgym.envs.core import check_action
 
 def _item(value, i: int = 0):
     """Element ``i`` of an info array as a plain Python value."""
+    if type(value) is np.ndarray and value.ndim == 1:
+        return value.item(i)  # a Python scalar (the object itself for object arrays)
     x = np.asarray(value)[i]
     return x.item() if isinstance(x, np.generic) else x
 

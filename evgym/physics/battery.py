@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import clip, fmax, fmin, interp, kernel, sign
+from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, interp, kernel, sign
 from evgym.physics.road_load import KELVIN_OFFSET
 
 STEFAN_BOLTZMANN = 5.670374419e-8
@@ -295,7 +295,7 @@ def battery_tables(p: BatteryParams) -> tuple[np.ndarray, ...]:
                  ("ocv_soc", "ocv_cell_v", "rc_soc", "r_soc_factor", "c_soc_factor"))
 
 
-@kernel
+@inline_kernel
 def pack_ocv_v_k(bp, ocv_soc, ocv_cell_v, soc: float, temp_c: float) -> float:
     """Scalar kernel of :func:`pack_ocv_v`."""
     cell = interp(clip(soc, 0.0, 1.0), ocv_soc, ocv_cell_v)
@@ -303,7 +303,7 @@ def pack_ocv_v_k(bp, ocv_soc, ocv_cell_v, soc: float, temp_c: float) -> float:
     return cell * bp[_NS]
 
 
-@kernel
+@inline_kernel
 def pack_rc_k(bp, rc_soc, r_soc_factor, c_soc_factor, soc: float, temp_c: float):
     """Scalar kernel of :func:`pack_rc`: (R0, R1, C1, R2, C2) of the pack."""
     s = clip(soc, 0.0, 1.0)
@@ -317,7 +317,7 @@ def pack_rc_k(bp, rc_soc, r_soc_factor, c_soc_factor, soc: float, temp_c: float)
             bp[_C2] * cs * cf)
 
 
-@kernel
+@inline_kernel
 def power_limits_w_k(bp, ocv_v: float, r0_ohm: float, soc: float, v1_v: float, v2_v: float,
                      dt_s: float):
     """Scalar kernel of :func:`power_limits_w` given OCV and R0 at the state;
@@ -346,7 +346,7 @@ def _rc_advance_k(v: float, r: float, c: float, current: float, dt: float) -> fl
     return v * decay + r * current * (1.0 - decay)
 
 
-@kernel
+@inline_kernel
 def battery_step_k(bp, ocv_v: float, rc, p_dis_w: float, p_ch_w: float, soc: float,
                    v1_v: float, v2_v: float, temp_c: float, power_w: float, ambient_c: float,
                    dt_s: float, thermal_substeps: int):

@@ -20,15 +20,84 @@ The helpers here reproduce numpy's semantics where numpy's differ from Python's:
 
 from __future__ import annotations
 
+import hashlib
+from pathlib import Path
+
 import numba
 import numpy as np
+from numba.core import caching as _caching
 
-__all__ = ["broadcast_kernel", "clip", "fmax", "fmin", "interp", "kernel", "sign"]
+_EVGYM_DIR = Path(__file__).resolve().parents[1]
+
+
+def _kernel_sources_digest() -> bytes:
+    """SHA-256 over every evgym source file that defines or calls kernels.
+
+    numba stamps a cached function with its own file only, so a kernel whose callee
+    (in another file) changed would load stale machine code; evgym's kernels are
+    stamped with all of their files together instead (:class:`_EvgymInTreeLocator`).
+    """
+    h = hashlib.sha256(numba.__version__.encode())
+    for path in sorted(_EVGYM_DIR.rglob("*.py")):
+        text = path.read_bytes()
+        if path.name == "compiled.py" or b"evgym.physics.compiled" in text:
+            h.update(str(path.relative_to(_EVGYM_DIR)).encode())
+            h.update(text)
+    return h.digest()
+
+
+_DIGEST: list[bytes] = []
+
+
+class _EvgymStampMixin:
+    """Cache stamp of an evgym kernel: the digest of all kernel sources."""
+
+    @classmethod
+    def from_function(cls, py_func, py_file):
+        if not Path(py_file).resolve().is_relative_to(_EVGYM_DIR):
+            return None
+        return super().from_function(py_func, py_file)
+
+    def get_source_stamp(self):
+        if not _DIGEST:
+            _DIGEST.append(_kernel_sources_digest())
+        return _DIGEST[0]
+
+
+class _EvgymUserProvidedLocator(_EvgymStampMixin, _caching.UserProvidedCacheLocator):
+    """In ``NUMBA_CACHE_DIR`` when the user sets it, evgym's stamp."""
+
+
+class _EvgymInTreeLocator(_EvgymStampMixin, _caching.InTreeCacheLocator):
+    """In the package's ``__pycache__`` (numba's default place), evgym's stamp."""
+
+
+class _EvgymUserWideLocator(_EvgymStampMixin, _caching.UserWideCacheLocator):
+    """In the user's cache folder (a read-only install), evgym's stamp."""
+
+
+def _install_locators() -> None:
+    classes = getattr(getattr(_caching, "CacheImpl", None), "_locator_classes", None)
+    if isinstance(classes, list) and _EvgymInTreeLocator not in classes:
+        classes[0:0] = [_EvgymUserProvidedLocator, _EvgymInTreeLocator, _EvgymUserWideLocator]
+
+
+_install_locators()
+
+__all__ = ["broadcast_kernel", "clip", "fmax", "fmin", "inline_kernel", "interp", "kernel",
+           "sign"]
 
 
 def kernel(fn):
     """Compile ``fn`` as an evgym physics kernel (nopython, cached on disk, no fastmath)."""
     return numba.njit(cache=True, nogil=True)(fn)
+
+
+def inline_kernel(fn):
+    """:func:`kernel` for a small scalar kernel that takes arrays: inlined into its
+    callers at numba's IR level (a call with array arguments costs tens of ns in
+    reference counting, more than the kernel's arithmetic)."""
+    return numba.njit(cache=True, nogil=True, inline="always")(fn)
 
 
 @kernel
@@ -67,7 +136,7 @@ def sign(x: float) -> float:
     return x
 
 
-@kernel
+@inline_kernel
 def interp(x: float, xp: np.ndarray, fp: np.ndarray) -> float:
     """``np.interp(x, xp, fp)`` for increasing ``xp``: linear, end values held."""
     n = xp.shape[0]

@@ -23,7 +23,7 @@ from evgym.config import param
 from evgym.physics import battery as batt
 from evgym.physics.auxiliaries import AuxParams, hvac_power_w_k
 from evgym.physics.brakes import RegenParams, split_braking_w_k
-from evgym.physics.compiled import clip, fmax, fmin, kernel
+from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
 from evgym.physics.gearbox import GearboxParams
 from evgym.physics.inverter import InverterParams, inverter_loss_w_k, inverter_phase_current_a_k
 from evgym.physics.machine import MachineParams, machine_loss_w_k, max_torque_nm_k
@@ -223,7 +223,7 @@ def kernel_params(p: BEVParams) -> BEVKernelParams:
 
 # ----------------------------------------------------------------- compiled kernels
 
-@kernel
+@inline_kernel
 def feasible_gear_k(ratios, wheel_radius_m: float, max_speed_radps: float, requested: int,
                     v_mps: float):
     """Scalar kernel of :func:`feasible_gear`: (gear, overridden)."""
@@ -334,8 +334,13 @@ def bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_fac
     # for the braking torque x = -T >= 0 by Newton's method. f is convex in x, so
     # starting on the safe side (x0 from the no-torque loss, f(x0) >= 0) every
     # iterate stays at or below the root: the bus is never asked to take too much.
-    elec, _, _ = _traction_electrical_w_k(q, w, t_regen, v_dc)
-    if elec < charge_floor and t_regen < 0.0:
+    # (without a braking torque nothing is limited: the traction side needs no check)
+    elec, mot_loss, inv_loss = 0.0, 0.0, 0.0
+    over = False
+    if t_regen < 0.0:
+        elec, mot_loss, inv_loss = _traction_electrical_w_k(q, w, t_regen, v_dc)
+        over = elec < charge_floor
+    if over:
         _, m0, i0 = _traction_electrical_w_k(q, w, -0.0, v_dc)
         x = fmax((-charge_floor + (m0 + i0)) / w_safe, 0.0)
         x = fmin(x, -t_regen)
@@ -359,7 +364,8 @@ def bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_fac
     regen_wheel = at_wheel if braking else 0.0
     friction = at_wheel - wheel if braking else 0.0
 
-    elec, mot_loss, inv_loss = _traction_electrical_w_k(q, w, torque, v_dc)
+    if over or not braking or t_regen >= 0.0:  # else: the torque priced above
+        elec, mot_loss, inv_loss = _traction_electrical_w_k(q, w, torque, v_dc)
     # what the bus cannot take of an upshift's rotor energy is burnt in the synchroniser
     sync_bus = fmax(sync, -fmax(p_ch_max + loads + elec, 0.0))
     gb_loss = gb_loss + (sync_bus - sync)

@@ -273,37 +273,50 @@ class BEVCore(EpisodeCore):
                           st.gear, st.time_in_gear_s,
                           np.asarray(actions, dtype=float).reshape(n, -1), settings, bounds,
                           fb, ib, bb, obs)
-        f = list(fb)
         gear = ib[bk.I_GEAR]
-        result = BEVStepResult(*f[:7], gear, bb[bk.B_OVERRIDDEN], bb[bk.B_SHIFTED],
-                               *f[7:_N_OUT])
         s0 = bk.F_STATE
-        self.state = BEVState(battery=BatteryState(*f[s0:s0 + 4]), gear=gear.copy(),
-                              time_in_gear_s=f[s0 + 4])
-        d0 = bk.F_DEMAND
-        controls = BEVControls(gear=ib[bk.I_REQUESTED], regen_fraction=f[bk.F_FRAC])
-        self._last_physics = (StepDemand(*f[d0:d0 + 4], self.dt_s), controls, result)
+        self.state = BEVState(battery=BatteryState(fb[s0], fb[s0 + 1], fb[s0 + 2], fb[s0 + 3]),
+                              time_in_gear_s=fb[s0 + 4], gear=gear.copy())
+        self._physics_blocks = (fb, ib, bb)  # _last_physics is built from them on demand
         self.k = ib[bk.I_K]
         self.episode_step = ib[bk.I_EPISODE_STEP]
         self._route_columns(obs, bounds, n_route)
         self._next_obs = obs
-        self._now = f[bk.F_NOW:bk.F_NOW + 3]
+        self._now = fb[bk.F_NOW:bk.F_NOW + 3]
         r0, x0 = bk.F_REWARD, bk.F_EXTRA
-        terms = {"energy": f[r0 + 1], "shift": f[r0 + 2], "unmet": f[r0 + 3]}
+        terms = {"energy": fb[r0 + 1], "shift": fb[r0 + 2], "unmet": fb[r0 + 3]}
         info = {
-            "accel_mps2": f[x0], "wheel_power_w": result.wheel_power_w,
-            "batt_power_w": result.batt_power_w, "batt_energy_j": f[x0 + 1],
-            "batt_current_a": result.batt_current_a, "batt_voltage_v": result.batt_voltage_v,
-            "unmet_power_w": f[x0 + 2], "unmet_energy_j": f[x0 + 3],
-            "friction_brake_w": result.friction_brake_w, "regen_wheel_w": result.regen_wheel_w,
-            "mot_speed_radps": result.mot_speed_radps, "mot_torque_nm": result.mot_torque_nm,
-            "hvac_w": result.hvac_w, "shifted": result.shifted,
-            "gear_overridden": result.gear_overridden,
-            "gear_requested": controls.gear.copy(), "regen_fraction": f[bk.F_FRAC].copy(),
+            "accel_mps2": fb[x0], "wheel_power_w": fb[0], "batt_power_w": fb[15],
+            "batt_energy_j": fb[x0 + 1], "batt_current_a": fb[16], "batt_voltage_v": fb[17],
+            "unmet_power_w": fb[x0 + 2], "unmet_energy_j": fb[x0 + 3],
+            "friction_brake_w": fb[5], "regen_wheel_w": fb[6], "mot_speed_radps": fb[9],
+            "mot_torque_nm": fb[10], "hvac_w": fb[14], "shifted": bb[bk.B_SHIFTED],
+            "gear_overridden": bb[bk.B_OVERRIDDEN],
+            "gear_requested": ib[bk.I_REQUESTED].copy(), "regen_fraction": fb[bk.F_FRAC].copy(),
         }
         if self.record_history:
             self._record_history(info, self.state)
-        return f[r0], bb[bk.B_TERMINATED], bb[bk.B_TRUNCATED], terms, info
+        return fb[r0], bb[bk.B_TERMINATED], bb[bk.B_TRUNCATED], terms, info
+
+    @property
+    def _last_physics(self):
+        """(demand, controls, result) of the last step; built from the compiled step's
+        blocks when first asked for (most steps never are)."""
+        blocks = self.__dict__.get("_physics_blocks")
+        if blocks is not None:
+            fb, ib, bb = blocks
+            f = list(fb)
+            result = BEVStepResult(*f[:7], ib[bk.I_GEAR], bb[bk.B_OVERRIDDEN],
+                                   bb[bk.B_SHIFTED], *f[7:_N_OUT])
+            d0 = bk.F_DEMAND
+            controls = BEVControls(gear=ib[bk.I_REQUESTED], regen_fraction=f[bk.F_FRAC])
+            self._last_physics = (StepDemand(*f[d0:d0 + 4], self.dt_s), controls, result)
+        return self.__dict__.get("_last_physics_value")
+
+    @_last_physics.setter
+    def _last_physics(self, value) -> None:
+        self.__dict__["_last_physics_value"] = value
+        self.__dict__["_physics_blocks"] = None
 
     def cycle_info(self) -> dict[str, np.ndarray]:
         now = getattr(self, "_now", None)

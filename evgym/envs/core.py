@@ -227,6 +227,10 @@ def check_batch_actions(space: spaces.Space, actions, num_envs: int | None) -> n
         raise ValueError(f"action{where} {actions!r}{who} is not in the action space "
                          f"{space}: {reason}")
 
+    if (num_envs is None and type(space) is spaces.Discrete
+            and isinstance(actions, (int, np.integer)) and not isinstance(actions, bool)
+            and space.start <= actions < space.start + space.n):
+        return np.asarray(actions, dtype=np.int64)  # the common case, in one test
     if isinstance(space, (spaces.Discrete, spaces.MultiDiscrete)):
         multi = isinstance(space, spaces.MultiDiscrete)
         shape = lead + space.shape  # Discrete: ()
@@ -255,6 +259,9 @@ def check_batch_actions(space: spaces.Space, actions, num_envs: int | None) -> n
         if arr.dtype.kind not in "iubf":
             fail(f"expected real numbers, got dtype {arr.dtype}")
         x = arr.astype(np.float64)
+        # one pass for the common case (every entry finite and in bounds; NaN fails both)
+        if ((x >= space.low) & (x <= space.high)).all() and np.isfinite(x).all():
+            return x
         flat = x.reshape(num_envs if lead else 1, -1)
         nonfinite = ~np.isfinite(flat).all(axis=1)
         if nonfinite.any():

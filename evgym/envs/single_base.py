@@ -54,8 +54,10 @@ class CoreEnv(gym.Env):
             raise RuntimeError("the episode has ended (terminated or truncated); "
                                "call reset() before step()")
         reward, terminated, truncated, terms, step_info = self.core.step(a[None])
-        info = {k: _item(v) for k, v in step_info.items()}
-        info.update({k: _item(v) for k, v in self.core.info_now().items()})
+        info = {k: v.item(0) if type(v) is np.ndarray and v.ndim == 1 else _item(v)
+                for k, v in step_info.items()}
+        info.update({k: v.item(0) if type(v) is np.ndarray and v.ndim == 1 else _item(v)
+                     for k, v in self.core.info_now().items()})
         info["rewards"] = {k: float(v[0]) for k, v in terms.items()}
         term, trunc = bool(terminated[0]), bool(truncated[0])
         self._done = term or trunc

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import clip, kernel
+from evgym.physics.compiled import broadcast_kernel, clip, kernel
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -45,11 +45,18 @@ def hvac_power_w_k(hvac_enabled: float, heater_off_above_c: float, heater_w_per_
     return heat + cool if hvac_enabled != 0.0 else 0.0
 
 
+def _hvac_power_w_e(enabled, heater_off_above_c, heater_w_per_c, heater_max_w, ac_on_above_c,
+                    ac_w_per_c, ac_max_w, ambient_c):
+    return hvac_power_w_k(enabled, heater_off_above_c, heater_w_per_c, heater_max_w,
+                          ac_on_above_c, ac_w_per_c, ac_max_w, ambient_c)
+
+
+_HVAC = broadcast_kernel(_hvac_power_w_e, 8)
+
+
 def hvac_power_w(p: AuxParams, ambient_c) -> np.ndarray:
-    t = np.asarray(ambient_c, dtype=float)
-    heat = np.clip(p.heater_w_per_c * (p.heater_off_above_c - t), 0.0, p.heater_max_w)
-    cool = np.clip(p.ac_w_per_c * (t - p.ac_on_above_c), 0.0, p.ac_max_w)
-    return np.where(p.hvac_enabled, heat + cool, 0.0)
+    return _HVAC(p.hvac_enabled, p.heater_off_above_c, p.heater_w_per_c, p.heater_max_w,
+                 p.ac_on_above_c, p.ac_w_per_c, p.ac_max_w, ambient_c)
 
 
 def accessory_power_w(p: AuxParams, shape) -> np.ndarray:

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import clip, fmax, fmin, kernel
+from evgym.physics.compiled import broadcast_kernel, clip, fmax, fmin, kernel
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,11 +51,23 @@ def split_braking_w_k(cutoff_speed_mps: float, full_speed_mps: float, soc_max: f
     return demand * frac * regen_factor_k(cutoff_speed_mps, full_speed_mps, v_mps) * allowed
 
 
+def _regen_factor_e(cutoff_speed_mps, full_speed_mps, v_mps):
+    return regen_factor_k(cutoff_speed_mps, full_speed_mps, v_mps)
+
+
+def _split_braking_w_e(cutoff_speed_mps, full_speed_mps, soc_max, brake_power_w, v_mps,
+                       fraction, soc):
+    return split_braking_w_k(cutoff_speed_mps, full_speed_mps, soc_max, brake_power_w, v_mps,
+                             fraction, soc)
+
+
+_REGEN_FACTOR = broadcast_kernel(_regen_factor_e, 3)
+_SPLIT_BRAKING = broadcast_kernel(_split_braking_w_e, 7)
+
+
 def regen_factor(p: RegenParams, v_mps) -> np.ndarray:
     """Speed-dependent share of braking power that may be regenerated (0..1)."""
-    v = np.asarray(v_mps, dtype=float)
-    span = np.maximum(p.full_speed_mps - p.cutoff_speed_mps, 1e-9)
-    return np.clip((v - p.cutoff_speed_mps) / span, 0.0, 1.0)
+    return _REGEN_FACTOR(p.cutoff_speed_mps, p.full_speed_mps, v_mps)
 
 
 def split_braking(p: RegenParams, brake_power_w, v_mps, fraction, soc):
@@ -64,7 +76,5 @@ def split_braking(p: RegenParams, brake_power_w, v_mps, fraction, soc):
     Machine and battery limits are applied by the caller, which then books the
     difference to friction.
     """
-    demand = np.minimum(np.asarray(brake_power_w, dtype=float), 0.0)
-    frac = np.clip(np.asarray(fraction, dtype=float), 0.0, 1.0)
-    allowed = np.where(np.asarray(soc, dtype=float) < p.soc_max, 1.0, 0.0)
-    return demand * frac * regen_factor(p, v_mps) * allowed
+    return _SPLIT_BRAKING(p.cutoff_speed_mps, p.full_speed_mps, p.soc_max, brake_power_w,
+                          v_mps, fraction, soc)

@@ -157,11 +157,29 @@ def interp(x: float, xp: np.ndarray, fp: np.ndarray) -> float:
     return slope * (x - xp[lo]) + fp[lo]
 
 
-def broadcast_kernel(scalar_kernel, n_args: int):
+class broadcast_kernel:  # noqa: N801 (a decorator-like factory, named as a function)
     """A numpy ufunc (broadcasting, float64) that applies ``scalar_kernel`` elementwise.
 
-    The numpy-facing component functions use it, so arrays (and batched
-    parameters) go through the very kernel the vehicle steps call.
+    ``scalar_kernel`` is a plain Python function (not a compiled kernel: numba would
+    cache both under one name) that calls the kernel.
+
+    The numpy-facing component functions call it, so arrays (and batched
+    parameters, which broadcast like any other argument) go through the very
+    kernel the vehicle steps call. The ufunc is compiled on its first call (cached
+    on disk like the kernels).
     """
-    sig = "float64(" + ", ".join(["float64"] * n_args) + ")"
-    return numba.vectorize([sig], cache=True, nopython=True)(scalar_kernel)
+
+    def __init__(self, scalar_kernel, n_args: int):
+        self._fn = scalar_kernel
+        self._sig = "float64(" + ", ".join(["float64"] * n_args) + ")"
+        self._ufunc = None
+        self.__doc__ = self._fn.__doc__
+
+    def __call__(self, *args):
+        if self._ufunc is None:
+            self._ufunc = numba.vectorize([self._sig], cache=True, nopython=True)(self._fn)
+        # numpy checks the FP status flags after the loop; the compiled loop leaves the
+        # invalid flag set on inputs (inf / NaN rows of candidate grids that callers mask
+        # out) where the former numpy arithmetic raised no warning, so it is not reported
+        with np.errstate(invalid="ignore"):
+            return self._ufunc(*args)

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import fmax, kernel
-from evgym.physics.machine import MachineParams, machine_loss_w, phase_current_a, phase_current_a_k
+from evgym.physics.compiled import broadcast_kernel, fmax, kernel
+from evgym.physics.machine import MachineParams, machine_loss_w, phase_current_a_k
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -113,6 +113,22 @@ def inverter_loss_w_k(constant_loss_w: float, linear_loss_w_per_a: float,
     return constant_loss_w + linear_loss_w_per_a * v_ratio * i + quadratic_loss_w_per_a2 * i * i
 
 
+def _inverter_phase_current_a_e(kt, fw_speed, fw_current, speed_radps, torque_nm,
+                                dc_voltage_v, machine_loss_w):
+    return inverter_phase_current_a_k(kt, fw_speed, fw_current, speed_radps, torque_nm,
+                                      dc_voltage_v, machine_loss_w)
+
+
+def _inverter_loss_w_e(constant_loss_w, linear, quadratic, reference_v, phase_current_a,
+                       dc_voltage_v, enabled):
+    return inverter_loss_w_k(constant_loss_w, linear, quadratic, reference_v,
+                             phase_current_a, dc_voltage_v, enabled != 0.0)
+
+
+_INVERTER_CURRENT = broadcast_kernel(_inverter_phase_current_a_e, 7)
+_INVERTER_LOSS = broadcast_kernel(_inverter_loss_w_e, 7)
+
+
 def inverter_phase_current_a(machine: MachineParams, speed_radps, torque_nm, dc_voltage_v,
                              loss_w=None):
     """RMS phase current through the bridge at each (speed, torque, DC voltage).
@@ -123,22 +139,17 @@ def inverter_phase_current_a(machine: MachineParams, speed_radps, torque_nm, dc_
     ``loss_w``: the machine loss at these points if the caller has it already
     (else computed here).
     """
-    w = np.asarray(speed_radps, dtype=float)
-    t = np.asarray(torque_nm, dtype=float)
-    loss = machine_loss_w(machine, w, t) if loss_w is None else np.asarray(loss_w, dtype=float)
-    ac_w = t * w + loss
-    v_max = 3.0 * SIX_STEP_PHASE_RMS_PER_VDC * np.maximum(np.asarray(dc_voltage_v, dtype=float),
-                                                          1e-9)
-    return np.maximum(phase_current_a(machine, w, t), np.abs(ac_w) / v_max)
+    loss = machine_loss_w(machine, speed_radps, torque_nm) if loss_w is None else loss_w
+    return _INVERTER_CURRENT(machine.torque_constant_nm_per_a,
+                             machine.field_weakening_speed_radps,
+                             machine.field_weakening_current_a, speed_radps, torque_nm,
+                             dc_voltage_v, loss)
 
 
 def inverter_loss_w(p: InverterParams, phase_current_a, dc_voltage_v, enabled):
     """Inverter loss (W >= 0); ``enabled`` False (machine idle) gives zero."""
-    i = np.abs(np.asarray(phase_current_a, dtype=float))
-    v_ratio = np.asarray(dc_voltage_v, dtype=float) / p.reference_voltage_v
-    loss = (p.constant_loss_w + p.linear_loss_w_per_a * v_ratio * i
-            + p.quadratic_loss_w_per_a2 * i * i)
-    return np.where(enabled, loss, 0.0)
+    return _INVERTER_LOSS(p.constant_loss_w, p.linear_loss_w_per_a, p.quadratic_loss_w_per_a2,
+                          p.reference_voltage_v, phase_current_a, dc_voltage_v, enabled)
 
 
 # Device data (typical values at Tj = 150 degC) of Semikron's 600 V trench IGBT3

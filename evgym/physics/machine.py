@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import clip, fmax, fmin, kernel
+from evgym.physics.compiled import broadcast_kernel, clip, fmax, fmin, kernel
 
 RPM_TO_RADPS = 2.0 * np.pi / 60.0
 
@@ -115,35 +115,45 @@ def machine_loss_w_k(torque_constant_nm_per_a: float, field_weakening_speed_radp
     return (copper + iron + windage + const) * loss_scale
 
 
+def _max_torque_nm_e(peak_torque_nm, peak_power_w, max_speed_radps, speed_radps):
+    return max_torque_nm_k(peak_torque_nm, peak_power_w, max_speed_radps, speed_radps)
+
+
+def _phase_current_a_e(kt, fw_speed, fw_current, speed_radps, torque_nm):
+    return phase_current_a_k(kt, fw_speed, fw_current, speed_radps, torque_nm)
+
+
+def _machine_loss_w_e(kt, fw_speed, fw_current, r_s, hyst, eddy, windage, const, scale,
+                      speed_radps, torque_nm):
+    return machine_loss_w_k(kt, fw_speed, fw_current, r_s, hyst, eddy, windage, const, scale,
+                            speed_radps, torque_nm)
+
+
+_MAX_TORQUE = broadcast_kernel(_max_torque_nm_e, 4)
+_PHASE_CURRENT = broadcast_kernel(_phase_current_a_e, 5)
+_MACHINE_LOSS = broadcast_kernel(_machine_loss_w_e, 11)
+
+
 def max_torque_nm(p: MachineParams, speed_radps: np.ndarray) -> np.ndarray:
-    """Torque envelope magnitude at ``speed_radps`` (same for motoring and generating)."""
-    w = np.abs(np.asarray(speed_radps, dtype=float))
-    t = np.minimum(p.peak_torque_nm, p.peak_power_w / np.maximum(w, 1e-9))
-    # a relative tolerance keeps speeds clipped to the limit elsewhere (e.g. an engine
-    # speed window edge) from reading as overspeed through rounding
-    return np.where(w <= p.max_speed_radps * (1.0 + 1e-9), t, 0.0)
+    """Torque envelope magnitude at ``speed_radps`` (same for motoring and generating).
+
+    A relative tolerance (1e-9) keeps speeds clipped to the limit elsewhere (e.g. an
+    engine speed window edge) from reading as overspeed through rounding."""
+    return _MAX_TORQUE(p.peak_torque_nm, p.peak_power_w, p.max_speed_radps, speed_radps)
 
 
 def phase_current_a(p: MachineParams, speed_radps: np.ndarray, torque_nm: np.ndarray):
     """RMS phase current: torque-producing plus field-weakening components."""
-    w = np.abs(np.asarray(speed_radps, dtype=float))
-    i_q = np.abs(np.asarray(torque_nm, dtype=float)) / p.torque_constant_nm_per_a
-    fw = np.clip(1.0 - p.field_weakening_speed_radps / np.maximum(w, 1e-9), 0.0, 1.0)
-    i_d = p.field_weakening_current_a * fw
-    return np.sqrt(i_q * i_q + i_d * i_d)
+    return _PHASE_CURRENT(p.torque_constant_nm_per_a, p.field_weakening_speed_radps,
+                          p.field_weakening_current_a, speed_radps, torque_nm)
 
 
 def machine_loss_w(p: MachineParams, speed_radps: np.ndarray, torque_nm: np.ndarray):
     """Total loss (W, >= 0) at each (speed, torque); zero at standstill with no torque."""
-    w = np.abs(np.asarray(speed_radps, dtype=float))
-    t = np.asarray(torque_nm, dtype=float)
-    i = phase_current_a(p, w, t)
-    copper = 3.0 * p.stator_resistance_ohm * i * i
-    iron = p.hysteresis_w_per_radps * w + p.eddy_w_per_radps2 * w * w
-    windage = p.windage_w_per_radps3 * w**3
-    spinning = (w > 1e-6) | (np.abs(t) > 1e-9)
-    const = np.where(spinning, p.constant_loss_w, 0.0)
-    return (copper + iron + windage + const) * p.loss_scale
+    return _MACHINE_LOSS(p.torque_constant_nm_per_a, p.field_weakening_speed_radps,
+                         p.field_weakening_current_a, p.stator_resistance_ohm,
+                         p.hysteresis_w_per_radps, p.eddy_w_per_radps2, p.windage_w_per_radps3,
+                         p.constant_loss_w, p.loss_scale, speed_radps, torque_nm)
 
 
 def machine_electrical_power_w(p: MachineParams, speed_radps, torque_nm):

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import kernel
+from evgym.physics.compiled import broadcast_kernel, kernel
 
 GRAVITY_MPS2 = 9.80665
 KELVIN_OFFSET = 273.15
@@ -70,13 +70,29 @@ class RoadLoadParams:
         return self.mass_kg * (1.0 + self.rotating_mass_fraction)
 
 
+@kernel
+def c_coefficient_k(c_n_per_mps2: float, c_ref_temp_c: float, air_density_correction: float,
+                    air_density_exponent: float, ambient_c: float) -> float:
+    """Scalar kernel of :func:`c_coefficient` (``air_density_correction`` 0 or 1)."""
+    if air_density_correction == 0.0:
+        return c_n_per_mps2
+    ratio = (c_ref_temp_c + KELVIN_OFFSET) / (ambient_c + KELVIN_OFFSET)
+    return c_n_per_mps2 * ratio ** air_density_exponent
+
+
+def _c_coefficient_e(c_n_per_mps2, c_ref_temp_c, air_density_correction, air_density_exponent,
+                     ambient_c):
+    return c_coefficient_k(c_n_per_mps2, c_ref_temp_c, air_density_correction,
+                           air_density_exponent, ambient_c)
+
+
+_C_COEFFICIENT = broadcast_kernel(_c_coefficient_e, 5)
+
+
 def c_coefficient(params: RoadLoadParams, ambient_c: np.ndarray) -> np.ndarray:
     """Aerodynamic C corrected for air density at ``ambient_c`` (eq. 18)."""
-    ambient_c = np.asarray(ambient_c, dtype=float)
-    if not params.air_density_correction:
-        return np.broadcast_to(np.asarray(params.c_n_per_mps2, dtype=float), ambient_c.shape)
-    ratio = (params.c_ref_temp_c + KELVIN_OFFSET) / (ambient_c + KELVIN_OFFSET)
-    return params.c_n_per_mps2 * ratio ** params.air_density_exponent
+    return _C_COEFFICIENT(params.c_n_per_mps2, params.c_ref_temp_c,
+                          params.air_density_correction, params.air_density_exponent, ambient_c)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -91,40 +107,6 @@ class RoadForces:
     @property
     def total_n(self) -> np.ndarray:
         return self.rolling_n + self.aero_n + self.grade_n + self.inertia_n
-
-
-def road_forces(
-    params: RoadLoadParams,
-    v_mean_mps: np.ndarray,
-    accel_mps2: np.ndarray,
-    grade: np.ndarray,
-    ambient_c: np.ndarray,
-    extra_mass_kg: float | np.ndarray = 0.0,
-) -> RoadForces:
-    """Forces opposing motion at step-mean speed; resistances vanish at standstill.
-
-    ``extra_mass_kg`` adds to the test mass (e.g. a two-speed gearbox's +15 kg); it
-    raises the rolling term A in proportion, as well as grade and inertia forces.
-    """
-    v = np.asarray(v_mean_mps, dtype=float)
-    moving = v > 1e-6
-    mass = params.mass_kg + extra_mass_kg
-    # A is mostly tyre rolling resistance, proportional to the normal load: it scales
-    # with added mass; B (bearings, gears, speed-dependent tyre loss) does not
-    a_n = params.a_n * mass / params.mass_kg
-    amb = np.asarray(ambient_c, dtype=float)
-    a_n = a_n * (1.0 + params.rolling_temp_coeff_per_c * (params.rolling_ref_temp_c - amb))
-    rolling = np.where(moving, a_n + params.b_n_per_mps * v, 0.0)
-    v_air = v + params.headwind_mps  # air speed over the body
-    aero = np.where(moving, c_coefficient(params, amb) * v_air * np.abs(v_air), 0.0)
-    theta = np.arctan(np.asarray(grade, dtype=float) + params.grade_offset)
-    grade_n = np.where(moving, mass * GRAVITY_MPS2 * np.sin(theta), 0.0)
-    inertia = mass * (1.0 + params.rotating_mass_fraction) * np.asarray(accel_mps2, dtype=float)
-    # every force on the broadcast batch shape, whichever input carried it
-    shape = np.broadcast_shapes(rolling.shape, aero.shape, grade_n.shape, inertia.shape)
-    rolling, aero, grade_n, inertia = (x if x.shape == shape else np.broadcast_to(x, shape).copy()
-                                       for x in (rolling, aero, grade_n, inertia))
-    return RoadForces(rolling_n=rolling, aero_n=aero, grade_n=grade_n, inertia_n=inertia)
 
 
 @kernel
@@ -143,15 +125,53 @@ def road_forces_n(a_n: float, b_n_per_mps: float, c_n_per_mps2: float, c_ref_tem
     a = a * (1.0 + rolling_temp_coeff_per_c * (rolling_ref_temp_c - ambient_c))
     rolling = a + b_n_per_mps * v if moving else 0.0
     v_air = v + headwind_mps
-    if air_density_correction != 0.0:
-        ratio = (c_ref_temp_c + KELVIN_OFFSET) / (ambient_c + KELVIN_OFFSET)
-        c = c_n_per_mps2 * ratio ** air_density_exponent
-    else:
-        c = c_n_per_mps2
+    c = c_coefficient_k(c_n_per_mps2, c_ref_temp_c, air_density_correction,
+                        air_density_exponent, ambient_c)
     aero = c * v_air * np.abs(v_air) if moving else 0.0
     grade_n = mass * GRAVITY_MPS2 * np.sin(np.arctan(grade + grade_offset)) if moving else 0.0
     inertia = mass * (1.0 + rotating_mass_fraction) * accel_mps2
     return rolling, aero, grade_n, inertia
+
+
+def _road_force_e(which, a_n, b_n_per_mps, c_n_per_mps2, c_ref_temp_c, mass_kg,
+                  rotating_mass_fraction, air_density_correction, air_density_exponent,
+                  rolling_temp_coeff_per_c, rolling_ref_temp_c, headwind_mps, grade_offset,
+                  extra_mass_kg, v_mean_mps, accel_mps2, grade, ambient_c):
+    """Force ``which`` (0 rolling, 1 aero, 2 grade, 3 inertia) of :func:`road_forces_n`."""
+    f = road_forces_n(a_n, b_n_per_mps, c_n_per_mps2, c_ref_temp_c, mass_kg,
+                      rotating_mass_fraction, air_density_correction, air_density_exponent,
+                      rolling_temp_coeff_per_c, rolling_ref_temp_c, headwind_mps, grade_offset,
+                      extra_mass_kg, v_mean_mps, accel_mps2, grade, ambient_c)
+    return f[np.int64(which)]
+
+
+_ROAD_FORCE = broadcast_kernel(_road_force_e, 18)
+
+
+def road_forces(
+    params: RoadLoadParams,
+    v_mean_mps: np.ndarray,
+    accel_mps2: np.ndarray,
+    grade: np.ndarray,
+    ambient_c: np.ndarray,
+    extra_mass_kg: float | np.ndarray = 0.0,
+) -> RoadForces:
+    """Forces opposing motion at step-mean speed; resistances vanish at standstill.
+
+    ``extra_mass_kg`` adds to the test mass (e.g. a two-speed gearbox's +15 kg); it
+    raises the rolling term A in proportion (A is mostly tyre rolling resistance,
+    proportional to the normal load; B, bearings and gears, is not), as well as grade
+    and inertia forces. Every force has the broadcast shape of all the inputs
+    (the kernel :func:`road_forces_n`, elementwise).
+    """
+    p = params
+    args = (p.a_n, p.b_n_per_mps, p.c_n_per_mps2, p.c_ref_temp_c, p.mass_kg,
+            p.rotating_mass_fraction, p.air_density_correction, p.air_density_exponent,
+            p.rolling_temp_coeff_per_c, p.rolling_ref_temp_c, p.headwind_mps, p.grade_offset,
+            extra_mass_kg, v_mean_mps, accel_mps2, grade, ambient_c)
+    rolling, aero, grade_n, inertia = (np.asarray(_ROAD_FORCE(float(i), *args))
+                                       for i in range(4))
+    return RoadForces(rolling_n=rolling, aero_n=aero, grade_n=grade_n, inertia_n=inertia)
 
 
 def coast_down_decel_mps2(params: RoadLoadParams, v_mps: np.ndarray,

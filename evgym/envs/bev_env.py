@@ -281,8 +281,9 @@ class BEVCore(EpisodeCore):
         self.k = ib[bk.I_K]
         self.episode_step = ib[bk.I_EPISODE_STEP]
         self._route_columns(obs, bounds, n_route)
-        self._next_obs = obs
-        self._now = fb[bk.F_NOW:bk.F_NOW + 3]
+        # what observe and cycle_info will be asked for next, valid while the state
+        # and the positions are these (any other step or reset replaces them)
+        self._made = (self.state, self.k, obs, fb[bk.F_NOW:bk.F_NOW + 3])
         r0, x0 = bk.F_REWARD, bk.F_EXTRA
         terms = {"energy": fb[r0 + 1], "shift": fb[r0 + 2], "unmet": fb[r0 + 3]}
         info = {
@@ -318,23 +319,31 @@ class BEVCore(EpisodeCore):
         self.__dict__["_last_physics_value"] = value
         self.__dict__["_physics_blocks"] = None
 
+    def _made_by_step(self):
+        """(observation, now block) the last compiled step made, if they still hold."""
+        made = getattr(self, "_made", None)
+        if made is None or made[0] is not self.state or made[1] is not self.k:
+            return None
+        return made[2], made[3]
+
     def cycle_info(self) -> dict[str, np.ndarray]:
-        now = getattr(self, "_now", None)
-        if now is None:
+        made = self._made_by_step()
+        if made is None:
             return super().cycle_info()
+        now = made[1]
         return {"time_s": now[0].copy(), "speed_mps": now[1].copy(), "ambient_c": now[2].copy(),
                 "episode_step": self.episode_step.copy(),
                 "cycle": self._cycle_name_array[self.cycle_index]}
 
     def reset_envs(self, indices, options=None) -> None:
-        self._next_obs = self._now = None  # what step() made no longer holds
+        self._made = None  # what step() made no longer holds
         super().reset_envs(indices, options)
 
     def observe(self) -> np.ndarray:
         """Observation of every env, float32 (num_envs, obs_dim), clipped into bounds."""
-        obs = getattr(self, "_next_obs", None)
-        if obs is not None:
-            return obs.copy()
+        made = self._made_by_step()
+        if made is not None:
+            return made[0].copy()
         rows, _, _, cycles, settings, bounds, n_route = self._kernel_consts()
         st = self.state
         obs = np.empty((self.num_envs, bounds.shape[1]), dtype=np.float32)
@@ -342,8 +351,7 @@ class BEVCore(EpisodeCore):
                          self.amb_const, st.battery.soc, st.battery.temp_c, st.gear,
                          st.time_in_gear_s, settings, bounds, obs)
         self._route_columns(obs, bounds, n_route)
-        self._next_obs = obs
-        return obs.copy()
+        return obs
 
     def render_frame(self, i: int) -> np.ndarray:
         panels = [("soc", "SOC", 1.0), ("batt_power_w", "battery kW", 1e-3)]

@@ -128,12 +128,12 @@ def clip(x: float, lo: float, hi: float) -> float:
 
 @kernel
 def sign(x: float) -> float:
-    """``np.sign`` of a float (0 at 0, NaN at NaN)."""
+    """``np.sign`` of a float (+0 at either zero, NaN at NaN)."""
     if x > 0.0:
         return 1.0
     if x < 0.0:
         return -1.0
-    return x
+    return x if x != x else 0.0
 
 
 @inline_kernel

@@ -1,0 +1,172 @@
+"""The compiled physics (evgym.physics.compiled and the kernels built on it).
+
+- the scalar helpers keep numpy's semantics (interp, NaN-propagating max/min, clip,
+  sign);
+- the cache stamp of evgym's kernels covers every kernel source file, so a change
+  in a callee's file invalidates its callers' cached code;
+- parameter rows of batched parameter objects are the rows of their members;
+- ``best_gear`` equals pricing every gear with ``bev_step`` and choosing by its rule;
+- the BEV core's compiled env step equals the core's hook composition (the
+  numpy-level definition of controls, reward, info and observation).
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from evgym.controllers.bev import DEFAULT_HYSTERESIS_W, INFEASIBLE_COST_W, UNMET_WEIGHT, best_gear
+from evgym.discrepancy.effects import stack_params
+from evgym.envs.bev_env import BEVCore
+from evgym.envs.core import EpisodeCore, check_batch_actions
+from evgym.physics import compiled
+from evgym.physics.compiled import clip, fmax, fmin, interp, sign
+from evgym.vehicles import BEVControls, StepDemand, bev_step, load_vehicle
+from evgym.vehicles.bev import BEVState, initial_state, kernel_params
+from evgym.vehicles.rows import repeat_rows
+
+SPECIAL = [-np.inf, -2.5, -0.0, 0.0, 1e-300, 3.0, np.inf, np.nan]
+
+
+def _same(a, b) -> bool:
+    """Equal as floats, NaN equal to NaN, and the same sign of zero."""
+    a, b = float(a), float(b)
+    if np.isnan(a) or np.isnan(b):
+        return np.isnan(a) and np.isnan(b)
+    return a == b and np.signbit(a) == np.signbit(b)
+
+
+@pytest.mark.parametrize("a", SPECIAL)
+@pytest.mark.parametrize("b", SPECIAL)
+def test_fmax_fmin_are_numpys(a, b):
+    assert _same(fmax(a, b), np.maximum(a, b)) or (a == b == 0.0)  # +-0: either zero
+    assert _same(fmin(a, b), np.minimum(a, b)) or (a == b == 0.0)
+
+
+@pytest.mark.parametrize("x", SPECIAL)
+def test_clip_and_sign_are_numpys(x):
+    assert _same(clip(x, -1.0, 2.0), np.clip(x, -1.0, 2.0))
+    assert _same(sign(x), np.sign(x))
+
+
+def test_interp_is_numpys():
+    rng = np.random.default_rng(3)
+    xp = np.cumsum(rng.uniform(0.01, 0.3, 9))
+    fp = rng.normal(size=9)
+    x = np.concatenate([rng.uniform(xp[0] - 1, xp[-1] + 1, 500), xp, [-np.inf, np.inf]])
+    got = np.array([interp(v, xp, fp) for v in x])
+    np.testing.assert_array_equal(got, np.interp(x, xp, fp))
+    assert np.isnan(interp(np.nan, xp, fp))
+
+
+def test_kernel_cache_stamp_covers_every_kernel_file(tmp_path, monkeypatch):
+    (tmp_path / "physics").mkdir()
+    (tmp_path / "physics" / "compiled.py").write_text("# the helpers\n")
+    kernels = tmp_path / "physics" / "battery.py"
+    kernels.write_text("from evgym.physics.compiled import kernel\n")
+    other = tmp_path / "cli.py"
+    other.write_text("print('no kernels here')\n")
+    monkeypatch.setattr(compiled, "_EVGYM_DIR", tmp_path)
+    first = compiled._kernel_sources_digest()
+    other.write_text("print('changed, still no kernels')\n")
+    assert compiled._kernel_sources_digest() == first
+    kernels.write_text("from evgym.physics.compiled import kernel\nX = 2\n")
+    assert compiled._kernel_sources_digest() != first
+
+
+def test_evgym_kernels_use_evgym_cache_stamp():
+    from evgym.vehicles.bev import bev_step_batch
+
+    locator = bev_step_batch._cache._impl._locator
+    assert isinstance(locator, compiled._EvgymStampMixin)
+    assert locator.get_source_stamp() == compiled._kernel_sources_digest()
+
+
+def test_kernel_params_rows_of_batched_parameters():
+    a = load_vehicle("bolt")
+    b = copy.deepcopy(a)
+    object.__setattr__(b.road, "mass_kg", a.road.mass_kg + 100.0)
+    object.__setattr__(b.battery, "capacity_fade", 0.1)
+    stacked = stack_params([a, b, a])
+    rows = kernel_params(stacked).rows
+    assert rows.shape[0] == 3
+    np.testing.assert_array_equal(rows[0], kernel_params(a).rows[0])
+    np.testing.assert_array_equal(rows[1], kernel_params(b).rows[0])
+    np.testing.assert_array_equal(rows[2], kernel_params(a).rows[0])
+    bad = copy.copy(stacked)
+    object.__setattr__(bad, "road", copy.copy(stacked.road))
+    object.__setattr__(bad.road, "a_n", np.array([1.0, 2.0]))  # 2 rows against 3
+    with pytest.raises(ValueError, match="disagree on the batch size"):
+        kernel_params(bad)
+
+
+def _random_bolt2_batch(n: int, seed: int):
+    p = load_vehicle("bolt2")
+    rng = np.random.default_rng(seed)
+    v0 = rng.uniform(0.0, 40.0, n)
+    v1 = np.clip(v0 + rng.uniform(-3.0, 2.5, n), 0.0, None)
+    st = initial_state(p, n, soc=rng.uniform(0.1, 0.97, n), temp_c=rng.uniform(-10, 40, n),
+                       gear=rng.integers(0, 2, n))
+    st = BEVState(battery=st.battery, gear=st.gear, time_in_gear_s=rng.uniform(0, 30, n))
+    d = StepDemand(v0, v1, rng.uniform(-0.06, 0.06, n), rng.uniform(-15, 40, n), 1.0)
+    return p, st, d
+
+
+def test_best_gear_prices_every_gear_with_the_step():
+    n = 300
+    p, st, d = _random_bolt2_batch(n, seed=5)
+    g = p.n_gears
+    res, _ = bev_step(p, repeat_rows(st, g), repeat_rows(d, g),
+                      BEVControls(gear=np.tile(np.arange(g), n), regen_fraction=np.ones(n * g)))
+    cost = (res.batt_power_w + UNMET_WEIGHT * res.unmet_power_w).reshape(n, g)
+    cost = cost + np.where(res.gear_overridden.reshape(n, g), INFEASIBLE_COST_W, 0.0)
+    keep = cost[np.arange(n), st.gear] <= cost.min(axis=1) + DEFAULT_HYSTERESIS_W
+    expected = np.where(keep, st.gear, np.argmin(cost, axis=1))
+    got = best_gear(p, st, d).gear
+    np.testing.assert_array_equal(got, expected)
+    assert 0 < got.sum() < n  # both gears chosen somewhere: the test can tell them apart
+
+
+@pytest.mark.parametrize("vehicle,mode", [("bolt", "regen"), ("bolt2", "gear"),
+                                          ("bolt2", "regen"), ("bolt2", "gear+regen")])
+def test_compiled_env_step_equals_the_hooks(vehicle, mode):
+    core = BEVCore(16, vehicle=vehicle, action_mode=mode, cycles=["udds", "us06"],
+                   random_segment=True, min_segment_s=20.0, max_segment_s=60.0,
+                   ambient_c=(-10.0, 35.0), route_preview_s=(10.0, 30.0))
+    for i in range(core.num_envs):
+        core.seed(i, 100 + i)
+    core.reset_envs(np.arange(core.num_envs))
+    space = core.single_action_space
+    space.seed(7)
+    for _ in range(40):
+        ref = copy.deepcopy(core)
+        # validated as the envs validate them (Box actions become float64)
+        actions = check_batch_actions(space, np.array([space.sample() for _ in
+                                                       range(core.num_envs)]), core.num_envs)
+        r, term, trunc, terms, info = core.step(actions)
+        r0, term0, trunc0, terms0, info0 = EpisodeCore.step(ref, actions)
+        np.testing.assert_array_equal(r, r0)
+        np.testing.assert_array_equal(term, term0)
+        np.testing.assert_array_equal(trunc, trunc0)
+        assert list(terms) == list(terms0)
+        for k in terms0:
+            np.testing.assert_array_equal(terms[k], terms0[k])
+        assert set(info) == set(info0)
+        for k in info0:
+            np.testing.assert_array_equal(info[k], info0[k], err_msg=k)
+        np.testing.assert_array_equal(core.observe(), EpisodeCore.observe(ref))
+        now, now0 = core.info_now(), EpisodeCore.info_now(ref)
+        for k in now0:
+            np.testing.assert_array_equal(now[k], now0[k], err_msg=k)
+        for part, part0 in zip(core.last_step_physics(), ref.last_step_physics(), strict=True):
+            for a, b in zip(part, part0, strict=True):
+                if isinstance(a, tuple):
+                    for x, y in zip(a, b, strict=True):
+                        np.testing.assert_array_equal(x, y)
+                elif a is not None:
+                    np.testing.assert_array_equal(a, b)
+        done = term | trunc
+        if done.any():
+            core.reset_envs(np.flatnonzero(done))

@@ -94,7 +94,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     reps = args.repeats or (1 if args.quick else 3)
     n_single = 1_000 if args.quick else 5_000
-    env_steps = 20_000 if args.quick else 200_000  # per vector row (env-steps)
+    env_steps = 20_000 if args.quick else 200_000  # per vector row (env-steps), at most
+    # 2,000 vector steps
 
     import evgym  # registers the ids
 
@@ -125,7 +126,7 @@ def main(argv=None) -> int:
     for env_id, mode in VECTOR:
         rates = []
         for b in BATCHES:
-            n = max(10, env_steps // b)
+            n = max(20, min(2_000, env_steps // b))  # vector steps
             rates.append(max(vector_steps_per_s(env_id, b, n, seed=r, action_mode=mode)
                              for r in range(reps)))
         r1024 = rates[BATCHES.index(1024)]

@@ -90,14 +90,14 @@ __all__ = ["broadcast_kernel", "clip", "fmax", "fmin", "inline_kernel", "interp"
 
 def kernel(fn):
     """Compile ``fn`` as an evgym physics kernel (nopython, cached on disk, no fastmath)."""
-    return numba.njit(cache=True, nogil=True)(fn)
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
 
 
 def inline_kernel(fn):
     """:func:`kernel` for a small scalar kernel that takes arrays: inlined into its
     callers at numba's IR level (a call with array arguments costs tens of ns in
     reference counting, more than the kernel's arithmetic)."""
-    return numba.njit(cache=True, nogil=True, inline="always")(fn)
+    return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(fn)
 
 
 @kernel

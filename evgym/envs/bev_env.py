@@ -219,6 +219,16 @@ class BEVCore(EpisodeCore):
 
     _MODE_CODES = {"regen": bk.MODE_REGEN, "gear": bk.MODE_GEAR,
                    "gear+regen": bk.MODE_GEAR_REGEN}
+    # the hooks the compiled step fuses; replacing one on an instance selects the
+    # hooks' composition (EpisodeCore.step) for that instance
+    _STEP_HOOKS = ("make_demand", "controls_from_actions", "physics_step", "reward_terms",
+                   "step_info", "soc", "state_info")
+
+    def _hooks_are_fused(self, names) -> bool:
+        """Whether the hooks ``names`` are BEVCore's own (what the compiled step fuses)."""
+        cls = type(self)
+        return not any(n in self.__dict__ or getattr(cls, n) is not _FUSED_HOOKS[n]
+                       for n in names)
 
     def _kernel_consts(self):
         """What the compiled step needs besides the per-step arrays (built once)."""
@@ -261,6 +271,11 @@ class BEVCore(EpisodeCore):
         """
         if self.state is None:
             raise RuntimeError("call reset() before step()")
+        if not self._hooks_are_fused(self._STEP_HOOKS):
+            # a hook replaced (on this instance, e.g. agents.harness recording
+            # physics_step; on the class; in a subclass): the hooks' composition
+            self._made = None
+            return super().step(actions)
         rows, tables, ends, cycles, settings, bounds, n_route = self._kernel_consts()
         n = self.num_envs
         st, b = self.state, self.state.battery
@@ -344,6 +359,8 @@ class BEVCore(EpisodeCore):
         made = self._made_by_step()
         if made is not None:
             return made[0].copy()
+        if not self._hooks_are_fused(("vehicle_features", "make_demand")):
+            return super().observe()
         rows, _, _, cycles, settings, bounds, n_route = self._kernel_consts()
         st = self.state
         obs = np.empty((self.num_envs, bounds.shape[1]), dtype=np.float32)
@@ -358,6 +375,11 @@ class BEVCore(EpisodeCore):
         if self.params.n_gears > 1:
             panels.append(("gear", "gear", 1.0))
         return self.draw_dashboard(i, panels, f"{self.params.name} [{self.action_mode}]")
+
+
+# BEVCore's hooks as defined above: the compiled step computes what they compute
+_FUSED_HOOKS = {name: getattr(BEVCore, name) for name in
+                BEVCore._STEP_HOOKS + ("vehicle_features", "make_demand")}
 
 
 def build_bev_core(env_cls, num_envs: int, *, vehicle=None, action_mode=None, cycles=None,

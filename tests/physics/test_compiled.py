@@ -170,3 +170,23 @@ def test_compiled_env_step_equals_the_hooks(vehicle, mode):
         done = term | trunc
         if done.any():
             core.reset_envs(np.flatnonzero(done))
+
+
+def test_a_replaced_hook_is_used_by_the_step():
+    core = BEVCore(2, vehicle="bolt2", action_mode="gear", cycles=["udds"])
+    core.reset_envs([0, 1])
+    seen = []
+    physics_step = core.physics_step
+
+    def recorded(state, demand, controls):
+        out = physics_step(state, demand, controls)
+        seen.append(out[0].batt_power_w.copy())
+        return out
+
+    core.physics_step = recorded  # on the instance, as agents.harness does
+    _, _, _, _, info = core.step(np.array([0, 1]))
+    assert len(seen) == 1
+    np.testing.assert_array_equal(seen[0], info["batt_power_w"])
+    del core.physics_step
+    core.step(np.array([0, 1]))
+    assert len(seen) == 1  # the compiled step again

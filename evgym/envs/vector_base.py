@@ -17,13 +17,11 @@ from evgym.envs.core import check_batch_actions
 def _masked(values: dict, mask: np.ndarray) -> dict:
     """Gymnasium vector info: each key with its ``_key`` mask; masked-out entries zeroed."""
     out: dict = {}
+    off = None if mask.all() else ~mask
     for key, value in values.items():
         arr = np.array(value, copy=True)
-        if not mask.all():
-            if arr.dtype == object:
-                arr[~mask] = None
-            else:
-                arr[~mask] = 0
+        if off is not None:
+            arr[off] = None if arr.dtype == object else 0
         out[key] = arr
         out[f"_{key}"] = mask.copy()
     return out

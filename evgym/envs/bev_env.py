@@ -17,8 +17,15 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from evgym.controllers.bev import best_gear
-from evgym.envs.core import EpisodeCore, _positive
+from evgym.controllers.bev import DEFAULT_HYSTERESIS_W, best_gear
+from evgym.envs import bev_kernels as bk
+from evgym.envs.core import (
+    ACCEL_SCALE_MPS2,
+    AMBIENT_SCALE_C,
+    SPEED_SCALE_MPS,
+    EpisodeCore,
+    _positive,
+)
 from evgym.envs.options import (
     DEFAULT_UNMET_PENALTY,
     RENDER_MODES,  # noqa: F401 - defined here before the options moved out
@@ -29,13 +36,18 @@ from evgym.envs.options import (
     options_signature,
 )
 from evgym.envs.single_base import CoreEnv
+from evgym.physics.battery import BatteryState
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import (
+    _N_OUT,
     BEVControls,
+    BEVState,
+    BEVStepResult,
     StepDemand,
     bev_step,
     feasible_gear,
     initial_state,
+    kernel_params,
 )
 from evgym.vehicles.kind import vehicle_params
 
@@ -220,11 +232,176 @@ class BEVCore(EpisodeCore):
             "time_in_gear_s": np.array(state.time_in_gear_s, dtype=float),
         }
 
+    # ---- compiled step (bev_kernels): the hooks above, fused into one call per step
+
+    _MODE_CODES = {"regen": bk.MODE_REGEN, "gear": bk.MODE_GEAR,
+                   "gear+regen": bk.MODE_GEAR_REGEN}
+    # the hooks the compiled step fuses; replacing one on an instance selects the
+    # hooks' composition (EpisodeCore.step) for that instance
+    _STEP_HOOKS = ("make_demand", "controls_from_actions", "physics_step", "reward_terms",
+                   "step_info", "soc", "state_info")
+
+    def _hooks_are_fused(self, names) -> bool:
+        """Whether the hooks ``names`` are BEVCore's own (what the compiled step fuses)."""
+        cls = type(self)
+        return not any(n in self.__dict__ or getattr(cls, n) is not _FUSED_HOOKS[n]
+                       for n in names)
+
+    def _kernel_consts(self):
+        """What the compiled step needs besides the per-step arrays (built once)."""
+        consts = getattr(self, "_consts", None)
+        if consts is None:
+            kp = kernel_params(self.params)
+            tables = [kp.ratios, kp.efficiencies, kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc,
+                      kp.r_soc_factor, kp.c_soc_factor]
+            settings = np.zeros(bk.N_SETTINGS)
+            settings[bk.C_DT] = self.dt_s
+            settings[bk.C_MODE] = self._MODE_CODES[self.action_mode]
+            settings[bk.C_RULE] = float(self._gear_rule is not None)
+            settings[bk.C_HYSTERESIS] = DEFAULT_HYSTERESIS_W
+            settings[bk.C_SHIFT_PENALTY] = self.shift_penalty
+            settings[bk.C_UNMET_PENALTY] = self.unmet_penalty
+            settings[bk.C_ENERGY_UNIT] = ENERGY_UNIT_J
+            settings[bk.C_SOC_MIN] = self.soc_min
+            settings[bk.C_PREVIEW] = self.preview_steps
+            settings[bk.C_SCALES:] = (SPEED_SCALE_MPS, ACCEL_SCALE_MPS2, POWER_SCALE_W,
+                                      BATT_TEMP_SCALE_C, TIME_IN_GEAR_SCALE_S, AMBIENT_SCALE_C)
+            consts = self._consts = (
+                kp.rows, np.concatenate(tables), np.cumsum([t.size for t in tables]),
+                np.stack([self._speed, self._grade, self._amb, self._time_s]), settings,
+                np.stack([self.obs_low, self.obs_high]).astype(float),
+                int(self.route_steps.size))
+        return consts
+
+    def _route_columns(self, obs: np.ndarray, bounds: np.ndarray, n_route: int) -> None:
+        """Fill the route-preview columns of ``obs`` (clipped into ``bounds``)."""
+        if n_route:
+            obs[:, -n_route - 1:] = np.clip(self.route_features(), bounds[0, -n_route - 1:],
+                                            bounds[1, -n_route - 1:])
+
+    def step(self, actions: np.ndarray, speeds: tuple[np.ndarray, np.ndarray] | None = None,
+             ends: np.ndarray | None = None):
+        """:meth:`EpisodeCore.step` in one compiled call (:func:`bev_kernels.bev_env_step_k`).
+
+        Same results as the hooks (``controls_from_actions``, ``physics_step``,
+        ``reward_terms``, ``step_info``) and ``observe`` compute; the next
+        observation is made in the same call and kept for :meth:`observe`.
+        ``speeds`` / ``ends`` (the platoon's followers) take the hooks' composition.
+        """
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        if speeds is not None or ends is not None \
+                or not self._hooks_are_fused(self._STEP_HOOKS):
+            # a hook replaced (on this instance, e.g. agents.harness recording
+            # physics_step; on the class; in a subclass), or the platoon's own speeds
+            # and episode ends: the hooks' composition
+            self._made = None
+            return super().step(actions, speeds=speeds, ends=ends)
+        self._ends_outside = None
+        rows, tables, ends, cycles, settings, bounds, n_route = self._kernel_consts()
+        n = self.num_envs
+        st, b = self.state, self.state.battery
+        fb = np.empty((bk.N_FLOAT, n))
+        ib = np.empty((4, n), dtype=np.int64)
+        bb = np.empty((4, n), dtype=bool)
+        obs = np.empty((n, bounds.shape[1]), dtype=np.float32)
+        bk.bev_env_step_k(rows, tables, ends, cycles, self.cycle_index, self.k, self.end,
+                          self.amb_const, self.episode_step, b.soc, b.v1_v, b.v2_v, b.temp_c,
+                          st.gear, st.time_in_gear_s,
+                          np.asarray(actions, dtype=float).reshape(n, -1), settings, bounds,
+                          fb, ib, bb, obs)
+        gear = ib[bk.I_GEAR]
+        s0 = bk.F_STATE
+        self.state = BEVState(battery=BatteryState(fb[s0], fb[s0 + 1], fb[s0 + 2], fb[s0 + 3]),
+                              time_in_gear_s=fb[s0 + 4], gear=gear.copy())
+        self._physics_blocks = (fb, ib, bb)  # _last_physics is built from them on demand
+        self.k = ib[bk.I_K]
+        self.episode_step = ib[bk.I_EPISODE_STEP]
+        self._route_columns(obs, bounds, n_route)
+        # what observe and cycle_info will be asked for next, valid while the state
+        # and the positions are these (any other step or reset replaces them)
+        self._made = (self.state, self.k, obs, fb[bk.F_NOW:bk.F_NOW + 3])
+        r0, x0 = bk.F_REWARD, bk.F_EXTRA
+        terms = {"energy": fb[r0 + 1], "shift": fb[r0 + 2], "unmet": fb[r0 + 3]}
+        info = {
+            "accel_mps2": fb[x0], "wheel_power_w": fb[0], "batt_power_w": fb[15],
+            "batt_energy_j": fb[x0 + 1], "batt_current_a": fb[16], "batt_voltage_v": fb[17],
+            "unmet_power_w": fb[x0 + 2], "unmet_energy_j": fb[x0 + 3],
+            "friction_brake_w": fb[5], "regen_wheel_w": fb[6], "mot_speed_radps": fb[9],
+            "mot_torque_nm": fb[10], "hvac_w": fb[14], "shifted": bb[bk.B_SHIFTED],
+            "gear_overridden": bb[bk.B_OVERRIDDEN],
+            "gear_requested": ib[bk.I_REQUESTED].copy(), "regen_fraction": fb[bk.F_FRAC].copy(),
+        }
+        if self.record_history:
+            self._record_history(info, self.state)
+        return fb[r0], bb[bk.B_TERMINATED], bb[bk.B_TRUNCATED], terms, info
+
+    @property
+    def _last_physics(self):
+        """(demand, controls, result) of the last step; built from the compiled step's
+        blocks when first asked for (most steps never are)."""
+        blocks = self.__dict__.get("_physics_blocks")
+        if blocks is not None:
+            fb, ib, bb = blocks
+            f = list(fb)
+            result = BEVStepResult(*f[:7], ib[bk.I_GEAR], bb[bk.B_OVERRIDDEN],
+                                   bb[bk.B_SHIFTED], *f[7:_N_OUT])
+            d0 = bk.F_DEMAND
+            controls = BEVControls(gear=ib[bk.I_REQUESTED], regen_fraction=f[bk.F_FRAC])
+            self._last_physics = (StepDemand(*f[d0:d0 + 4], self.dt_s), controls, result)
+        return self.__dict__.get("_last_physics_value")
+
+    @_last_physics.setter
+    def _last_physics(self, value) -> None:
+        self.__dict__["_last_physics_value"] = value
+        self.__dict__["_physics_blocks"] = None
+
+    def _made_by_step(self):
+        """(observation, now block) the last compiled step made, if they still hold."""
+        made = getattr(self, "_made", None)
+        if made is None or made[0] is not self.state or made[1] is not self.k:
+            return None
+        return made[2], made[3]
+
+    def cycle_info(self) -> dict[str, np.ndarray]:
+        made = self._made_by_step()
+        if made is None:
+            return super().cycle_info()
+        now = made[1]
+        return {"time_s": now[0].copy(), "speed_mps": now[1].copy(), "ambient_c": now[2].copy(),
+                "episode_step": self.episode_step.copy(),
+                "cycle": self._cycle_name_array[self.cycle_index]}
+
+    def reset_envs(self, indices, options=None) -> None:
+        self._made = None  # what step() made no longer holds
+        super().reset_envs(indices, options)
+
+    def observe(self) -> np.ndarray:
+        """Observation of every env, float32 (num_envs, obs_dim), clipped into bounds."""
+        made = self._made_by_step()
+        if made is not None:
+            return made[0].copy()
+        if not self._hooks_are_fused(("vehicle_features", "make_demand")):
+            return super().observe()
+        rows, _, _, cycles, settings, bounds, n_route = self._kernel_consts()
+        st = self.state
+        obs = np.empty((self.num_envs, bounds.shape[1]), dtype=np.float32)
+        bk.bev_observe_k(rows, self.params.n_gears, cycles, self.cycle_index, self.k, self.end,
+                         self.amb_const, st.battery.soc, st.battery.temp_c, st.gear,
+                         st.time_in_gear_s, settings, bounds, obs)
+        self._route_columns(obs, bounds, n_route)
+        return obs
+
     def render_frame(self, i: int) -> np.ndarray:
         panels = [("soc", "SOC", 1.0), ("batt_power_w", "battery kW", 1e-3)]
         if self.params.n_gears > 1:
             panels.append(("gear", "gear", 1.0))
         return self.draw_dashboard(i, panels, f"{self.params.name} [{self.action_mode}]")
+
+
+# BEVCore's hooks as defined above: the compiled step computes what they compute
+_FUSED_HOOKS = {name: getattr(BEVCore, name) for name in
+                BEVCore._STEP_HOOKS + ("vehicle_features", "make_demand")}
 
 
 def build_bev_core(env_cls, num_envs: int, options: BEVEnvOptions | None = None,

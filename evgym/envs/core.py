@@ -272,6 +272,10 @@ def check_batch_actions(space: spaces.Space, actions, num_envs: int | None) -> n
         raise ValueError(f"action{where} {actions!r}{who} is not in the action space "
                          f"{space}: {reason}")
 
+    if (num_envs is None and type(space) is spaces.Discrete
+            and isinstance(actions, (int, np.integer)) and not isinstance(actions, bool)
+            and space.start <= actions < space.start + space.n):
+        return np.asarray(actions, dtype=np.int64)  # the common case, in one test
     if isinstance(space, (spaces.Discrete, spaces.MultiDiscrete)):
         multi = isinstance(space, spaces.MultiDiscrete)
         shape = lead + space.shape  # Discrete: ()
@@ -300,6 +304,9 @@ def check_batch_actions(space: spaces.Space, actions, num_envs: int | None) -> n
         if arr.dtype.kind not in "iubf":
             fail(f"expected real numbers, got dtype {arr.dtype}")
         x = arr.astype(np.float64)
+        # one pass for the common case (every entry finite and in bounds; NaN fails both)
+        if ((x >= space.low) & (x <= space.high)).all() and np.isfinite(x).all():
+            return x
         flat = x.reshape(num_envs if lead else 1, -1)
         nonfinite = ~np.isfinite(flat).all(axis=1)
         if nonfinite.any():
@@ -660,13 +667,7 @@ class EpisodeCore(ABC):
         info.update(control_info)
         self._ends_outside = None
         if self.record_history:
-            col = np.minimum(self.episode_step, next(iter(self.history.values())).shape[1] - 1)
-            rows = np.arange(self.num_envs)
-            state_info = self.state_info(next_state)
-            for key, trace in self.history.items():
-                src = info.get(key, state_info.get(key))
-                if src is not None:
-                    trace[rows, col] = np.asarray(src, dtype=float)
+            self._record_history(info, next_state)
         return reward, terminated, truncated, terms, info
 
     def episode_ends(self, soc_next: np.ndarray) -> np.ndarray:
@@ -675,6 +676,16 @@ class EpisodeCore(ABC):
         out = (self.k >= self.end) | (soc_next <= self.soc_min)
         outside = getattr(self, "_ends_outside", None)
         return out if outside is None else out | outside
+
+    def _record_history(self, info: dict, next_state) -> None:
+        """Write the step just taken into the traces of :attr:`history` (rendering)."""
+        col = np.minimum(self.episode_step, next(iter(self.history.values())).shape[1] - 1)
+        rows = np.arange(self.num_envs)
+        state_info = self.state_info(next_state)
+        for key, trace in self.history.items():
+            src = info.get(key, state_info.get(key))
+            if src is not None:
+                trace[rows, col] = np.asarray(src, dtype=float)
 
     def last_step_physics(self):
         """``(demand, controls, result)`` of the last :meth:`step`, or None before one.

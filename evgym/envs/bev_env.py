@@ -372,9 +372,9 @@ class BEVCore(EpisodeCore):
                 "episode_step": self.episode_step.copy(),
                 "cycle": self._cycle_name_array[self.cycle_index]}
 
-    def reset_envs(self, indices, options=None) -> None:
+    def reset_envs(self, indices, options=None, segment=None) -> None:
         self._made = None  # what step() made no longer holds
-        super().reset_envs(indices, options)
+        super().reset_envs(indices, options, segment=segment)
 
     def observe(self) -> np.ndarray:
         """Observation of every env, float32 (num_envs, obs_dim), clipped into bounds."""

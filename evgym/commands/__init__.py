@@ -62,6 +62,19 @@ def fmt(value, spec: str = ".2f") -> str:
     return str(value)
 
 
+def add_model_and_logs_options(p) -> None:
+    """``--vehicle``/``--config`` (the model) and ``--logs``/``--log-format`` (what it is
+    compared with), as the commands that read measured logs take them; the logs are read
+    by :func:`read_logs_arg`."""
+    p.add_argument("--vehicle", default=None, metavar="NAME", help="bundled vehicle model")
+    p.add_argument("--config", default=None, metavar="YAML", help="vehicle YAML instead")
+    p.add_argument("--logs", action="append", required=True, metavar="PATHS",
+                   help="log files or folders (repeatable or comma separated)")
+    p.add_argument("--log-format", default=None, metavar="NAME|YAML",
+                   help="read the logs as this logger's export (a bundled log format or a "
+                        "format YAML; see evgym logs formats) instead of schema logs")
+
+
 def read_logs_arg(logs_arg, log_format: str | None):
     """The logs named by a command's ``--logs`` (repeatable, comma lists, files or
     folders), read through ``--log-format`` where one is given: (paths, logs)."""

@@ -26,19 +26,13 @@ from __future__ import annotations
 import json
 import sys
 
-from evgym.commands import int_arg, json_safe, read_logs_arg
+from evgym.commands import add_model_and_logs_options, int_arg, json_safe, read_logs_arg
 
 
 def add_parser(subparsers):
     p = subparsers.add_parser("diagnose",
                               help="find the missing effect behind model/log differences")
-    p.add_argument("--vehicle", default=None, metavar="NAME", help="bundled vehicle model")
-    p.add_argument("--config", default=None, metavar="YAML", help="vehicle YAML instead")
-    p.add_argument("--logs", action="append", required=True, metavar="PATHS",
-                   help="log files or folders (repeatable or comma separated)")
-    p.add_argument("--log-format", default=None, metavar="NAME|YAML",
-                   help="read the logs as this logger's export (a bundled log format or a "
-                        "format YAML; see evgym logs formats) instead of schema logs")
+    add_model_and_logs_options(p)
     p.add_argument("--out", required=True, metavar="DIR", help="folder for report and config")
     p.add_argument("--without", default=None, metavar="LIST",
                    help="diagnose the vehicle with these effects switched off (comma list), "

@@ -27,18 +27,13 @@ from __future__ import annotations
 
 import json
 
-from evgym.commands import json_safe, read_logs_arg
+from evgym.commands import add_model_and_logs_options, json_safe, read_logs_arg
 
 
 def add_parser(subparsers):
     p = subparsers.add_parser("validate",
                               help="compare a BEV model with measured trips (battery energy)")
-    p.add_argument("--vehicle", default=None, metavar="NAME", help="bundled vehicle model")
-    p.add_argument("--config", default=None, metavar="YAML", help="vehicle YAML instead")
-    p.add_argument("--logs", action="append", required=True, metavar="PATHS",
-                   help="log files or folders (repeatable or comma separated)")
-    p.add_argument("--log-format", default=None, metavar="NAME|YAML",
-                   help="read the logs as this logger's export (see evgym logs formats)")
+    add_model_and_logs_options(p)
     p.add_argument("--out", default=None, metavar="DIR", help="folder for report and plots")
     p.add_argument("--hvac", choices=("log", "model"), default="log",
                    help="climate power: the log's where plausible (default) or the model's")

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from evgym.config import close_match
 from evgym.cycles import DriveCycle, load_cycle
 from evgym.cycles.cycle import AMBIENT_RANGE_C
 from evgym.errors import EvgymUserError
@@ -523,9 +524,8 @@ class EpisodeCore(ABC):
             raise ValueError(f"options must be a dict, got {options!r}")
         for key in options:
             if key not in RESET_OPTION_KEYS:
-                close = difflib.get_close_matches(str(key), RESET_OPTION_KEYS, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else ""
-                raise ValueError(f"unknown reset option {key!r}{hint} (options must be among "
+                raise ValueError(f"unknown reset option {key!r}"
+                                 f"{close_match(key, RESET_OPTION_KEYS)} (options must be among "
                                  f"{list(RESET_OPTION_KEYS)})")
         out: dict[str, Any] = {}
         if "cycle" in options:

@@ -20,11 +20,11 @@ core. The options keep the values as given; they never modify them.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import inspect
 from collections.abc import Callable, Mapping
 from typing import Any
 
+from evgym.config import close_match
 from evgym.cycles.cycle import AMBIENT_RANGE_C
 from evgym.envs.core import (
     BATT_TEMP_RANGE_C,
@@ -152,10 +152,8 @@ class EnvOptions:
         names = cls.names()
         for key in kwargs:
             if key not in names:
-                close = difflib.get_close_matches(str(key), names, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else ""
-                raise EnvOptionsError(f"unknown env option {key!r}{hint} (options: "
-                                      f"{', '.join(names)})")
+                raise EnvOptionsError(f"unknown env option {key!r}{close_match(key, names)} "
+                                      f"(options: {', '.join(names)})")
         return cls(**kwargs)
 
     def core_kwargs(self) -> dict[str, Any]:

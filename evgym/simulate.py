@@ -193,7 +193,7 @@ def cycle_demands(cycle: DriveCycle, batch: int, ambient_c: float | None):
     ones = np.ones(batch)
     for k in range(len(steps["v0_mps"])):
         yield StepDemand(steps["v0_mps"][k] * ones, steps["v1_mps"][k] * ones,
-                         steps["grade"][k] * ones, amb[k] * ones, dt)
+                         steps["grade"][k] * ones, amb[k] * ones, dt, trip_time_s=k * dt)
 
 
 def _check_init_soc(init_soc, params) -> float:

@@ -44,9 +44,9 @@ def max_regen(params: BEVParams, state: BEVState, demand: StepDemand) -> BEVCont
 @kernel
 def best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
                 c_soc_factor, v0_mps: float, v1_mps: float, grade: float, ambient_c: float,
-                hvac_given: bool, hvac_w: float, dt: float, soc: float, rc1_v: float,
-                rc2_v: float, temp_c: float, gear: int, time_in_gear_s: float,
-                hysteresis_w: float, scratch, scratch_state) -> int:
+                hvac_given: bool, hvac_w: float, trip_time_s: float, cabin0_c: float,
+                dt: float, soc: float, rc1_v: float, rc2_v: float, temp_c: float, gear: int,
+                time_in_gear_s: float, hysteresis_w: float, scratch, scratch_state) -> int:
     """Scalar kernel of :func:`best_gear` for one vehicle (parameter row ``q``):
     every gear is stepped with full regeneration into ``scratch`` (shape (_N_OUT, 1))
     and the cheapest kept unless the current one is within ``hysteresis_w``."""
@@ -55,7 +55,8 @@ def best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_fact
     for g in range(n):
         _, over, _ = bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc,
                                   r_soc_factor, c_soc_factor, v0_mps, v1_mps, grade,
-                                  ambient_c, hvac_given, hvac_w, dt, soc, rc1_v, rc2_v,
+                                  ambient_c, hvac_given, hvac_w, trip_time_s, cabin0_c, dt,
+                                  soc, rc1_v, rc2_v,
                                   temp_c, gear, time_in_gear_s, g, 1.0, scratch,
                                   scratch_state, 0)
         unmet = scratch[22, 0] + fmax(scratch[23, 0], 0.0)
@@ -70,8 +71,9 @@ def best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_fact
 
 @kernel
 def _best_gear_batch(rows, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
-                     c_soc_factor, v0_mps, v1_mps, grade, ambient_c, hvac_given, hvac_w, dt,
-                     soc, rc1_v, rc2_v, temp_c, gear, time_in_gear_s, hysteresis_w, choice):
+                     c_soc_factor, v0_mps, v1_mps, grade, ambient_c, hvac_given, hvac_w,
+                     trip_time_s, cabin0_c, dt, soc, rc1_v, rc2_v, temp_c, gear,
+                     time_in_gear_s, hysteresis_w, choice):
     shared = rows.shape[0] == 1
     scratch = np.empty((_N_OUT, 1))
     scratch_state = np.empty((_N_STATE, 1))
@@ -79,8 +81,9 @@ def _best_gear_batch(rows, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_
         q = rows[0] if shared else rows[i]
         choice[i] = best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc,
                                 r_soc_factor, c_soc_factor, v0_mps[i], v1_mps[i], grade[i],
-                                ambient_c[i], hvac_given, hvac_w[i], dt, soc[i], rc1_v[i],
-                                rc2_v[i], temp_c[i], gear[i], time_in_gear_s[i],
+                                ambient_c[i], hvac_given, hvac_w[i], trip_time_s[i],
+                                cabin0_c[i], dt, soc[i], rc1_v[i], rc2_v[i], temp_c[i], gear[i],
+                                time_in_gear_s[i],
                                 hysteresis_w, scratch, scratch_state)
 
 
@@ -102,7 +105,10 @@ def best_gear(params: BEVParams, state: BEVState, demand: StepDemand,
     _best_gear_batch(kp.rows, kp.ratios, kp.efficiencies, kp.ocv_soc, kp.ocv_cell_v,
                      kp.rc_soc, kp.r_soc_factor, kp.c_soc_factor, v0, f(demand.v1_mps),
                      f(demand.grade), f(demand.ambient_c), hvac_given,
-                     f(demand.hvac_w) if hvac_given else v0, float(demand.dt_s), f(b.soc),
+                     f(demand.hvac_w) if hvac_given else v0,
+                     f(np.nan if demand.trip_time_s is None else demand.trip_time_s),
+                     f(np.nan if demand.cabin0_c is None else demand.cabin0_c),
+                     float(demand.dt_s), f(b.soc),
                      f(b.v1_v), f(b.v2_v), f(b.temp_c), f(state.gear, np.int64),
                      f(state.time_in_gear_s), float(hysteresis_w), choice)
     return BEVControls(gear=choice, regen_fraction=np.ones(n))

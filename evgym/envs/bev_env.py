@@ -142,7 +142,9 @@ class BEVCore(EpisodeCore):
         return initial_state(self.params, n, soc=soc, temp_c=batt_temp_c, gear=gear)
 
     def make_demand(self, v0_mps, v1_mps, grade, ambient_c, dt_s):
-        return StepDemand(v0_mps, v1_mps, grade, ambient_c, dt_s)
+        # the episode is the trip of the cabin warm-up (a cabin soaked at the ambient)
+        return StepDemand(v0_mps, v1_mps, grade, ambient_c, dt_s,
+                          trip_time_s=self.episode_step * dt_s)
 
     def controls_from_actions(self, actions, state, demand):
         n = self.num_envs

@@ -147,11 +147,15 @@ def bev_env_step_k(rows, tables, table_ends, cycles, cycle_index, k, end, amb_co
         fblock[F_DEMAND + 1, i] = v1
         fblock[F_DEMAND + 2, i] = g
         fblock[F_DEMAND + 3, i] = a
+        # time since the episode started: the trip time of the cabin warm-up (a cabin
+        # soaked at the ambient at reset)
+        trip_time = episode_step[i] * dt
         if mode == MODE_REGEN:
             frac = actions[i, 0]
             if use_rule:
                 req = best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc,
-                                  r_soc_factor, c_soc_factor, v0, v1, g, a, False, 0.0, dt,
+                                  r_soc_factor, c_soc_factor, v0, v1, g, a, False, 0.0,
+                                  trip_time, np.nan, dt,
                                   soc[i], rc1_v[i], rc2_v[i], temp_c[i], gear[i],
                                   time_in_gear_s[i], settings[C_HYSTERESIS], scratch,
                                   scratch_state)
@@ -168,8 +172,9 @@ def bev_env_step_k(rows, tables, table_ends, cycles, cycle_index, k, end, amb_co
         fblock[F_FRAC, i] = frac
         gi, over, shifted = bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc,
                                          r_soc_factor, c_soc_factor, v0, v1, g, a, False, 0.0,
-                                         dt, soc[i], rc1_v[i], rc2_v[i], temp_c[i], gear[i],
-                                         time_in_gear_s[i], req, frac, out, state_out, i)
+                                         trip_time, np.nan, dt, soc[i], rc1_v[i], rc2_v[i],
+                                         temp_c[i], gear[i], time_in_gear_s[i], req, frac, out,
+                                         state_out, i)
         iblock[I_GEAR, i] = gi
         bblock[B_OVERRIDDEN, i] = over
         bblock[B_SHIFTED, i] = shifted

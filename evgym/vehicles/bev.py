@@ -21,7 +21,7 @@ import numpy as np
 
 from evgym.config import param
 from evgym.physics import battery as batt
-from evgym.physics.auxiliaries import AuxParams, hvac_power_w_k
+from evgym.physics.auxiliaries import AuxParams, hvac_with_warmup_w_k
 from evgym.physics.brakes import RegenParams, split_braking_w_k
 from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
 from evgym.physics.gearbox import GearboxParams
@@ -67,6 +67,12 @@ class StepDemand(NamedTuple):
     # heater + A/C electrical power the step is given (W, e.g. a log's measured
     # climate power); None: the vehicle's ambient-temperature HVAC model decides
     hvac_w: np.ndarray | None = None
+    # time since the trip started at the step's start (s; one for the batch or per
+    # row), for the cabin warm-up of the HVAC model; None: unknown, no warm-up
+    trip_time_s: np.ndarray | float | None = None
+    # cabin temperature at the trip's start (degC per row, e.g. a log's); None or
+    # NaN: soaked at the ambient
+    cabin0_c: np.ndarray | None = None
 
     @property
     def v_mean_mps(self):
@@ -150,7 +156,8 @@ _INVERTER_FIELDS = ("constant_loss_w", "linear_loss_w_per_a", "quadratic_loss_w_
                     "reference_voltage_v")
 _REGEN_FIELDS = ("cutoff_speed_mps", "full_speed_mps", "soc_max")
 _AUX_FIELDS = ("accessory_w", "hvac_enabled", "heater_off_above_c", "heater_w_per_c",
-               "heater_max_w", "ac_on_above_c", "ac_w_per_c", "ac_max_w")
+               "heater_max_w", "ac_on_above_c", "ac_w_per_c", "ac_max_w",
+               "cabin_heat_capacity_j_per_k", "cabin_warmup_tau_s", "cabin_setpoint_c")
 _GEARBOX_FIELDS = ("extra_mass_kg", "wheel_radius_m", "extra_loss_fraction")
 
 BEV_ROW = (tuple(f"road.{f}" for f in _ROAD_FIELDS)
@@ -276,9 +283,10 @@ _N_STATE = 5
 @kernel
 def bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
                  c_soc_factor, v0_mps: float, v1_mps: float, grade: float, ambient_c: float,
-                 hvac_given: bool, hvac_in_w: float, dt: float, soc: float, rc1_v: float,
-                 rc2_v: float, temp_c: float, gear_old: int, time_in_gear_s: float,
-                 gear_req: int, regen_fraction: float, out, state_out, i: int):
+                 hvac_given: bool, hvac_in_w: float, trip_time_s: float, cabin0_c: float,
+                 dt: float, soc: float, rc1_v: float, rc2_v: float, temp_c: float,
+                 gear_old: int, time_in_gear_s: float, gear_req: int, regen_fraction: float,
+                 out, state_out, i: int):
     """One vehicle's step (parameter row ``q``): writes column ``i`` of ``out``
     (:data:`_OUT_FIELDS`) and ``state_out`` (SOC, V1, V2, temperature, time in gear);
     returns (gear, overridden, shifted)."""
@@ -326,8 +334,9 @@ def bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_fac
     if hvac_given:
         hvac = hvac_in_w
     else:
-        hvac = hvac_power_w_k(q[a + 1], q[a + 2], q[a + 3], q[a + 4], q[a + 5], q[a + 6],
-                              q[a + 7], ambient_c)
+        hvac = hvac_with_warmup_w_k(q[a + 1], q[a + 2], q[a + 3], q[a + 4], q[a + 5],
+                                    q[a + 6], q[a + 7], q[a + 8], q[a + 9], q[a + 10],
+                                    cabin0_c, ambient_c, trip_time_s, dt)
     loads = q[a] + hvac
     charge_floor = -(p_ch_max + loads + sync)  # most negative traction power the bus takes
     # If the bus cannot take the regenerated power, solve f(x) = loss(-x) - x w - floor = 0
@@ -408,8 +417,9 @@ def bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_fac
 @kernel
 def bev_step_batch(rows, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
                    c_soc_factor, v0_mps, v1_mps, grade, ambient_c, hvac_given: bool, hvac_w,
-                   dt: float, soc, rc1_v, rc2_v, temp_c, gear, time_in_gear_s, gear_req,
-                   regen_fraction, out, state_out, gear_out, flags_out):
+                   trip_time_s, cabin0_c, dt: float, soc, rc1_v, rc2_v, temp_c, gear,
+                   time_in_gear_s, gear_req, regen_fraction, out, state_out, gear_out,
+                   flags_out):
     """The step of every vehicle of a batch (1-D inputs of one length B; ``rows`` one
     parameter row or B); ``flags_out`` rows: overridden, shifted."""
     shared = rows.shape[0] == 1
@@ -417,9 +427,10 @@ def bev_step_batch(rows, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_so
         q = rows[0] if shared else rows[i]
         g, o, s = bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc,
                                r_soc_factor, c_soc_factor, v0_mps[i], v1_mps[i], grade[i],
-                               ambient_c[i], hvac_given, hvac_w[i], dt, soc[i], rc1_v[i],
-                               rc2_v[i], temp_c[i], gear[i], time_in_gear_s[i], gear_req[i],
-                               regen_fraction[i], out, state_out, i)
+                               ambient_c[i], hvac_given, hvac_w[i], trip_time_s[i],
+                               cabin0_c[i], dt, soc[i], rc1_v[i], rc2_v[i], temp_c[i], gear[i],
+                               time_in_gear_s[i], gear_req[i], regen_fraction[i], out,
+                               state_out, i)
         gear_out[i] = g
         flags_out[0, i] = o
         flags_out[1, i] = s
@@ -477,14 +488,16 @@ def bev_step(p: BEVParams, state: BEVState, demand: StepDemand,
     (v0, v1, grade, amb, soc, rc1, rc2, temp, gear, tig, req, frac) = (
         _flat(x, shape, np.int64 if k in (8, 10) else float) for k, x in enumerate(inputs))
     hvac = _flat(demand.hvac_w, shape) if hvac_given else v0
+    trip_time = _flat(np.nan if demand.trip_time_s is None else demand.trip_time_s, shape)
+    cabin0 = _flat(np.nan if demand.cabin0_c is None else demand.cabin0_c, shape)
     out = np.empty((_N_OUT, n))
     state_out = np.empty((_N_STATE, n))
     gear_out = np.empty(n, dtype=np.int64)
     flags = np.empty((2, n), dtype=bool)
     bev_step_batch(kp.rows, kp.ratios, kp.efficiencies, kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc,
                    kp.r_soc_factor, kp.c_soc_factor, v0, v1, grade, amb, hvac_given, hvac,
-                   float(demand.dt_s), soc, rc1, rc2, temp, gear, tig, req, frac, out,
-                   state_out, gear_out, flags)
+                   trip_time, cabin0, float(demand.dt_s), soc, rc1, rc2, temp, gear, tig, req,
+                   frac, out, state_out, gear_out, flags)
     return wrap_step_outputs(out, state_out, gear_out, flags, shape)
 
 

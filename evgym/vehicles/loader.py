@@ -58,6 +58,13 @@ def vehicle_from_mapping(data: Mapping[str, Any], source: str = "<mapping>"):
         raise ConfigError(f"{source}: key 'type' = {kind!r} is not a vehicle type{hint} "
                           f"(one of: {', '.join(sorted(_TYPES))})")
     body = {k: v for k, v in data.items() if k != "type"}
+    aux = body.get("aux")
+    if kind == "volt" and isinstance(aux, Mapping) and \
+            aux.get("cabin_heat_capacity_j_per_k", 0.0) not in (0, 0.0):
+        # the Volt's heater is part of its engine and coolant model; the BEVs' cabin
+        # warm-up term has no counterpart there yet, and would otherwise be ignored
+        raise ConfigError(f"{source}: key 'aux.cabin_heat_capacity_j_per_k': the cabin "
+                          "warm-up is a BEV term; the Volt model has none (leave it 0)")
     return from_mapping(_TYPES[kind], body, source=source)
 
 

@@ -24,8 +24,14 @@ from evgym.vehicles.bev import StepDemand
 def map_rows(tree, fn: Callable[[np.ndarray], np.ndarray]):
     """``tree`` with ``fn`` applied to every per-row array (``StepDemand.dt_s`` kept)."""
     if isinstance(tree, StepDemand):
-        return StepDemand(*(fn(np.asarray(a)) for a in tree[:4]), tree.dt_s,
-                          None if tree.hvac_w is None else fn(np.asarray(tree.hvac_w)))
+        def opt(a, per_row=True):
+            # optional fields stay None; a scalar trip time is one for every row
+            if a is None or (not per_row and np.ndim(a) == 0):
+                return a
+            return fn(np.asarray(a))
+
+        return StepDemand(*(fn(np.asarray(a)) for a in tree[:4]), tree.dt_s, opt(tree.hvac_w),
+                          opt(tree.trip_time_s, per_row=False), opt(tree.cabin0_c))
     if isinstance(tree, tuple) and hasattr(tree, "_fields"):
         return type(tree)(*(map_rows(a, fn) for a in tree))
     return fn(np.asarray(tree))
@@ -71,8 +77,19 @@ def concat_rows(*trees):
             raise ValueError("concat_rows: some step demands give hvac_w and some do not")
         hvac = (np.concatenate([np.asarray(t.hvac_w) for t in trees], axis=0)
                 if all(given) else None)
+        extra = []
+        for field in ("trip_time_s", "cabin0_c"):
+            vals = [getattr(t, field) for t in trees]
+            if all(v is None for v in vals):
+                extra.append(None)
+                continue
+            if any(v is None for v in vals):
+                raise ValueError(f"concat_rows: some step demands give {field} and some do not")
+            rows = [np.broadcast_to(np.asarray(v, dtype=float), np.shape(np.asarray(t[0])))
+                    for v, t in zip(vals, trees, strict=True)]
+            extra.append(np.concatenate(rows, axis=0))
         return StepDemand(*(np.concatenate([np.asarray(t[i]) for t in trees], axis=0)
-                            for i in range(4)), first.dt_s, hvac)
+                            for i in range(4)), first.dt_s, hvac, *extra)
     if isinstance(first, tuple) and hasattr(first, "_fields"):
         return type(first)(*(concat_rows(*parts) for parts in zip(*trees, strict=True)))
     return np.concatenate([np.asarray(t) for t in trees], axis=0)

@@ -203,7 +203,8 @@ def i3_winter_heater(out: Path) -> Path:
     ax.set_xlabel("trip mean ambient temperature [°C]", fontsize=8)
     ax.set_ylabel("battery energy error [%]", fontsize=8)
     named = ", ".join(d["selected"]) or "nothing"
-    sub = (f"first: {first['name']} {first['params']['heater_w_per_c']:.0f} W/K"
+    sub = (f"first: hvac_load, {first['params']['heater_w_per_c']:.0f} W/K steady + "
+           f"{first['params'].get('warmup_j_per_k', 0.0) / 1000:.0f} kJ/K warm-up"
            if first and first["name"] == "hvac_load" else f"named: {named}")
     ax.set_title("BMW i3, 13 winter trips without climate columns: "
                  f"held-out gap {100 * d['gap_before']:.1f} % -> {100 * d['gap_after']:.1f} %"

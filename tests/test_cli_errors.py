@@ -311,28 +311,30 @@ def test_inert_effects_finds_the_models_own_values():
     from evgym.discrepancy.synth import inert_effects
 
     mapping = _bolt_mapping()
-    typical = {n: get_effect(n).typical() for n in ("hvac_load", "headwind")}
-    assert inert_effects(mapping, typical) == {"hvac_load": typical["hvac_load"]}
+    # the Bolt corrects its C for air density with the exponent 1, the typical value
+    typical = {n: get_effect(n).typical() for n in ("air_density_temp", "headwind")}
+    assert inert_effects(mapping, typical) == {"air_density_temp": typical["air_density_temp"]}
     # another value hides something
-    assert inert_effects(mapping, {"hvac_load": {"heater_w_per_c": 250.0,
-                                                 "ac_w_per_c": 100.0}}) == {}
+    assert inert_effects(mapping, {"air_density_temp": {"exponent": 1.5}}) == {}
+    # the typical hvac_load adds a cabin warm-up the Bolt's config does not have
+    assert inert_effects(mapping, {"hvac_load": get_effect("hvac_load").typical()}) == {}
     # with the effect removed from the model, its typical values are hidden again
-    assert inert_effects(mapping, {"hvac_load": typical["hvac_load"]},
-                         removed=["hvac_load"]) == {}
+    assert inert_effects(mapping, {"air_density_temp": typical["air_density_temp"]},
+                         removed=["air_density_temp"]) == {}
 
 
 def test_synth_logs_says_nothing_is_hidden(capsys, tmp_path):
     out = tmp_path / "logs"
-    rc, _, err = run(capsys, "synth-logs", "--vehicle", "bolt", "--effect", "hvac_load",
+    rc, _, err = run(capsys, "synth-logs", "--vehicle", "bolt", "--effect", "air_density_temp",
                      "--cycles", "udds[0:120]", "--ambient-c", "-5", "--exact",
                      "--out", str(out))
     assert rc == 0
-    assert "warning: --effect hvac_load hides nothing" in err
-    assert "diagnose --without hvac_load" in err
-    assert "(hidden: nothing; not hidden, as the model's own: hvac_load;" in err
+    assert "warning: --effect air_density_temp hides nothing" in err
+    assert "diagnose --without air_density_temp" in err
+    assert "(hidden: nothing; not hidden, as the model's own: air_density_temp;" in err
     truth = json.loads((out / "truth.json").read_text())
     assert truth["hidden"] == {}
-    assert truth["not_hidden"] == {"hvac_load": {"heater_w_per_c": 170.0, "ac_w_per_c": 100.0}}
+    assert truth["not_hidden"] == {"air_density_temp": {"exponent": 1.0}}
     assert "diagnose --without" in truth["note"]
 
 
@@ -342,13 +344,15 @@ def test_synth_logs_of_an_inert_effect_equal_the_nominal_model():
     kw = dict(cycles=["udds[0:120]"], ambients_c=[-5.0], exact=True)
     mapping = _bolt_mapping()
     nominal = synth_logs(mapping, **kw)[0]
-    inert = synth_logs(mapping, hidden={"hvac_load": {"heater_w_per_c": 170.0,
-                                                      "ac_w_per_c": 100.0}}, **kw)[0]
-    hot = synth_logs(mapping, hidden={"hvac_load": {"heater_w_per_c": 300.0,
-                                                    "ac_w_per_c": 100.0}}, **kw)[0]
+    own = {"heater_w_per_c": 170.0, "ac_w_per_c": 100.0, "warmup_j_per_k": 0.0}
+    inert = synth_logs(mapping, hidden={"hvac_load": own}, **kw)[0]
+    hot = synth_logs(mapping, hidden={"hvac_load": {**own, "heater_w_per_c": 300.0}}, **kw)[0]
+    warm = synth_logs(mapping, hidden={"hvac_load": {**own, "warmup_j_per_k": 6e4}}, **kw)[0]
     key = "batt_current_a"
     assert np.array_equal(nominal.values[key], inert.values[key])
     assert not np.array_equal(nominal.values[key], hot.values[key])
+    # the warm-up of a cabin soaked at -5 degC draws more from the start of the log
+    assert np.mean(warm.values[key][:60]) > np.mean(nominal.values[key][:60]) + 1.0
 
 
 # --------------------------------------------------------------------------- found by trying

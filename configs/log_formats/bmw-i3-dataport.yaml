@@ -34,6 +34,10 @@ signals:
   # trips whose heater power exceeds the battery power at standstill): check them
   # against the battery power before fitting on them.
   hvac_power: {column: ["Heating Power CAN [kW]", "AirCon Power [kW]"], unit: kW}
+  # the cabin air temperature (winter files only): its value at the trip's start sets
+  # the heater model's warm-up (physics/auxiliaries.py). In these files it reads no
+  # lower than 10.0 degC: six winter trips start at exactly 10.0 with 4-8 degC outside
+  cabin: {column: "Cabin Temperature Sensor [°C]", unit: degC, optional: true}
 # winter files name two columns "Temperature Vent right [°C]" (one with a trailing
 # space); neither is needed, and two extra columns of one name cannot be kept
 ignore: ["Temperature Vent right [°C]"]

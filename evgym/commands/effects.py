@@ -39,8 +39,9 @@ def run(args) -> int:
         print(f"{e.name}  [{', '.join(e.vehicles)}]  {e.summary}")
         for p in e.params:
             neutral = "model's own" if p.neutral is None else f"{p.neutral:g}"
+            only = "" if p.vehicles is None else f", {'/'.join(p.vehicles)} only"
             print(f"    {p.name:22s} {p.unit:6s} bounds [{p.lo:g}, {p.hi:g}]  "
-                  f"typical {p.typical:g}  absent at {neutral}  ({p.kind})")
+                  f"typical {p.typical:g}  absent at {neutral}  ({p.kind}{only})")
         if e.source:
             print(f"    typical from: {e.source}")
     return 0

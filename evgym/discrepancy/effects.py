@@ -65,6 +65,9 @@ class EffectParam:
     neutral: float | None = 0.0  # value meaning "effect absent" (absolute kind)
     step: float | None = None  # finite-difference step; default 1 % of the bound span
     doc: str = ""
+    # vehicle kinds the parameter acts on (None: every kind the effect applies to);
+    # on another kind it moves nothing, so a diagnosis leaves it unfitted
+    vehicles: tuple[str, ...] | None = None
 
     def __post_init__(self):
         if self.kind not in ("absolute", "offset"):
@@ -81,7 +84,11 @@ class EffectParam:
     def to_dict(self) -> dict:
         return {"name": self.name, "unit": self.unit, "lo": self.lo, "hi": self.hi,
                 "typical": self.typical, "kind": self.kind, "neutral": self.neutral,
-                "doc": self.doc}
+                "doc": self.doc, "vehicles": None if self.vehicles is None else
+                list(self.vehicles)}
+
+    def acts_on(self, vehicle) -> bool:
+        return self.vehicles is None or vehicle_kind(vehicle) in self.vehicles
 
 
 def set_key(mapping: dict, dotted: str, value: Any) -> None:
@@ -305,31 +312,50 @@ class RotatingMass(Effect):
 @register_effect
 class HvacLoad(Effect):
     name = "hvac_load"
-    summary = "cabin heater / AC electrical load growing with distance from a comfort band"
+    summary = ("cabin heater / AC electrical load growing with distance from a comfort "
+               "band, and the heater's warm-up of a cabin colder than its set point")
     params = (
         EffectParam("heater_w_per_c", "W/K", 0.0, 1000.0, typical=170.0, step=5.0,
                     doc="heater power per K below the heater-off temperature"),
         EffectParam("ac_w_per_c", "W/K", 0.0, 1000.0, typical=100.0, step=5.0,
                     doc="AC power per K above the AC-on temperature"),
+        EffectParam("warmup_j_per_k", "J/K", 0.0, 600000.0, typical=60000.0, step=2000.0,
+                    doc="heat capacity warmed from the trip-start cabin temperature to the "
+                        "set point (physics/auxiliaries.py)", vehicles=("bev",)),
     )
     driver = "ambient_c"
-    source = "bolt_bev_model_validated Fig. 10 trends (bolt.yaml: 170 W/K heat, 100 W/K AC)"
+    source = ("bolt_bev_model_validated Fig. 10 trends (bolt.yaml: 170 W/K heat, 100 W/K AC); "
+              "warm-up: ASSUMPTION 60 kJ/K, tau 5 min (cabin air ~3 kJ/K, trim and seats "
+              "tens of kJ/K, the heater loop ~5-10 kJ/K)")
 
     def current(self, vehicle):
         a = vehicle.aux
         on = bool(a.hvac_enabled)
         return {"heater_w_per_c": float(a.heater_w_per_c) if on else 0.0,
-                "ac_w_per_c": float(a.ac_w_per_c) if on else 0.0}
+                "ac_w_per_c": float(a.ac_w_per_c) if on else 0.0,
+                "warmup_j_per_k": (float(a.cabin_heat_capacity_j_per_k)
+                                   if on and self.params[2].acts_on(vehicle) else 0.0)}
 
     def write(self, mapping, vehicle, values):
         set_key(mapping, "aux.hvac_enabled", True)
         set_key(mapping, "aux.heater_w_per_c", values["heater_w_per_c"])
         set_key(mapping, "aux.ac_w_per_c", values["ac_w_per_c"])
+        if self.params[2].acts_on(vehicle):
+            # the warm-up is a BEV term (the Volt's heater rides on its coolant model):
+            # on a Volt the parameter moves nothing and is not fitted. Its time constant
+            # stays the vehicle's (aux.cabin_warmup_tau_s, an assumption): on the i3's
+            # winter trips the fit hardly depends on it (120-600 s: the same held-out
+            # heater energy within 0.3 % of the trip energy), so it is not fitted
+            set_key(mapping, "aux.cabin_heat_capacity_j_per_k", values["warmup_j_per_k"])
         # a heater or AC the model did not have needs a rating to act up to
         for key, slope, span in (("heater_max_w", "heater_w_per_c", 60.0),
                                  ("ac_max_w", "ac_w_per_c", 30.0)):
             if values[slope] > 0 and getattr(vehicle.aux, key) <= 0:
                 set_key(mapping, f"aux.{key}", values[slope] * span)
+        if values["warmup_j_per_k"] > 0 and vehicle.aux.heater_max_w <= 0 \
+                and values["heater_w_per_c"] <= 0:
+            # ASSUMPTION: a 5 kW heater for a warm-up alone, a small car's PTC rating
+            set_key(mapping, "aux.heater_max_w", 5000.0)
 
 
 @register_effect

@@ -155,6 +155,8 @@ SIGNALS: dict[str, _Target] = {
                           True),
     "soc": _Target("fraction", {"-": "soc", "%": "soc_pct"}, "battery state of charge"),
     "hvac_power": _Target("power", {"W": "hvac_w"}, "heater / A/C electrical power"),
+    "cabin": _Target("temperature", {"degC": "cabin_c"},
+                     "cabin air temperature (its value at the start sets the heater's warm-up)"),
     "fuel_rate": _Target("mass_flow", {"g/s": "fuel_rate_gps"}, "engine fuel mass flow"),
     "coolant": _Target("temperature", {"degC": "coolant_c"}, "engine coolant temperature"),
     "catalyst": _Target("temperature", {"degC": "catalyst_c"}, "catalyst temperature"),

@@ -110,7 +110,10 @@ _UNIT_SUFFIXES = ("s", "m", "mps", "kph", "mph", "pct", "c", "a", "v", "gps", "r
                   "nm", "w")
 _EDGE_UNITS = {"kph": "km/h", "mph": "mph", "pct": "%", "rpm": "rpm"}
 _INPUT_SIGNALS = ("speed_mps", "grade", "ambient_c")  # own fields of GriddedLog
-_INITIAL_SIGNALS = ("soc", "coolant_c", "catalyst_c", "mode", "gear")
+# an initial condition only: the cabin temperature at the start sets the heater's
+# warm-up; the replay has no cabin model to compare the rest of the signal with
+_INITIAL_ONLY = ("cabin_c",)
+_INITIAL_SIGNALS = ("soc", "coolant_c", "catalyst_c", "mode", "gear") + _INITIAL_ONLY
 
 
 # --------------------------------------------------------------------------- errors
@@ -299,7 +302,7 @@ class MeasuredLog:
             t, v = self._ts(key)
             if key in _INITIAL_SIGNALS:
                 initial[key] = float(_state_at(key, t, v, grid[:1], tol)[0])
-            if key in _INPUT_SIGNALS:
+            if key in _INPUT_SIGNALS or key in _INITIAL_ONLY:
                 continue
             if COLUMNS[key].kind == "point":  # like speed: values at the grid points
                 points[key] = _point_means(t, v, grid, dt, tol)

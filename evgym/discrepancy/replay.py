@@ -265,14 +265,18 @@ def _bev_run(p: BEVParams, speed, grade, amb, dt, init, ctrl, names, hvac=None):
     rows = {k: [] for k in names}
     gears = []
     ones = np.ones(b)
+    # the cabin warm-up of the HVAC model starts from the log's cabin temperature at
+    # its start, or (NaN) from a cabin soaked at the ambient; the log starts the trip
+    cabin0 = _pick(init, "cabin_c", np.full(b, np.nan))
     for k in range(n):
         h = None
         if hvac is not None:
             h = hvac[:, k]
             missing = np.isnan(h)
             if missing.any():
-                h = np.where(missing, hvac_power_w(p.aux, amb[:, k]), h)
-        d = StepDemand(speed[:, k], speed[:, k + 1], grade[:, k], amb[:, k], dt, h)
+                h = np.where(missing, hvac_power_w(p.aux, amb[:, k], k * dt, dt, cabin0), h)
+        d = StepDemand(speed[:, k], speed[:, k + 1], grade[:, k], amb[:, k], dt, h,
+                       trip_time_s=k * dt, cabin0_c=cabin0)
         if controller is None:
             c = BEVControls(gear=ctrl["gear"][:, k].astype(np.int64), regen_fraction=ones)
         else:

@@ -53,6 +53,8 @@ COLUMNS: dict[str, Column] = {c.name: c for c in (
            "state"),
     Column("gear", "-", "gear index (0 = first)", "state"),
     Column("hvac_w", "W", "heater / AC electrical power", "flow", 50.0),
+    # the cabin air temperature at the trip's start sets the HVAC model's warm-up
+    Column("cabin_c", "degC", "cabin air temperature", "state", 0.5),
 )}
 
 # file column -> (canonical name, factor to SI, offset added after scaling)
@@ -79,6 +81,7 @@ ALIASES: dict[str, tuple[str, float, float]] = {
     "mode": ("mode", 1.0, 0.0),
     "gear": ("gear", 1.0, 0.0),
     "hvac_w": ("hvac_w", 1.0, 0.0),
+    "cabin_c": ("cabin_c", 1.0, 0.0),
 }
 
 TIME_COLUMN = "time_s"

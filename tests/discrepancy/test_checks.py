@@ -195,7 +195,7 @@ def test_removed_effect_is_recorded_in_truth(tmp_path, capsys):
     truth = json.loads((out / "truth.json").read_text())
     neutral = get_effect("hvac_load").neutral(vehicle_from_mapping(_mapping()))
     assert truth["removed"] == {"hvac_load": neutral}
-    assert neutral == {"heater_w_per_c": 0.0, "ac_w_per_c": 0.0}
+    assert neutral == {"heater_w_per_c": 0.0, "ac_w_per_c": 0.0, "warmup_j_per_k": 0.0}
     assert truth["hidden"] == {"headwind": {"wind_mps": 2.0}}
     assert truth["logs"] == ["udds_0m60s_p20C.csv"]
 

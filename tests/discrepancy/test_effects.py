@@ -49,7 +49,11 @@ def test_every_effect_round_trips_through_the_vehicle_config(vehicle):
         written = apply_effects(mapping, base, {name: typical})
         rebuilt = vehicle_from_mapping(written)  # validated like any YAML
         if all(p.kind == "absolute" for p in eff.params):
-            assert eff.current(rebuilt) == pytest.approx(typical), name
+            # a parameter of another vehicle kind (the BEV cabin warm-up on the Volt)
+            # moves nothing here: it reads back as absent
+            want = {p.name: typical[p.name] if p.acts_on(base) else eff.neutral(base)[p.name]
+                    for p in eff.params}
+            assert eff.current(rebuilt) == pytest.approx(want), name
         removed = remove_effects(mapping, base, [name])
         assert eff.current(vehicle_from_mapping(removed)) == pytest.approx(
             eff.neutral(base)), name

@@ -156,8 +156,10 @@ def test_bmw_excerpt_round_trips_exactly(tmp_path, path):
     if path is WINTER:
         assert conv.dropped == ("Temperature Vent right [°C]",) * 2
         header = WINTER.read_bytes().decode("cp1252").splitlines()[0].split(";")
-        # all but time, the 9 mapped columns (hvac is two) and the 2 ignored ones
-        assert len(header) == 48 and len(back.extras) == 48 - 1 - 9 - 2 + 1  # + accel_mps2
+        # all but time, the 10 mapped columns (hvac is two) and the 2 ignored ones
+        assert len(header) == 48 and len(back.extras) == 48 - 1 - 10 - 2 + 1  # + accel_mps2
+        np.testing.assert_array_equal(back.values["cabin_c"],
+                                      [float(v) for v in raw["Cabin Temperature Sensor [°C]"]])
     else:
         assert conv.dropped == ()
 
@@ -449,11 +451,11 @@ def test_others_drop_lists_every_column_left_out():
     mapped = {"Time [s]", "Velocity [km/h]", "Elevation [m]", "Battery Voltage [V]",
               "Battery Current [A]", "SoC [%]", "Ambient Temperature [°C]",
               "Longitudinal Acceleration [m/s^2]", "Heating Power CAN [kW]",
-              "AirCon Power [kW]"}
+              "AirCon Power [kW]", "Cabin Temperature Sensor [°C]"}
     assert conv.dropped == tuple(h for h in header if h not in mapped)
     assert set(conv.columns) == {"time_s", "speed_kph", "altitude_m", "batt_voltage_v",
                                  "batt_current_a", "soc_pct", "ambient_c", "accel_mps2",
-                                 "hvac_w"}
+                                 "hvac_w", "cabin_c"}
 
 
 def test_bad_cell_in_a_column_written_as_read(tmp_path):

@@ -19,6 +19,7 @@ from evgym.commands.synth_logs import vehicle_mapping
 from evgym.discrepancy.diagnose import diagnose
 from evgym.discrepancy.effects import remove_effects
 from evgym.discrepancy.log_formats import convert_file, load_foreign_logs, load_log_format
+from evgym.physics.auxiliaries import hvac_power_w
 from evgym.vehicles.loader import vehicle_from_mapping
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "real_logs"
@@ -49,16 +50,18 @@ def test_no_climate_format_leaves_the_climate_out_and_says_so():
 
 def test_heater_fitted_without_climate_columns_matches_the_logged_heater():
     """Winter excerpt read without its climate columns, the i3 without hvac_load: the
-    hvac_load fit recovers the logged mean heater power within 25 %."""
+    hvac_load fit (steady heater and warm-up from the logged cabin temperature at the
+    log's start) recovers the logged mean heater power within 25 %."""
     logs = load_foreign_logs([WINTER], "bmw-i3-dataport-no-climate")
     logged = load_foreign_logs([WINTER], "bmw-i3-dataport")[0]
     diag = diagnose(_i3(["hvac_load"]), logs, effects=["hvac_load"], holdout="none")
     assert diag.selected_names == ["hvac_load"]
     p = diag.selected[0].params
     veh = vehicle_from_mapping(diag.mapping_after)
-    ambient = logged.values["ambient_c"]
-    heating = np.clip(p["heater_w_per_c"] * (veh.aux.heater_off_above_c - ambient), 0.0,
-                      veh.aux.heater_max_w)
+    assert veh.aux.cabin_heat_capacity_j_per_k == p["warmup_j_per_k"]
+    grid = logs[0].on_grid(1.0)
+    steps = np.arange(grid.n_steps, dtype=float)
+    heating = hvac_power_w(veh.aux, grid.ambient_c, steps, 1.0, grid.initial["cabin_c"])
     heater_logged = float(np.mean(logged.values["hvac_w"]))
     assert abs(float(np.mean(heating)) / heater_logged - 1.0) < 0.25
     # the A/C slope has no say at 7 degC: it is not fitted (and not counted by the BIC)

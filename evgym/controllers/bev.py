@@ -11,6 +11,16 @@ them.
   take the one with the lower electrical power (the built-in rule of
   ``evgym range`` for the two-speed Bolt), with full regeneration. A small
   hysteresis (``hysteresis_w``) keeps it from toggling when the gears are equal.
+  The power compared leaves out the rotor's synchronisation power of a shift
+  (``sync_power_w``): a downshift stores J (w_new^2 - w_old^2) / 2 in the rotor
+  and the next upshift returns it to the bus (evgym.physics.gearbox), so it is
+  no loss. Charging it in the one step of the shift, as the rule once did, made
+  every downshift look several kW dearer than it is and kept the two-speed Bolt
+  in second gear where first gear loses less; bolt_bev_model_validated's study
+  assumes "the vehicle always operated in the most efficient gear"
+  (benchmarks/bolt2_ratio_sweep.py, docs/studies/bolt2-ratio.md). What the bus
+  cannot take of an upshift's energy is burnt in the synchroniser and stays
+  in the cost (the battery power is then higher by it).
 """
 
 from __future__ import annotations
@@ -59,7 +69,9 @@ def best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_fact
                                   temp_c, gear, time_in_gear_s, g, 1.0, scratch,
                                   scratch_state, 0)
         unmet = scratch[22, 0] + fmax(scratch[23, 0], 0.0)
-        cost = scratch[15, 0] + UNMET_WEIGHT * unmet
+        # battery power less the rotor's synchronisation energy (row 7): that is
+        # stored in the rotor, not lost, and comes back on the next upshift
+        cost = scratch[15, 0] - scratch[7, 0] + UNMET_WEIGHT * unmet
         cost = cost + (INFEASIBLE_COST_W if over else 0.0)
         if g == 0 or cost < best_cost:
             best, best_cost = g, cost
@@ -86,7 +98,8 @@ def _best_gear_batch(rows, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_
 
 def best_gear(params: BEVParams, state: BEVState, demand: StepDemand,
               hysteresis_w: float = DEFAULT_HYSTERESIS_W) -> BEVControls:
-    """Gear with the lowest battery power (unmet demand counted heavily)."""
+    """Gear with the lowest battery power, the rotor's synchronisation power left out
+    (it is stored, not lost: see the module docstring); unmet demand counted heavily."""
     n, g = state.gear.shape[0], params.n_gears
     if g == 1:
         return max_regen(params, state, demand)

@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -120,13 +121,37 @@ def test_best_gear_prices_every_gear_with_the_step():
     g = p.n_gears
     res, _ = bev_step(p, repeat_rows(st, g), repeat_rows(d, g),
                       BEVControls(gear=np.tile(np.arange(g), n), regen_fraction=np.ones(n * g)))
-    cost = (res.batt_power_w + UNMET_WEIGHT * res.unmet_power_w).reshape(n, g)
+    # the rotor's synchronisation power is stored, not lost: it is left out
+    cost = (res.batt_power_w - res.sync_power_w + UNMET_WEIGHT * res.unmet_power_w).reshape(n, g)
     cost = cost + np.where(res.gear_overridden.reshape(n, g), INFEASIBLE_COST_W, 0.0)
     keep = cost[np.arange(n), st.gear] <= cost.min(axis=1) + DEFAULT_HYSTERESIS_W
     expected = np.where(keep, st.gear, np.argmin(cost, axis=1))
     got = best_gear(p, st, d).gear
     np.testing.assert_array_equal(got, expected)
     assert 0 < got.sum() < n  # both gears chosen somewhere: the test can tell them apart
+
+
+def test_best_gear_does_not_charge_the_rotor_energy_of_a_shift():
+    # The rotor's kinetic energy is given back on the next upshift, so the gear
+    # choice must not depend on the rotor's inertia where no battery limit binds
+    # (mid SOC, mild temperatures, moderate demands): a rule that charged the
+    # synchronisation energy as a loss would downshift less with a heavier rotor.
+    n = 400
+    p = load_vehicle("bolt2")
+    rng = np.random.default_rng(11)
+    v0 = rng.uniform(0.0, 20.0, n)
+    v1 = np.clip(v0 + rng.uniform(-1.5, 1.5, n), 0.0, None)
+    st = initial_state(p, n, soc=0.6, temp_c=25.0, gear=rng.integers(0, 2, n))
+    d = StepDemand(v0, v1, np.zeros(n), np.full(n, 20.0), 1.0)
+    heavy = dataclasses.replace(p, machine=dataclasses.replace(
+        p.machine, rotor_inertia_kgm2=3.0 * p.machine.rotor_inertia_kgm2))
+    light = best_gear(p, st, d).gear
+    np.testing.assert_array_equal(best_gear(heavy, st, d).gear, light)
+    # both gears' shifts occur, with rotor energies far above the 50 W hysteresis
+    res, _ = bev_step(heavy, st, d, BEVControls(gear=light, regen_fraction=np.ones(n)))
+    shifted = light != st.gear
+    assert np.any(shifted & (light == 0)) and np.any(shifted & (light == 1))
+    assert np.max(np.abs(res.sync_power_w[shifted])) > 10 * DEFAULT_HYSTERESIS_W
 
 
 @pytest.mark.parametrize("vehicle,mode", [("bolt", "regen"), ("bolt2", "gear"),

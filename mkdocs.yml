@@ -65,6 +65,7 @@ nav:
   - Python API: api.md
   - Studies:
       - Bolt energy, range and its sensitivity: studies/bev-energy.md
+      - Two-speed Bolt, first-gear ratio: studies/bolt2-ratio.md
       - Volt Gen II: studies/volt.md
       - BMW i3 on 29 measured trips: studies/bmw-i3.md
       - Agents against DP (ECMS, PPO presets): studies/agents.md

@@ -320,7 +320,7 @@ def plot(rows: list[dict], rows_machine: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), dpi=100)
+    fig, ax = plt.subplots(figsize=(6.0, 3.4), dpi=80)
     for g2, style in zip(SECOND_GEARS, ("-", "--", "-", ":"), strict=True):
         pts = sorted((r["ratios"][0], 100 * r["eta_weighted"]) for r in rows
                      if len(r["ratios"]) == 2 and r["ratios"][1] == g2)

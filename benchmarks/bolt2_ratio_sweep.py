@@ -99,18 +99,21 @@ def variant(name: str, keys: dict, label: str):
 
 # ----------------------------------------------------------------- 1. paper's method
 
-def wheel_side_trace(cycle_name: str) -> dict:
+def wheel_side_trace(cycle_name) -> dict:
     """Per-second mean speed and the machine-side mechanical power the single-speed
     Bolt's simulation asks of the drive unit (traction > 0, regenerated braking < 0,
     W): the gear-independent input of the backward sweep. The single-speed Bolt has
     no gearbox loss (efficiency 1), so wheel and machine power coincide."""
     p = load_vehicle("bolt")
-    sim = simulate_bev(p, load_cycle(cycle_name), max_regen)
+    cycle = load_cycle(cycle_name) if isinstance(cycle_name, str) else cycle_name
+    sim = simulate_bev(p, cycle, max_regen)
     t = sim.trace
     mech = (t["mot_torque_nm"] * t["mot_speed_radps"])[:, 0]
     w = t["mot_speed_radps"][:, 0]
     v = w * p.gearbox.wheel_radius_m / p.gearbox.ratios[0]
-    return {"v_mps": v, "mech_w": mech, "dt_s": sim.dt_s,
+    # the bus voltage the simulator's inverter saw: the cells' open-circuit voltage
+    ocv = t["cell_power_w"][:, 0] / t["batt_current_a"][:, 0]
+    return {"v_mps": v, "mech_w": mech, "dt_s": sim.dt_s, "ocv_v": ocv,
             "sim_machine_wh": float(sim.total_wh("mot_loss_w")[0]),
             "sim_inverter_wh": float(sim.total_wh("inv_loss_w")[0])}
 

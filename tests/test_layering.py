@@ -25,7 +25,7 @@ AGENTS_NAMES = ("agents", "evgym.agents")  # the agents layer, under either name
 CLI_LAYER = ("evgym.cli", "evgym.commands")
 # bottom to top (docs/design.md, Layers); the package face `evgym` registers the envs
 LAYERS = (
-    ("evgym.errors", "evgym.config"),
+    ("evgym.errors", "evgym.config", "evgym.stats"),
     ("evgym.cycles",),
     ("evgym.physics",),
     ("evgym.vehicles",),

@@ -409,13 +409,21 @@ def _aggregate(runs: list[dict]) -> dict:
 def evaluate(vehicle: str, agents: Sequence[str], cycles: Sequence, mode: str = "cs",
              seeds: int = 1, warm: bool = True, ambient_c: float | None = None,
              dp_costs: dict | None = None,
-             progress: Callable[[str], None] | None = None) -> list[dict]:
+             progress: Callable[[str], None] | None = None,
+             workers: int | None = None, address: str | None = None) -> list[dict]:
     """Run every agent on every cycle (fresh env per run); one dict per agent x cycle.
 
     ``vehicle``: "volt", "bolt", "bolt2" or a vehicle YAML; ``agents``: registered
     specs ("rule-based", "ecms", "dp", "ppo:PATH", ...); ``cycles``: bundled names or
     CSV paths; ``dp_costs``: {cycle name: DP cost} for the gap where no "dp" agent
     is run. Fields: see the module doc.
+
+    ``workers`` / ``address``: run the (cycle x agent x seed) episodes as Ray tasks
+    (:func:`evgym.distributed.ray_map`: ``workers`` at once, on this machine or on
+    the cluster at ``address``). Each episode is the same pure function of its
+    arguments either way, so the rows equal the serial run's bit for bit, in the
+    same order, except ``wall_s`` (the episode's own run time). Paths (cycle CSVs,
+    policy folders) must be readable where the tasks run.
     """
     if mode not in RUN_MODES:
         raise ValueError(f"mode must be one of {list(RUN_MODES)}, got {mode!r}")
@@ -439,25 +447,45 @@ def evaluate(vehicle: str, agents: Sequence[str], cycles: Sequence, mode: str = 
         raise ValueError(f"cycles must have distinct names (results and gaps to DP are keyed "
                          f"by them): {', '.join(repr(n) for n in repeated)} more than once; "
                          "give each cycle its own name")
+    cells = [(vehicle, spec, cyc, mode, seed, warm, ambient_c)
+             for cyc in cycles for spec in agents for seed in range(int(seeds))]
+    if workers is None and address is None:
+        episodes = []
+        for cell in cells:
+            if progress:
+                progress(f"{name}: {cell[1]} on {getattr(cell[2], 'name', cell[2])} "
+                         f"({mode}, seed {cell[4]})")
+            episodes.append(_run_cell(*cell))
+    else:
+        from evgym.distributed import ray_map
+
+        if progress:
+            progress(f"{name}: {len(cells)} episodes as Ray tasks "
+                     f"({workers or 'all'} at once{f', cluster {address}' if address else ''})")
+        tick = ((lambda done, total: progress(f"{name}: {done}/{total} episodes done"))
+                if progress else None)
+        episodes = ray_map(_run_cell, cells, workers=workers, address=address,
+                           progress=tick, what="evaluate --workers/--address")
     results = []
-    for cyc in cycles:
-        for spec in agents:
-            runs, trace = [], None
-            for seed in range(int(seeds)):
-                if progress:
-                    progress(f"{name}: {spec} on {getattr(cyc, 'name', cyc)} "
-                             f"({mode}, seed {seed})")
-                row, tr = run_episode(vehicle, spec, cyc, mode=mode, seed=seed, warm=warm,
-                                      ambient_c=ambient_c)
-                runs.append(row)
-                trace = trace or tr
-            row = _aggregate(runs)
-            row["seeds"] = int(seeds)
-            row["seed_list"] = list(range(int(seeds)))
-            row["trace"] = trace
-            results.append(row)
+    per = int(seeds)
+    for i in range(0, len(episodes), per):
+        runs = [row for row, _ in episodes[i:i + per]]
+        trace = None
+        for _, tr in episodes[i:i + per]:
+            trace = trace or tr
+        row = _aggregate(runs)
+        row["seeds"] = per
+        row["seed_list"] = list(range(per))
+        row["trace"] = trace
+        results.append(row)
     add_gap_to_dp(results, dp_costs)
     return results
+
+
+def _run_cell(vehicle, spec, cyc, mode, seed, warm, ambient_c):
+    """One episode of :func:`evaluate` (a Ray task with ``workers``)."""
+    return run_episode(vehicle, spec, cyc, mode=mode, seed=seed, warm=warm,
+                       ambient_c=ambient_c)
 
 
 def _is_dp(spec: str) -> bool:

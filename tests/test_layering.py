@@ -35,7 +35,8 @@ LAYERS = (
     # the one SB3 VecEnv adapter (stable-baselines3 is optional: the `rl` extra)
     ("evgym.sb3_vec",),
     ("evgym.multiagent",),
-    ("evgym.report", "evgym.tables", "evgym.testing", "evgym.discrepancy"),
+    ("evgym.report", "evgym.tables", "evgym.testing", "evgym.discrepancy",
+     "evgym.distributed"),
     ("evgym.agents",),
     CLI_LAYER,
     # the docs generator describes the envs, the platoon and the CLI's parsers

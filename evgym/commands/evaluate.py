@@ -68,6 +68,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--ambient-c", type=ambient_arg(),
                    default=None, metavar="T",
                    help="ambient temperature in degC (default: the env's, volt 22)")
+    p.add_argument("--workers", type=int_arg(1), default=None, metavar="N",
+                   help="run the (agent x cycle x seed) episodes as Ray tasks, N at once "
+                        "(needs pip install 'evgym[ray]'); the results equal the serial "
+                        "run's, in the same order")
+    p.add_argument("--address", metavar="ADDR", default=None,
+                   help="join the Ray cluster at ADDR (auto, HOST:6379, ray://HOST:10001) "
+                        "instead of starting Ray on this machine; implies Ray tasks")
     p.add_argument("--json", action="store_true",
                    help='print {"results": [...]} as one JSON object')
     p.add_argument("--out", metavar="DIR", default=None,
@@ -105,7 +112,8 @@ def run(args) -> int:
                              "each cycle once, each with its own name")
     results = harness.evaluate(args.vehicle, agents, cycles, mode=args.mode,
                                seeds=args.seeds, warm=not args.cold_start,
-                               ambient_c=args.ambient_c, progress=_progress)
+                               ambient_c=args.ambient_c, progress=_progress,
+                               workers=args.workers, address=args.address)
     report = None
     if args.out:
         report = harness.write_report(results, args.out)

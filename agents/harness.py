@@ -83,6 +83,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -537,6 +538,100 @@ def json_rows(results: Sequence[dict]) -> list[dict]:
         return x
 
     return [clean({k: v for k, v in r.items() if k != "trace"}) for r in results]
+
+
+# --------------------------------------------------------------------- seeds of a policy
+
+GLOB_CHARS = "*?["
+
+
+def _natural_key(text: str):
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", text)]
+
+
+def expand_seed_groups(specs: Sequence[str]) -> tuple[list[str], dict[str, list[str]]]:
+    """Agent specs with a glob pattern in their argument (``ppo:runs/bolt2-ppo-s*``):
+    one learned agent trained with several seeds, one policy per matching file or
+    folder. Returns (the specs with each pattern replaced by its matches, in natural
+    order: s2 before s10; {pattern spec: [its matches]}). Specs without a pattern
+    are kept as they are; a pattern that matches nothing is a ValueError."""
+    import glob
+
+    out, groups = [], {}
+    for spec in specs:
+        name, sep, arg = spec.partition(":")
+        if not sep or not any(c in arg for c in GLOB_CHARS):
+            out.append(spec)
+            continue
+        paths = sorted(glob.glob(os.path.expanduser(arg)), key=_natural_key)
+        if not paths:
+            raise ValueError(f"agent '{spec}': the pattern {arg!r} matches no file or folder")
+        members = [f"{name}:{p}" for p in paths]
+        groups[spec] = members
+        out += [m for m in members if m not in out]
+    return out, groups
+
+
+def seed_intervals(results: Sequence[dict], groups: dict[str, list[str]], *,
+                   reps: int | None = None, seed: int = 0) -> list[dict]:
+    """Per seed group and cycle: the IQM over the group's policies (training seeds) of
+    the gap to DP (of the cost where a cycle has no DP row), with its 95 %
+    stratified-bootstrap interval (:func:`evgym.stats.stratified_bootstrap_ci`,
+    bootstrap ``seed``); with more than one cycle, also the IQM over all (seed,
+    cycle) gaps, resampled within each cycle (``cycle`` ``"all"``).
+
+    Row fields: ``agent`` (the pattern spec), ``cycle``, ``metric`` (``gap_to_dp`` or
+    the cost metric), ``iqm``, ``ci_low``, ``ci_high``, ``confidence``, ``seeds`` (the
+    number of policies), ``scores`` (one per policy, in the group's order). A policy
+    whose battery emptied before the cycle's end has no gap: that cycle reports
+    the IQM of the cost of the policies that completed it, ``seeds`` counting them.
+    """
+    from evgym.stats import DEFAULT_REPS, stratified_bootstrap_ci
+
+    reps = DEFAULT_REPS if reps is None else reps
+    by_key = {(r["agent"], r["cycle"]): r for r in results}
+    out = []
+    for label, members in groups.items():
+        cycles = list(dict.fromkeys(r["cycle"] for r in results if r["agent"] in members))
+        gaps = []
+        for cycle in cycles:
+            rows = [by_key[(m, cycle)] for m in members if (m, cycle) in by_key]
+            if rows and all(r.get("gap_to_dp") is not None for r in rows):
+                metric, scores = "gap_to_dp", [float(r["gap_to_dp"]) for r in rows]
+                gaps.append(scores)
+            else:
+                done = [r for r in rows if r.get("completed") is not False]
+                if not done:
+                    continue
+                metric = done[0]["cost_metric"]
+                scores = [float(r["cost"]) for r in done]
+            ci = stratified_bootstrap_ci(scores, reps=reps, seed=seed)
+            out.append({"agent": label, "cycle": cycle, "metric": metric, "iqm": ci.point,
+                        "ci_low": ci.low, "ci_high": ci.high, "confidence": ci.confidence,
+                        "seeds": ci.n, "scores": scores})
+        if len(cycles) > 1 and len(gaps) == len(cycles) and len({len(g) for g in gaps}) == 1:
+            ci = stratified_bootstrap_ci(np.array(gaps).T, reps=reps, seed=seed)
+            out.append({"agent": label, "cycle": "all", "metric": "gap_to_dp",
+                        "iqm": ci.point, "ci_low": ci.low, "ci_high": ci.high,
+                        "confidence": ci.confidence, "seeds": ci.n,
+                        "scores": [s for g in gaps for s in g]})
+    return out
+
+
+def format_seed_intervals(rows: Sequence[dict]) -> str:
+    """Plain-text table of :func:`seed_intervals` (gaps in %, costs as they are)."""
+    from evgym.tables import text_table
+
+    def num(r, v):
+        return f"{100.0 * v:+.2f}" if r["metric"] == "gap_to_dp" else f"{v:.4g}"
+
+    body = [[r["agent"], r["cycle"], "gap to DP %" if r["metric"] == "gap_to_dp"
+             else r["metric"], num(r, r["iqm"]), f"[{num(r, r['ci_low'])}, "
+             f"{num(r, r['ci_high'])}]", str(r["seeds"])] for r in rows]
+    conf = f"{100 * rows[0]['confidence']:.0f} % CI" if rows else "CI"
+    return ("learned agents over training seeds: interquartile mean, stratified-bootstrap "
+            f"{conf}\n" + text_table(["agent", "cycle", "metric", "IQM", conf, "seeds"],
+                                       body, left=3))
 
 
 # --------------------------------------------------------------------------- tables

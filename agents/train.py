@@ -119,7 +119,8 @@ def planned_timesteps(model, total: int) -> int:
 
 def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = True,
           verbose: int = 0, log: Callable[[str], None] = stderr_line,
-          overwrite: bool = False) -> dict:
+          overwrite: bool = False,
+          on_evaluation: Callable[[int, dict], None] | None = None) -> dict:
     """Train ``cfg`` into folder ``out``; returns the report (also written as JSON/MD).
 
     A folder that already holds a run (a model or a report) is refused unless
@@ -127,6 +128,9 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
     the earlier run's files (:func:`clear_run_folder`) are removed once the config
     has been checked and the model built, so a refused start leaves the folder as it
     was and a new run inherits no old normalizer, best model or checkpoint.
+
+    ``on_evaluation(timesteps, summary)``: called after each periodic evaluation
+    with its metrics per cycle (``evgym sweep`` reports them to Ray Tune).
     """
     import torch
     from stable_baselines3.common.logger import configure
@@ -196,7 +200,7 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
             f"{planned_timesteps(model, 1)} steps, so it runs {planned} steps for the "
             f"{total} asked")
     callbacks, eval_cb, wall = make_callbacks(cfg, eval_env, eval_cycles, out, n_envs,
-                                               use_bar, log, planned)
+                                               use_bar, log, planned, on_evaluation)
     pre_report = None
     if pre:
         pre_report = imitation.pretrain_ppo(model, adapter.venv.core, cfg.env_kwargs, pre,

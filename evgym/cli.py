@@ -5,7 +5,7 @@ Usage::
     evgym COMMAND [options]      (evgym --help lists the commands)
 
 Each subcommand lives in its own module, ``evgym/commands/NAME.py`` (simulate,
-range, cycles, benchmark, evaluate, train, platoon, effects, synth-logs,
+range, cycles, benchmark, evaluate, train, sweep, platoon, effects, synth-logs,
 diagnose, logs, validate): ``add_parser(subparsers)`` adds its parser,
 ``run(args)`` runs it. This module builds the parser from them, parses the
 command line and turns what a command raises into the exit status.
@@ -144,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
 # The subcommands, in the order of `evgym --help`; each lives in its own module
 # (evgym/commands/NAME.py, "-" read as "_") that exposes add_parser(subparsers) and
 # run(args) -> int. Imported when the parser is built, so `import evgym.cli` stays light.
-COMMANDS = ("simulate", "range", "cycles", "benchmark", "evaluate", "train", "platoon",
+COMMANDS = ("simulate", "range", "cycles", "benchmark", "evaluate", "train", "sweep", "platoon",
             "effects", "synth-logs", "diagnose", "logs", "validate")
 
 

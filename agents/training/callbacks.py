@@ -100,9 +100,11 @@ class CycleEvalCallback(EvalCallback):
     (:class:`CycleMetrics`) logged and kept in :attr:`history`; ``log`` gets a line
     per evaluation."""
 
-    def __init__(self, *args, log: Callable[[str], None], **kwargs):
+    def __init__(self, *args, log: Callable[[str], None],
+                 on_evaluation: Callable[[int, dict], None] | None = None, **kwargs):
         super().__init__(*args, **kwargs)
         self.log_line = log
+        self.on_evaluation = on_evaluation
         self.metrics = CycleMetrics(self.eval_env)
         self.history: list[dict] = []
 
@@ -126,6 +128,8 @@ class CycleEvalCallback(EvalCallback):
                         self.logger.record(f"eval_{cycle}/{key}", row[key])
             self.logger.dump(self.num_timesteps)
             self.log_line(f"train: eval at {self.num_timesteps} steps: " + eval_line(summary))
+            if self.on_evaluation is not None:
+                self.on_evaluation(int(self.num_timesteps), summary)
         return keep_going
 
 
@@ -176,9 +180,11 @@ class TextProgress(BaseCallback):
 
 
 def make_callbacks(cfg: TrainConfig, eval_env, eval_cycles, out: Path, n_envs: int,
-                    progress_bar: bool, log: Callable[[str], None], planned: int):
+                    progress_bar: bool, log: Callable[[str], None], planned: int,
+                    on_evaluation: Callable[[int, dict], None] | None = None):
     """The callbacks of the run of ``cfg``: (list, the evaluation callback or None,
-    the wall-clock limit or None)."""
+    the wall-clock limit or None). ``on_evaluation(timesteps, summary)`` is called
+    after each periodic evaluation (``evgym sweep``: an intermediate Tune result)."""
     callbacks = []
     eval_cb = None
     eval_freq = cfg.get("eval_freq")
@@ -186,7 +192,8 @@ def make_callbacks(cfg: TrainConfig, eval_env, eval_cycles, out: Path, n_envs: i
         eval_cb = CycleEvalCallback(eval_env, n_eval_episodes=len(eval_cycles),
                                     eval_freq=max(eval_freq // n_envs, 1),
                                     log_path=str(out / "eval"), best_model_save_path=str(out),
-                                    deterministic=True, verbose=0, warn=False, log=log)
+                                    deterministic=True, verbose=0, warn=False, log=log,
+                                    on_evaluation=on_evaluation)
         callbacks.append(eval_cb)
     ckpt = cfg.get("checkpoint_freq")
     if ckpt:

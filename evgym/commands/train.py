@@ -34,9 +34,30 @@ import contextlib
 import json
 import sys
 
-from evgym.commands import float_arg, int_arg
+from evgym.commands import UserError, float_arg, int_arg, progress
 
 ALGOS = ("ppo", "sac", "dqn")
+
+
+def seed_list(text: str) -> list[int]:
+    """``--seeds``: ``0-4`` (inclusive), ``0,2,5`` or both (``0-2,7``); distinct
+    non-negative integers, in the order given."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        lo, dash, hi = part.partition("-")
+        try:
+            values = (list(range(int(lo), int(hi) + 1)) if dash else [int(part)])
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{part!r} is not a seed or a range of seeds (e.g. 0-4 or 0,1,2)") from None
+        if dash and int(hi) < int(lo):
+            raise argparse.ArgumentTypeError(f"range {part!r} is empty (write LOW-HIGH)")
+        for v in values:
+            if v in seeds:
+                raise argparse.ArgumentTypeError(f"seed {v} is given more than once")
+            seeds.append(v)
+    return seeds
 
 
 
@@ -63,6 +84,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help="total env steps (overrides n_timesteps)")
     p.add_argument("--seed", type=int_arg(0), metavar="S",
                    help="random seed (default: preset's, 0)")
+    p.add_argument("--seeds", type=seed_list, metavar="LIST",
+                   help="train one run per seed (0-4, 0,2,5) as Ray Tune trials, like "
+                        "evgym sweep (needs pip install 'evgym[ray]'); runs go to "
+                        "OUT/trials/seed<S>_<n>; rerun to resume; then evaluate them "
+                        "with --agents 'ppo:OUT/trials/seed*'")
+    p.add_argument("--address", metavar="ADDR",
+                   help="with --seeds: join the Ray cluster at ADDR instead of starting "
+                        "Ray on this machine")
     p.add_argument("--num-envs", type=int_arg(1), metavar="N",
                    help="envs in the native vector env (overrides n_envs)")
     p.add_argument("--max-minutes", metavar="M",
@@ -97,6 +126,10 @@ def run(args) -> int:
                 if p.get("description"):
                     print(f"    {p['description']}")
         return 0
+    if args.seeds is not None:
+        return _run_seeds(args)
+    if args.address is not None:
+        raise UserError("--address applies to --seeds only (one run trains here)")
     cfg = tr.resolve_config(args.env, args.algo, preset=args.preset, config=args.config,
                             steps=args.steps, seed=args.seed, num_envs=args.num_envs,
                             max_minutes=args.max_minutes)
@@ -124,3 +157,39 @@ def run(args) -> int:
                       + (f", {wh:.1f} Wh/km" if wh is not None else "")
                       + f", final SOC {row['final_soc']:.4f}" + empty)
     return 0
+
+
+def _run_seeds(args) -> int:
+    """``--seeds``: the runs as the trials of a sweep over ``seed`` (metric: train's
+    cost on the evaluation cycles)."""
+    from pathlib import Path
+
+    from evgym.agents.sweep import check_spec, run_sweep
+    from evgym.agents.train import default_out_dir, resolve_config
+    from evgym.commands.sweep import print_summary
+    from evgym.distributed import import_ray
+
+    if args.seed is not None:
+        raise UserError("give --seed S (one run) or --seeds LIST (several), not both")
+    if args.overwrite:
+        raise UserError("--overwrite does not apply to --seeds: rerunning into the same "
+                        "--out resumes the runs; give a new --out to start over")
+    data = {"preset": args.preset, "env": args.env, "algo": args.algo,
+            "config": str(Path(args.config).resolve()) if args.config else None,
+            "steps": args.steps, "num_envs": args.num_envs, "max_minutes": args.max_minutes,
+            "space": {"seed": list(args.seeds)}, "metric": "cost"}
+    sweep = check_spec({k: v for k, v in data.items() if v is not None},
+                       source="evgym train --seeds")
+    import_ray("evgym train --seeds")
+    out = args.out
+    if out is None:
+        cfg = resolve_config(sweep.env_id, sweep.algo, preset=args.preset, config=args.config)
+        out = str(default_out_dir(cfg)).rsplit("-s", 1)[0] + "-seeds"
+    with contextlib.redirect_stdout(sys.stderr):
+        summary = run_sweep(sweep, out, address=args.address, progress=progress,
+                            verbose=1 if args.verbose else 0)
+    rc = print_summary(summary, args.json)
+    if not args.json:
+        print(f"evaluate them: evgym evaluate --agents 'dp,{sweep.algo}:{Path(out).resolve()}"
+              "/trials/seed*' ...")
+    return rc

@@ -119,3 +119,45 @@ def test_sweep_grid_with_a_failing_trial_summary_best_and_resume(ray_local, tmp_
     assert again["best"]["trial"] == ok["trial"] and again["errors"] == 1
     assert __import__("os").stat(trained).st_mtime_ns == before[1]
     assert model.read_bytes() == before[0]
+
+
+@pytest.mark.parametrize("text, seeds", [("0-4", [0, 1, 2, 3, 4]), ("3,1", [3, 1]),
+                                         ("0-1,7", [0, 1, 7])])
+def test_seed_list(text, seeds):
+    from evgym.commands.train import seed_list
+
+    assert seed_list(text) == seeds
+
+
+@pytest.mark.parametrize("text, message", [("a", "not a seed"), ("4-2", "empty"),
+                                           ("1,0-2", "more than once")])
+def test_seed_list_errors(text, message):
+    import argparse
+
+    from evgym.commands.train import seed_list
+
+    with pytest.raises(argparse.ArgumentTypeError, match=message):
+        seed_list(text)
+
+
+def test_train_seeds_runs_one_trial_per_seed(ray_local, tmp_path, mini_cycle, capsys):
+    section = {k: v for k, v in TINY.items() if "." not in k}
+    section["env_kwargs"] = {"action_mode": "gear+regen", "random_segment": True,
+                             "min_segment_s": 20, "max_segment_s": 40}
+    section["eval_env_kwargs"] = {"cycles": [mini_cycle]}
+    cfg = tmp_path / "tiny.yaml"
+    cfg.write_text(yaml.safe_dump({"evgym/Bolt2Speed-v0": {"ppo": section}}))
+    out = tmp_path / "seeds"
+    args = ["train", "--env", "evgym/Bolt2Speed-v0", "--algo", "ppo", "--config", str(cfg),
+            "--steps", "256", "--num-envs", "2", "--seeds", "0-1", "--out", str(out)]
+    assert main(args + ["--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["metric"] == "cost" and summary["errors"] == 0
+    assert sorted(t["param:seed"] for t in summary["trials"]) == [0, 1]
+    runs = sorted(p.name for p in (out / "trials").glob("seed*"))
+    assert [r.split("_")[0] for r in runs] == ["seed0", "seed1"]
+    for r in runs:
+        report = json.loads((out / "trials" / r / "report.json").read_text())
+        assert report["seed"] == int(r[4]) and report["timesteps"] >= 256
+    assert main(args[:-4] + ["--seed", "1", "--seeds", "0-1"]) == 2
+    assert "not both" in capsys.readouterr().err

@@ -72,6 +72,7 @@ nav:
       - Throughput: studies/throughput.md
       - Platoon: studies/platoon.md
       - Discrepancy examples: studies/discrepancy-examples.md
+  - Scaling out on Ray: scaling.md
   - Discrepancy workflow: discrepancy.md
   - Physics and sources: physics.md
   - Design: design.md

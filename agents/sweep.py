@@ -22,9 +22,11 @@ Metric (``metric``, lower is better):
   the trials; the bundled vehicles only);
 - ``auto`` (default): ``gap_to_dp`` where there is a DP for the env, else ``cost``.
 
-Every periodic evaluation of a trial reports ``eval_cost`` (its cost on the
-evaluation cycles) to Tune; ASHA (``asha:``) stops trials on it. A trial that
-fails is recorded with its error and the others go on.
+Every periodic evaluation of a trial reports the metric to Tune, from train's
+evaluation on the evaluation cycles (the gap against the same DP costs:
+:func:`estimated_gap`), and the end of the trial the metric of the saved model;
+the search algorithms and ASHA (``asha:``, which stops lagging trials) read these.
+A trial that fails is recorded with its error and the others go on.
 
 Output folder (``out``): ``tune/`` (Ray Tune's experiment: rerun the same command
 and an interrupted sweep resumes: finished trials are kept, unfinished ones run
@@ -77,7 +79,6 @@ class ASHASpec:
 
     grace_period: int = param(1, lo=1, doc="evaluations every trial gets before it can stop")
     reduction_factor: float = param(2.0, lo=1.01, doc="ASHA's halving rate")
-    max_evaluations: int = param(100, lo=1, doc="evaluations of the longest trial")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -212,7 +213,11 @@ def check_spec(data: Mapping, *, source: str = "<spec>", root: Path | None = Non
     sweep = Sweep(spec=spec, source=source, env_id=cfg.env_id, algo=cfg.algo, base=base,
                   space=space)
     for point in _probe_points(space):
-        trial_config(sweep, point)
+        trial = trial_config(sweep, point)
+        if spec.asha is not None and not trial.get("eval_freq"):
+            raise ConfigError(f"{source}: key 'asha' stops trials on their periodic "
+                              f"evaluations, and a trial ({dict(point)}) has eval_freq 0; "
+                              "set overrides.eval_freq")
     return sweep
 
 
@@ -259,6 +264,18 @@ def mean_cost(summary: Mapping[str, Mapping]) -> float:
     return float(sum(float(r[key]) for r in summary.values()) / len(summary))
 
 
+def estimated_gap(summary: Mapping[str, Mapping], dp: Mapping[str, float]) -> float:
+    """The mean gap to DP of train's periodic evaluation (``summary``, per cycle)
+    against the DP costs ``dp``: what a trial reports while it trains (the final
+    report is the gap as ``evgym evaluate`` computes it, on the saved model)."""
+    cost = mean_cost(summary)
+    if not math.isfinite(cost) or any(c not in dp for c in summary):
+        return math.inf
+    key = _cost_key(summary)
+    gaps = [(float(r[key]) - dp[c]) / abs(dp[c]) for c, r in summary.items()]
+    return float(sum(gaps) / len(gaps))
+
+
 def dp_vehicle(env_id: str) -> str | None:
     """The bundled vehicle of ``env_id`` (the DP reference), or None."""
     from evgym.agents.harness import VEHICLE_ENVS
@@ -279,7 +296,8 @@ def dp_costs(vehicle: str, cycles: list, progress: Callable[[str], None] | None 
 
 def _trial(params: dict, *, sweep: Sweep, trials_dir: str, metric: str,
            vehicle: str | None, dp: dict | None) -> None:
-    """One Tune trial: train, report eval_cost per evaluation, then the metric."""
+    """One Tune trial: train, report the metric per evaluation, then the final one
+    (``final: True``)."""
     from ray import tune
 
     from evgym.agents.train import train
@@ -288,12 +306,16 @@ def _trial(params: dict, *, sweep: Sweep, trials_dir: str, metric: str,
     out = Path(trials_dir) / trial_folder(params, tune.get_context().get_trial_id())
 
     def on_evaluation(timesteps: int, summary: dict) -> None:
-        tune.report({"eval_cost": mean_cost(summary), "timesteps": timesteps})
+        cost = mean_cost(summary)
+        result = {"eval_cost": cost, "cost": cost, "timesteps": timesteps}
+        if metric == "gap_to_dp":
+            result["gap_to_dp"] = estimated_gap(summary, dp)
+        tune.report(result)
 
     report = train(cfg, out, progress=False, log=lambda m: None, overwrite=True,
                    on_evaluation=on_evaluation)
     final = report["final_evaluation"]
-    result = {"eval_cost": mean_cost(final), "cost": mean_cost(final),
+    result = {"final": True, "eval_cost": mean_cost(final), "cost": mean_cost(final),
               "timesteps": int(report["timesteps"]), "train_wall_s": report.get("total_wall_s"),
               "trial_dir": str(out)}
     if metric == "gap_to_dp":
@@ -354,8 +376,6 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, *, address: str | None = Non
 
     import_ray("evgym sweep")
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-    # the trials report eval_cost at every evaluation and the metric only at the end
-    os.environ["TUNE_DISABLE_STRICT_METRIC_CHECKING"] = "1"
     from ray import tune
 
     say = progress or (lambda m: None)
@@ -406,6 +426,18 @@ def run_sweep(sweep: Sweep, out: str | os.PathLike, *, address: str | None = Non
     return summary
 
 
+def max_reports(sweep: Sweep) -> int:
+    """ASHA's horizon: the most results a trial reports (its periodic evaluations,
+    rollouts rounded up, and the final result), over the checked trial configs."""
+    most = 1
+    for point in _probe_points(sweep.space):
+        cfg = trial_config(sweep, point)
+        freq = int(cfg.get("eval_freq") or 0)
+        if freq > 0:
+            most = max(most, int(cfg.get("n_timesteps")) // freq + 2)
+    return most
+
+
 def _tune_config(sweep: Sweep, metric: str):
     from ray import tune
 
@@ -414,12 +446,13 @@ def _tune_config(sweep: Sweep, metric: str):
     if s.algorithm == "optuna":
         from ray.tune.search.optuna import OptunaSearch
 
-        search_alg = OptunaSearch(metric=metric, mode="min", seed=s.seed)
+        search_alg = OptunaSearch(seed=s.seed)
     elif s.algorithm == "random":
         from ray.tune.search.basic_variant import BasicVariantGenerator
 
-        search_alg = BasicVariantGenerator(random_state=s.seed)
-    if search_alg is not None and s.max_concurrent:
+        search_alg = BasicVariantGenerator(random_state=s.seed,
+                                           max_concurrent=s.max_concurrent or 0)
+    elif search_alg is not None and s.max_concurrent:
         from ray.tune.search import ConcurrencyLimiter
 
         search_alg = ConcurrencyLimiter(search_alg, max_concurrent=s.max_concurrent)
@@ -428,14 +461,14 @@ def _tune_config(sweep: Sweep, metric: str):
         from ray.tune.schedulers import ASHAScheduler
 
         a = sweep.spec.asha
-        scheduler = ASHAScheduler(metric="eval_cost", mode="min", time_attr="training_iteration",
-                                  grace_period=a.grace_period, max_t=a.max_evaluations,
+        scheduler = ASHAScheduler(time_attr="training_iteration",
+                                  grace_period=a.grace_period, max_t=max_reports(sweep),
                                   reduction_factor=a.reduction_factor)
     kw = {}
     if s.max_concurrent and search_alg is None:
         kw["max_concurrent_trials"] = s.max_concurrent
-    return tune.TuneConfig(num_samples=s.samples, search_alg=search_alg, scheduler=scheduler,
-                           **kw)
+    return tune.TuneConfig(metric=metric, mode="min", num_samples=s.samples,
+                           search_alg=search_alg, scheduler=scheduler, **kw)
 
 
 # ------------------------------------------------------------------------- summary
@@ -450,7 +483,10 @@ def summarize(grid, sweep: Sweep, metric: str, out: Path) -> dict:
         error = None
         if result.error is not None:
             error = error_line(result.error)
-        status = "error" if error else ("done" if metric in m else "stopped")
+        # stopped: reported evaluations, then ended early (ASHA, an interruption);
+        # not run: never started (an interrupted sweep: rerun to resume)
+        status = ("error" if error else "done" if m.get("final")
+                  else "stopped" if m.get("eval_cost") is not None else "not run")
         params = {k: (result.config or {}).get(k) for k in sweep.space}
         trials.append({"trial": trial_id, **{f"param:{k}": v for k, v in params.items()},
                        "status": status, metric: value, "eval_cost": m.get("eval_cost"),
@@ -472,6 +508,7 @@ def summarize(grid, sweep: Sweep, metric: str, out: Path) -> dict:
     summary = {"metric": metric, "trials": trials, "best": best,
                "best_dir": str(out / "best") if best else None,
                "errors": sum(t["status"] == "error" for t in trials),
+               "unfinished": sum(t["status"] in ("stopped", "not run") for t in trials),
                "summary_csv": str(out / "summary.csv"), "summary_md": str(out / "summary.md"),
                "plot": str(out / "summary.png")}
     (out / "sweep.json").write_text(json.dumps(summary, indent=2, default=str) + "\n",

@@ -74,6 +74,9 @@ def print_summary(summary: dict, as_json: bool) -> int:
         print(f"summary: {summary['summary_md']}, {summary['summary_csv']}, {summary['plot']}")
         if summary["errors"]:
             print(f"{summary['errors']} trial(s) failed (see the error column)")
+        if summary["unfinished"]:
+            print(f"{summary['unfinished']} trial(s) stopped early or did not run (ASHA, or "
+                  "an interruption: rerun the same command to resume)")
     return 0 if summary["best"] is not None else 1
 
 

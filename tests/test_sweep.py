@@ -161,3 +161,33 @@ def test_train_seeds_runs_one_trial_per_seed(ray_local, tmp_path, mini_cycle, ca
         assert report["seed"] == int(r[4]) and report["timesteps"] >= 256
     assert main(args[:-4] + ["--seed", "1", "--seeds", "0-1"]) == 2
     assert "not both" in capsys.readouterr().err
+
+
+def test_search_spaces_and_asha_horizon(mini_cycle):
+    pytest.importorskip("ray.tune", reason="Ray Tune is not installed")
+    from ray.tune.schedulers import ASHAScheduler
+    from ray.tune.search.optuna import OptunaSearch
+    from ray.tune.search.sample import Categorical, Float, Integer
+
+    from evgym.agents.sweep import _param_space, _tune_config, estimated_gap, max_reports
+
+    space = {"learning_rate": {"loguniform": [1e-4, 1e-2]}, "seed": {"randint": [0, 5]},
+             "n_epochs": [1, 2]}
+    sweep = check_spec(_spec(mini_cycle, space=space, asha={"grace_period": 1},
+                             search={"algorithm": "optuna", "samples": 3}), source="s")
+    ps = _param_space(sweep)
+    assert isinstance(ps["learning_rate"], Float) and ps["learning_rate"].lower == 1e-4
+    assert isinstance(ps["seed"], Integer) and (ps["seed"].lower, ps["seed"].upper) == (0, 5)
+    assert isinstance(ps["n_epochs"], Categorical) and ps["n_epochs"].categories == [1, 2]
+    tc = _tune_config(sweep, "cost")
+    assert isinstance(tc.search_alg, OptunaSearch) and isinstance(tc.scheduler, ASHAScheduler)
+    assert tc.num_samples == 3 and tc.metric == "cost" and tc.mode == "min"
+    assert max_reports(sweep) == 256 // 128 + 2  # the evaluations, rounding, the final
+    with pytest.raises(ConfigError, match="eval_freq 0"):
+        check_spec(_spec(mini_cycle, overrides={**TINY, "eval_freq": 0}, asha={}), source="s")
+    # the estimated gap: per cycle against its DP cost, then the mean
+    summary = {"a": {"battery_kwh": 1.1, "terminated": False},
+               "b": {"battery_kwh": 2.4, "terminated": False}}
+    assert estimated_gap(summary, {"a": 1.0, "b": 2.0}) == pytest.approx((0.1 + 0.2) / 2)
+    assert estimated_gap({**summary, "b": {**summary["b"], "terminated": True}},
+                         {"a": 1.0, "b": 2.0}) == float("inf")

@@ -120,3 +120,16 @@ def test_cli_workers_prints_the_serial_table(ray_local, short_cycle, capsys):
     assert main(args + ["--workers", "2"]) == 0
     on_ray = json.loads(capsys.readouterr().out)["results"]
     assert _strip_wall(on_ray) == _strip_wall(serial)
+
+
+def test_ray_is_imported_only_for_workers(short_cycle):
+    # the CLI's parser and a serial evaluate never import Ray
+    import subprocess
+
+    code = ("import sys\nfrom evgym.cli import build_parser\nbuild_parser()\n"
+            "from evgym.agents.harness import evaluate\n"
+            f"evaluate('bolt', ['max-regen'], [{short_cycle!r}])\n"
+            "print('ray' in sys.modules)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "False"

@@ -1,6 +1,6 @@
 """The Volt DP's tables in docs/dp.md: grid convergence and the per-cycle optimum.
 
-    python benchmarks/volt_dp_tables.py [--quick]
+    python benchmarks/volt_dp_tables.py [--quick] [--workers N [--address ADDR]]
 
 Prints, as Markdown:
 
@@ -12,7 +12,10 @@ Prints, as Markdown:
   rule-based supervisor (``simulate_volt``, continuous engine power).
 
 ``--quick`` runs the default grid only (the last table), about a minute.
-Everything runs on one core; the times are this machine's.
+Everything runs on one core; the times are this machine's. ``--workers N`` solves
+the table's rows as Ray tasks, N at once (``--address``: on that Ray cluster;
+``pip install 'evgym[ray]'``): the same costs, in the same order, but each row's
+time is then that of a solve sharing the machine with the others.
 """
 
 from __future__ import annotations
@@ -47,14 +50,32 @@ def _solve(p, cycle, passes, n_soc):
     return r, time.perf_counter() - t0
 
 
-def convergence(p, cycle, grids, full: bool) -> list[str]:
+def _map(fn, items, workers, address):
+    """``[fn(*item) for item in items]``, serially or as Ray tasks (in order)."""
+    if workers is None and address is None:
+        return [fn(*item) for item in items]
+    from evgym.distributed import ray_map
+
+    return ray_map(fn, items, workers=workers, address=address,
+                   what="volt_dp_tables.py --workers/--address")
+
+
+def _cycle_row(p, name):
+    settings = dp_settings("fine")
+    r, wall = _solve(p, name, settings["passes"], settings["n_soc"])
+    rule = simulate_volt(p, load_cycle(name), cold_start=False).summary(0)
+    return r, wall, rule["soc_corrected_fuel_g"]
+
+
+def convergence(p, cycle, grids, full: bool, workers=None, address=None) -> list[str]:
     if full:
         rows = ["| passes | SOC nodes | value g | replay g | SOC-corr. g | final SOC | gap "
                 "| time s |", "|---:|---:|---:|---:|---:|---:|---:|---:|"]
     else:
         rows = ["| passes | SOC nodes | value g | replay g | gap |", "|---:|---:|---:|---:|---:|"]
-    for passes, n_soc in grids:
-        r, wall = _solve(p, cycle, passes, n_soc)
+    solved = _map(_solve, [(p, cycle, passes, n_soc) for passes, n_soc in grids], workers,
+                  address)
+    for (passes, n_soc), (r, wall) in zip(grids, solved, strict=True):
         head = f"| {passes} | {n_soc} | {r.cost_g:.2f} | {r.forward_cost_g:.2f} |"
         if full:
             rows.append(f"{head} {r.soc_corrected_fuel_g:.2f} | {r.final_soc:.4f} | "
@@ -65,21 +86,20 @@ def convergence(p, cycle, grids, full: bool) -> list[str]:
     return rows
 
 
-def per_cycle(p) -> list[str]:
+def per_cycle(p, workers=None, address=None) -> list[str]:
     rows = ["| cycle | value g | fuel g | final SOC | SOC-corr. g | replay gap | engine starts "
             "| mode switches | cranking / transient / catalyst g | time s | rule-based "
             "SOC-corr. g |",
             "|---|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"]
-    for name in ("udds", "hwfet", "us06"):
-        settings = dp_settings("fine")
-        r, wall = _solve(p, name, settings["passes"], settings["n_soc"])
-        rule = simulate_volt(p, load_cycle(name), cold_start=False).summary(0)
+    names = ("udds", "hwfet", "us06")
+    solved = _map(_cycle_row, [(p, name) for name in names], workers, address)
+    for name, (r, wall, rule_g) in zip(names, solved, strict=True):
         pen = r.penalties_g
         rows.append(f"| {name.upper()} | {r.cost_g:.2f} | {r.fuel_g:.2f} | {r.final_soc:.4f} | "
                     f"**{r.soc_corrected_fuel_g:.2f}** | {100 * r.replay_gap:+.2f} % | "
                     f"{r.engine_starts} | {r.mode_switches} | {pen['cranking']:.2f} / "
                     f"{pen['transient']:.2f} / {pen['catalyst']:.2f} | {wall:.0f} | "
-                    f"{rule['soc_corrected_fuel_g']:.2f} |")
+                    f"{rule_g:.2f} |")
         print(rows[-1], file=sys.stderr)
         print(f"{name}: costate {r.costate_g_per_soc:.0f} g per unit SOC", file=sys.stderr)
     return rows
@@ -88,18 +108,26 @@ def per_cycle(p) -> list[str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the per-cycle table only")
+    ap.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="solve the rows as Ray tasks, N at once")
+    ap.add_argument("--address", default=None, metavar="ADDR",
+                    help="join the Ray cluster at ADDR (with or without --workers)")
     args = ap.parse_args(argv)
+    if args.workers is not None and args.workers < 1:
+        ap.error(f"--workers must be >= 1, got {args.workers}")
+    par = {"workers": args.workers, "address": args.address}
     p = load_vehicle("volt")
     out = []
     if not args.quick:
-        out += ["### UDDS (1369 steps)", "", *convergence(p, load_cycle("udds"), UDDS_GRIDS, True),
-                "", "80 s trapezoid:", "", *convergence(p, SHORT, SHORT_GRIDS, False), "",
-                "UDDS 160-320 s:", "",
+        out += ["### UDDS (1369 steps)", "",
+                *convergence(p, load_cycle("udds"), UDDS_GRIDS, True, **par),
+                "", "80 s trapezoid:", "", *convergence(p, SHORT, SHORT_GRIDS, False, **par),
+                "", "UDDS 160-320 s:", "",
                 *convergence(p, load_cycle("udds").segment(160.0, 320.0), SEGMENT_GRIDS,
-                             False), ""]
+                             False, **par), ""]
     out += ["## DP costs, Volt charge sustaining, warm "
             "(the dp agent: preset fine, 121 nodes, 3 passes)", "",
-            *per_cycle(p)]
+            *per_cycle(p, **par)]
     print("\n".join(out))
     return 0
 

@@ -25,7 +25,7 @@ AGENTS_NAMES = ("agents", "evgym.agents")  # the agents layer, under either name
 CLI_LAYER = ("evgym.cli", "evgym.commands")
 # bottom to top (docs/design.md, Layers); the package face `evgym` registers the envs
 LAYERS = (
-    ("evgym.errors", "evgym.config"),
+    ("evgym.errors", "evgym.config", "evgym.stats"),
     ("evgym.cycles",),
     ("evgym.physics",),
     ("evgym.vehicles",),
@@ -35,7 +35,8 @@ LAYERS = (
     # the one SB3 VecEnv adapter (stable-baselines3 is optional: the `rl` extra)
     ("evgym.sb3_vec",),
     ("evgym.multiagent",),
-    ("evgym.report", "evgym.tables", "evgym.testing", "evgym.discrepancy"),
+    ("evgym.report", "evgym.tables", "evgym.testing", "evgym.discrepancy",
+     "evgym.distributed"),
     ("evgym.agents",),
     CLI_LAYER,
     # the docs generator describes the envs, the platoon and the CLI's parsers

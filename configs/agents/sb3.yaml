@@ -296,3 +296,58 @@ presets:
     eval_freq: 250000
     checkpoint_freq: 1000000
     max_minutes: 27
+  bolt2-sac:
+    env: evgym/Bolt2Speed-v0
+    algo: sac
+    seed: 0
+    description: >-
+      SAC choosing gear and regen fraction (gear+regen Box) of the two-speed Bolt;
+      trained on WLTC 3b segments, evaluated on UDDS, HWFET and US06.
+    # ASSUMPTION (ours, not tuned on the scored cycles): 16 native vector envs with
+    # 4 gradient steps per vector step (one update per 4 transitions), and the
+    # PPO preset's ~10 s horizon (gamma 0.9: gear and regen choices pay off within
+    # seconds). Measured (2026-12-24, 2 loaded cores, 866 s): the training evaluations
+    # at 100k / 200k / 300k / 400k steps gave UDDS 103.5 / 99.7 / 108.3 / 106.7 Wh/km
+    # (bolt2-ppo: 99.1), HWFET 130.8 / 123.6 / 124.3 / 124.2, US06 166.3 / 165.5 /
+    # 167.5 / 167.5; the final model 105.3 / 124.3 / 167.1. Not yet a policy to
+    # bundle: the settings are to be chosen on WLTC 3b evaluations (issue 28).
+    n_envs: 16
+    n_timesteps: 400000
+    gamma: 0.9
+    gradient_steps: 4
+    learning_starts: 10000
+    eval_freq: 100000
+    checkpoint_freq: 200000
+    max_minutes: 27
+  volt-sac:
+    env: evgym/VoltPHEV-v0
+    algo: sac
+    seed: 0
+    description: >-
+      SAC choosing the Volt's mode and engine power (action mode continuous:
+      a[0] -> one of 5 modes, a[1] -> engine power), with SOC priced at the DP's
+      costate; charge sustaining with a warm engine at 22 degC; trained on WLTC 3b
+      segments, evaluated on UDDS, HWFET and US06.
+    # ASSUMPTION (ours, not tuned on the scored cycles): the Volt PPO presets'
+    # choices where they carry over (soc-costate reward, the ~20 s horizon of
+    # gamma 0.95, segments of at least 300 s, CS warm at 22 degC), with 16 native
+    # vector envs and 4 gradient steps per vector step as bolt2-sac. Not yet trained
+    # to the end (a 3000-step smoke run: 58 s, most of it the costate's DP)
+    reward: soc-costate
+    n_envs: 16
+    n_timesteps: 400000
+    gamma: 0.95
+    gradient_steps: 4
+    learning_starts: 10000
+    buffer_size: 400000
+    env_kwargs:
+      action_mode: continuous
+      cycles: [wltc3b]
+      random_segment: true
+      min_segment_s: 300
+      init_soc: [0.16, 0.19]
+      cold_start: false
+      ambient_c: 22.0
+    eval_freq: 100000
+    checkpoint_freq: 200000
+    max_minutes: 27

@@ -1,6 +1,6 @@
 """Smoke tests of the RLlib examples (examples/rllib_*.py): two tiny PPO iterations
-each, then the greedy episode. They need RLlib (pip install 'evgym[rllib]'), which
-the test extra leaves out (ray[rllib] pins its own gymnasium); they skip without it."""
+each, then the greedy episode. They need RLlib (pip install 'evgym[rllib]'; the test
+extra has it, so CI runs them); they skip without it."""
 
 from __future__ import annotations
 
@@ -11,8 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("ray.rllib", reason="RLlib is not installed (pip install 'evgym[rllib]'; "
-                                        "kept out of the test extra: it pins gymnasium)")
+pytest.importorskip("ray.rllib", reason="RLlib is not installed (pip install 'evgym[rllib]')")
 pytest.importorskip("torch", reason="RLlib's PPO runs on torch")
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.compiled import clip, fmin, inline_kernel
 
 N_MODES = 5  # EV1, EV2, LER, FER, HER (evgym.physics.planetary)
 
@@ -124,3 +125,35 @@ def advance_switch_timer(prev_mode, mode, time_since_switch_s, dt_s: float) -> n
     else the previous value + ``dt_s``."""
     changed = np.asarray(prev_mode) != np.asarray(mode)
     return np.where(changed, 0.0, np.asarray(time_since_switch_s, dtype=float) + dt_s)
+
+
+# ----------------------------------------------------------------- compiled kernel
+#
+# Scalar parameters as one float64 row (AUX_PUMP_ROW: the five per-mode base powers,
+# then the fields and the derived efficiency).
+
+AUX_PUMP_ROW = tuple(f"mode_base_w[{k}]" for k in range(N_MODES)) + (
+    "torque_w_per_nm", "speed_w_per_mps", "efficiency", "switch_spike_w", "switch_spike_tau_s",
+    "switch_spike_duration_s", "max_electrical_w")
+
+
+def aux_pump_row(p: AuxPumpParams) -> list:
+    """The values of :data:`AUX_PUMP_ROW` (floats, or arrays over a batch)."""
+    return [*(float(x) for x in p.mode_base_w), p.torque_w_per_nm, p.speed_w_per_mps,
+            p.efficiency, p.switch_spike_w, p.switch_spike_tau_s, p.switch_spike_duration_s,
+            p.max_electrical_w]
+
+
+@inline_kernel
+def aux_pump_power_w_k(ar, mode: int, axle_torque_nm: float, speed_mps: float,
+                       time_since_switch_s: float, dt_s: float) -> float:
+    """Scalar kernel of :func:`aux_pump_power_w` with ``dt_s`` (the spike's mean over
+    the step)."""
+    k = N_MODES
+    shaft = ar[mode] + ar[k] * np.abs(axle_torque_nm) + ar[k + 1] * np.abs(speed_mps)
+    a, tau, d = ar[k + 3], ar[k + 4], ar[k + 5]
+    lo = clip(time_since_switch_s, 0.0, d)
+    hi = clip(time_since_switch_s + dt_s, 0.0, d)
+    energy = a * tau * (np.exp(-lo / tau) - np.exp(-hi / tau))
+    shaft = shaft + energy / dt_s
+    return fmin(shaft / ar[k + 2], ar[k + 6])

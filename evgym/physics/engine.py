@@ -99,6 +99,7 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, interp
 from evgym.physics.road_load import KELVIN_OFFSET
 
 RPM_TO_RADPS = 2.0 * np.pi / 60.0
@@ -756,6 +757,105 @@ def transient_penalty_g(p: EngineParams, d_speed_radps, d_torque_nm) -> np.ndarr
                                  np.asarray(d_torque_nm, dtype=float))
     return np.maximum(_bilinear(m.d_torque_nm, m.d_speed_radps, m.penalty_g, dt, dw), 0.0)
 
+
+
+# ----------------------------------------------------------------- compiled kernels
+#
+# The kernels take the engine's scalar parameters as one float64 row ``er`` (the
+# values of ENGINE_ROW, in order: fields and the derived torque per MEP) and its
+# tables (WOT curve, optimal operating line, transient penalty map) as arrays.
+
+ENGINE_ROW = ("stroke_m", "displacement_m3", "torque_per_mep_m3", "fuel_lhv_j_per_kg",
+              "max_speed_radps", "fmep_a_pa", "fmep_b_pa_per_mps", "fmep_c_pa_per_mps2",
+              "pmep0_pa", "e00", "e01_s_per_m", "e02_s2_per_m2", "e10_per_pa",
+              "e11_s_per_m_pa")
+(_STROKE, _DISP, _TPM, _LHV, _WMAX, _FA, _FB, _FC, _PMEP0, _E00, _E01, _E02, _E10,
+ _E11) = range(len(ENGINE_ROW))
+
+
+def engine_row(p: EngineParams) -> list:
+    """The values of :data:`ENGINE_ROW` (floats, or arrays over a batch)."""
+    return [getattr(p, name) for name in ENGINE_ROW]
+
+
+def engine_tables(p: EngineParams) -> tuple[np.ndarray, ...]:
+    """(WOT speed, WOT torque, OOL power, OOL speed, penalty dT, penalty dw, penalty
+    table) as float64 arrays (the OOL of :func:`ool_point`'s defaults)."""
+    line = optimal_operating_line(p)
+    m = transient_penalty_map(p)
+    return tuple(np.ascontiguousarray(a, dtype=float) for a in (
+        p.wot_speed_radps, p.wot_torque_nm, line.power_w, line.speed_radps, m.d_torque_nm,
+        m.d_speed_radps, m.penalty_g))
+
+
+@inline_kernel
+def max_torque_nm_k(er, wot_speed, wot_torque, speed_radps: float) -> float:
+    """Scalar kernel of :func:`max_torque_nm`."""
+    t = interp(speed_radps, wot_speed, wot_torque)
+    ok = speed_radps >= 0.0 and speed_radps <= er[_WMAX] * (1.0 + 1e-12)
+    return t if ok else 0.0
+
+
+@inline_kernel
+def _stable_root_k(a: float, b: float, rhs: float) -> float:
+    rhs = fmax(rhs, 0.0)
+    disc = fmax(a * a + 4.0 * b * rhs, 0.0)
+    return 2.0 * rhs / fmax(a + np.sqrt(disc), 1e-12)
+
+
+@inline_kernel
+def fuel_rate_gps_k(er, wot_speed, wot_torque, speed_radps: float, torque_nm: float,
+                    on: bool) -> float:
+    """Scalar kernel of :func:`fuel_rate_gps`."""
+    w = clip(np.abs(speed_radps), 0.0, er[_WMAX])
+    cm = er[_STROKE] * np.abs(w) / np.pi
+    fmep = er[_FA] + er[_FB] * cm + er[_FC] * cm * cm
+    motoring = fmep * er[_TPM] + er[_PMEP0] * er[_TPM]
+    t_wot = max_torque_nm_k(er, wot_speed, wot_torque, w)
+    t = clip(torque_nm, -motoring, t_wot)
+    # _willans at w
+    e0 = er[_E00] + er[_E01] * cm + er[_E02] * cm * cm
+    b = fmin(er[_E10] + er[_E11] * cm, 0.0)
+    bmep_wot = max_torque_nm_k(er, wot_speed, wot_torque, fmin(np.abs(w), er[_WMAX])) / er[_TPM]
+    q_wot = _stable_root_k(e0, b, bmep_wot + fmep)
+    a = e0 + er[_PMEP0] / fmax(q_wot, 1.0)
+    c = fmep + er[_PMEP0]
+    q = _stable_root_k(a, b, t / er[_TPM] + c)
+    mf = q * er[_DISP] * w / (4.0 * np.pi * er[_LHV])
+    return mf * 1e3 if on else 0.0
+
+
+@inline_kernel
+def ool_point_k(er, wot_speed, wot_torque, ool_power, ool_speed, power_w: float):
+    """Scalar kernel of :func:`ool_point` (its default line): (speed, torque)."""
+    pw = clip(power_w, 0.0, ool_power[ool_power.shape[0] - 1])
+    w = interp(pw, ool_power, ool_speed)
+    return w, fmin(pw / w, max_torque_nm_k(er, wot_speed, wot_torque, w))
+
+
+@inline_kernel
+def _cell_k(grid, x: float) -> int:
+    """np.clip(np.searchsorted(grid, x, side="right") - 1, 0, grid.size - 2)."""
+    n = grid.shape[0]
+    k = 0
+    while k < n and grid[k] <= x:
+        k += 1
+    return min(max(k - 1, 0), n - 2)
+
+
+@inline_kernel
+def transient_penalty_g_k(pen_dt, pen_dw, pen_table, d_speed_radps: float,
+                          d_torque_nm: float) -> float:
+    """Scalar kernel of :func:`transient_penalty_g`."""
+    x = clip(d_torque_nm, pen_dt[0], pen_dt[pen_dt.shape[0] - 1])
+    y = clip(d_speed_radps, pen_dw[0], pen_dw[pen_dw.shape[0] - 1])
+    i = _cell_k(pen_dt, x)
+    j = _cell_k(pen_dw, y)
+    fx = (x - pen_dt[i]) / (pen_dt[i + 1] - pen_dt[i])
+    fy = (y - pen_dw[j]) / (pen_dw[j + 1] - pen_dw[j])
+    v = ((1 - fx) * (1 - fy) * pen_table[i, j] + fx * (1 - fy) * pen_table[i + 1, j]
+         + (1 - fx) * fy * pen_table[i, j + 1] + fx * fy * pen_table[i + 1, j + 1])
+    return fmax(v, 0.0)
 
 __all__ = [
     "AIR_GAMMA", "AIR_GAS_CONSTANT_J_PER_KGK", "GASOLINE_LHV_J_PER_KG", "RPM_TO_RADPS",

@@ -58,11 +58,13 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.config import param
+from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
 from evgym.physics.engine import (
     GASOLINE_LHV_J_PER_KG,
     RPM_TO_RADPS,
     EngineParams,
     transient_penalty_g,
+    transient_penalty_g_k,
 )
 from evgym.physics.road_load import KELVIN_OFFSET
 
@@ -431,6 +433,163 @@ def fuel_penalties(p: FuelPenaltyParams, engine: EngineParams, base_fuel_gps, on
                          cranking_g=crank * p.cranking_scale,
                          transient_g=trans * p.transient_scale)
 
+
+
+# ----------------------------------------------------------------- compiled kernels
+#
+# Scalar parameters as float64 rows (COOLANT_ROW, CATALYST_ROW, PENALTY_ROW: fields
+# and derived values, in order; booleans as 0/1), as the battery's kernels take them.
+
+COOLANT_ROW = ("heat_capacity_j_per_k", "conductance_w_per_k", "heat_fraction", "thermostat_c")
+CATALYST_ROW = ("heat_capacity_j_per_k", "natural_convection_w_per_m2k",
+                "forced_convection_w_per_m2k", "ref_speed_mps", "ref_temp_c", "speed_exponent",
+                "temp_exponent", "exhaust_cp_j_per_kgk", "air_fuel_ratio",
+                "upstream_loss_fraction", "area_m2")
+PENALTY_ROW = ("catalyst_heating_enabled", "cold_start_enabled", "cranking_enabled",
+               "transient_enabled", "catalyst_light_off_c", "catalyst_heating_extra",
+               "cold_start_threshold_c", "cold_start_extra_at_ref", "cold_start_ref_temp_c",
+               "cold_start_extra_max", "cranking_warm_g", "cranking_warm_ref_c",
+               "cranking_per_k", "cranking_min_coolant_c", "cranking_ref_speed_radps",
+               "cranking_speed_sensitivity", "catalyst_heating_scale", "cold_start_scale",
+               "cranking_scale", "transient_scale")
+(_CAT_ON, _COLD_ON, _CRANK_ON, _TRANS_ON, _LIGHT_OFF, _CAT_EXTRA, _COLD_THR, _COLD_REF_EXTRA,
+ _COLD_REF_T, _COLD_MAX, _CRANK_G, _CRANK_REF_T, _CRANK_PER_K, _CRANK_MIN_T, _CRANK_REF_W,
+ _CRANK_SENS, _CAT_SCALE, _COLD_SCALE, _CRANK_SCALE, _TRANS_SCALE) = range(len(PENALTY_ROW))
+
+
+def param_row(p, names) -> list:
+    """The values of ``names`` of ``p`` (floats, or arrays over a batch)."""
+    return [getattr(p, name) for name in names]
+
+
+@kernel
+def lumped_temperature_c_k(temp0_c: float, heat_w: float, conductance_w_per_k: float,
+                           heat_capacity_j_per_k: float, ambient_c: float,
+                           t_s: float) -> float:
+    """Scalar kernel of :func:`lumped_temperature_c`."""
+    x = conductance_w_per_k * t_s / heat_capacity_j_per_k
+    if x > 1e-12:
+        f = -np.expm1(-x) / x
+    else:
+        f = 1.0 - 0.5 * x
+    frac = f * t_s / heat_capacity_j_per_k
+    net = heat_w - conductance_w_per_k * (temp0_c - ambient_c)
+    return temp0_c + net * frac
+
+
+@inline_kernel
+def coolant_step_k(cr, temp_c: float, fuel_power_w: float, ambient_c: float, dt_s: float):
+    """Scalar kernel of :func:`coolant_step`: (heat in W, convection W, radiator W,
+    next temperature degC)."""
+    c = cr[0]
+    k = cr[1]
+    q = cr[2] * fmax(fuel_power_w, 0.0)
+    t_cap = cr[3]
+    excess_j = c * fmax(temp_c - t_cap, 0.0)
+    t0 = fmin(temp_c, t_cap)
+    t_free = lumped_temperature_c_k(t0, q, k, c, ambient_c, dt_s)
+    hold = q - k * (t_cap - ambient_c)
+    crosses = t_free > t_cap
+    k_safe = fmax(k, 1e-12)
+    t_eq = ambient_c + q / k_safe
+    ratio = (t_eq - t0) / fmax(t_eq - t_cap, 1e-12) if crosses else 1.0
+    if k > 0.0:
+        t_star = c / k_safe * np.log(fmax(ratio, 1.0))
+    elif crosses:
+        t_star = c * (t_cap - t0) / fmax(q, 1e-12)
+    else:
+        t_star = dt_s
+    t_star = clip(t_star, 0.0, dt_s)
+    temp = t_cap if crosses else t_free
+    heat_in_j = q * dt_s
+    radiator_j = (fmax(hold, 0.0) * (dt_s - t_star) if crosses else 0.0) + excess_j
+    convection_j = heat_in_j + excess_j - c * (temp - t0) - radiator_j
+    return q, convection_j / dt_s, radiator_j / dt_s, temp
+
+
+@inline_kernel
+def exhaust_gas_k(kr, heat_fraction: float, fuel_gps: float, brake_power_w: float,
+                  lhv_j_per_kg: float):
+    """Scalar kernel of :func:`exhaust_gas` (``kr`` the catalyst row): (enthalpy W,
+    mass flow kg/s)."""
+    mf = fmax(fuel_gps, 0.0) * 1e-3
+    fuel_w = mf * lhv_j_per_kg
+    share = 1.0 - heat_fraction - kr[9]
+    h = fmax(share * fuel_w - fmax(brake_power_w, 0.0), 0.0)
+    return h, mf * (1.0 + kr[8])
+
+
+@inline_kernel
+def catalyst_conductance_w_per_k_k(kr, vehicle_speed_mps: float, ambient_c: float) -> float:
+    """Scalar kernel of :func:`catalyst_conductance_w_per_k`."""
+    v = np.abs(vehicle_speed_mps)
+    t_k = ambient_c + KELVIN_OFFSET
+    prop = (t_k / (kr[4] + KELVIN_OFFSET)) ** kr[6]
+    h = kr[1] + kr[2] * prop * (v / kr[3]) ** kr[5]
+    return h * kr[10]
+
+
+@inline_kernel
+def catalyst_step_k(kr, temp_c: float, enthalpy_w: float, mass_flow_kgps: float,
+                    vehicle_speed_mps: float, ambient_c: float, dt_s: float):
+    """Scalar kernel of :func:`catalyst_step`: (gas heat W, convection W, conductance
+    W/K, next temperature degC)."""
+    ka = catalyst_conductance_w_per_k_k(kr, vehicle_speed_mps, ambient_c)
+    kg = mass_flow_kgps * kr[7]
+    k = kg + ka
+    c = kr[0]
+    q = enthalpy_w
+    t1 = lumped_temperature_c_k(temp_c, q, k, c, ambient_c, dt_s)
+    x = k * dt_s / c
+    if x > 1e-4:
+        hx = (x - 1.0 + np.exp(-x)) / (x * x)
+    else:
+        hx = 0.5 - x / 6.0 + x * x / 24.0
+    mean_dt = (temp_c - ambient_c) + (q - k * (temp_c - ambient_c)) * dt_s / c * hx
+    return q - kg * mean_dt, ka * mean_dt, ka, t1
+
+
+@inline_kernel
+def cold_start_extra_k(pr, coolant_c: float) -> float:
+    """Scalar kernel of :func:`cold_start_extra`."""
+    slope = pr[_COLD_REF_EXTRA] / (pr[_COLD_THR] - pr[_COLD_REF_T])
+    extra = clip(slope * (pr[_COLD_THR] - coolant_c), 0.0, pr[_COLD_MAX])
+    return extra if coolant_c < pr[_COLD_THR] else 0.0
+
+
+@inline_kernel
+def cranking_fuel_g_k(pr, coolant_c: float, start_speed_radps: float) -> float:
+    """Scalar kernel of :func:`cranking_fuel_g`."""
+    t = fmax(coolant_c, pr[_CRANK_MIN_T])
+    f_t = 1.0 + pr[_CRANK_PER_K] * fmax(pr[_CRANK_REF_T] - t, 0.0)
+    w = np.abs(start_speed_radps)
+    f_w = fmax(1.0 + pr[_CRANK_SENS] * (w / pr[_CRANK_REF_W] - 1.0), 0.25)
+    return pr[_CRANK_G] * f_t * f_w
+
+
+@inline_kernel
+def fuel_penalties_k(pr, pen_dt, pen_dw, pen_table, base_fuel_gps: float, on: bool,
+                     started: bool, coolant_c: float, catalyst_c: float,
+                     start_speed_radps: float, d_speed_radps: float, d_torque_nm: float):
+    """Scalar kernel of :func:`fuel_penalties` (``start_speed_radps`` given):
+    (catalyst heating g/s, cold start g/s, cranking g, transient g)."""
+    base = fmax(base_fuel_gps, 0.0)
+    started = started and on
+    cat = 0.0
+    if pr[_CAT_ON] != 0.0:
+        cat = (pr[_CAT_EXTRA] * base if on and catalyst_c < pr[_LIGHT_OFF] else 0.0) + 0.0
+    cold = 0.0
+    if pr[_COLD_ON] != 0.0:
+        cold = (cold_start_extra_k(pr, coolant_c) * base if on else 0.0) + 0.0
+    crank = 0.0
+    if pr[_CRANK_ON] != 0.0:
+        crank = (cranking_fuel_g_k(pr, coolant_c, start_speed_radps) if started else 0.0) + 0.0
+    trans = 0.0
+    if pr[_TRANS_ON] != 0.0:
+        tr = transient_penalty_g_k(pen_dt, pen_dw, pen_table, d_speed_radps, d_torque_nm)
+        trans = (tr if on and not started else 0.0) + 0.0
+    return (cat * pr[_CAT_SCALE], cold * pr[_COLD_SCALE], crank * pr[_CRANK_SCALE],
+            trans * pr[_TRANS_SCALE])
 
 __all__ = [
     "CatalystParams", "CatalystResult", "CatalystState", "CoolantParams", "CoolantResult",

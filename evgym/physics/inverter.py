@@ -87,6 +87,11 @@ def coefficients_from_datasheet(*, threshold_v: float, resistance_ohm: float,
     return conduction + switching, 3.0 * resistance_ohm
 
 
+# scalar parameters of an inverter as one float64 row, in this order
+INVERTER_ROW = ("constant_loss_w", "linear_loss_w_per_a", "quadratic_loss_w_per_a2",
+                "reference_voltage_v")
+
+
 @kernel
 def inverter_phase_current_a_k(torque_constant_nm_per_a: float,
                                field_weakening_speed_radps: float,

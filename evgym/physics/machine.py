@@ -76,6 +76,14 @@ class MachineParams:
         return self.peak_power_w / self.peak_torque_nm
 
 
+# scalar parameters of a machine as one float64 row, in this order (kernels that take a
+# whole machine index it: 0-8 the loss model, 9-11 the envelope, 12 the rotor inertia)
+MACHINE_ROW = ("torque_constant_nm_per_a", "field_weakening_speed_radps",
+               "field_weakening_current_a", "stator_resistance_ohm", "hysteresis_w_per_radps",
+               "eddy_w_per_radps2", "windage_w_per_radps3", "constant_loss_w", "loss_scale",
+               "peak_torque_nm", "peak_power_w", "max_speed_radps", "rotor_inertia_kgm2")
+
+
 @kernel
 def max_torque_nm_k(peak_torque_nm: float, peak_power_w: float, max_speed_radps: float,
                     speed_radps: float) -> float:

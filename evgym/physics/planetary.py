@@ -89,9 +89,14 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.batching import map_param_leaves, take_param_rows
-from evgym.physics.inverter import InverterParams, inverter_loss_w, inverter_phase_current_a
-from evgym.physics.machine import MachineParams, machine_loss_w, max_torque_nm
+from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
+from evgym.physics.inverter import (
+    InverterParams,
+    inverter_loss_w_k,
+    inverter_phase_current_a_k,
+)
+from evgym.physics.machine import MachineParams, machine_loss_w_k
+from evgym.physics.machine import max_torque_nm_k as machine_max_torque_nm_k
 
 EV1, EV2, LER, FER, HER = 0, 1, 2, 3, 4
 MODE_NAMES = ("EV1", "EV2", "LER", "FER", "HER")
@@ -99,6 +104,16 @@ N_MODES = len(MODE_NAMES)
 ENGINE_ON_MODES = (LER, FER, HER)
 
 _TOL_NM = 1e-6
+
+
+class _NoMachine:
+    """Machine parameters for the kinematics that use none (zeros in the rows)."""
+
+    def __getattr__(self, name):
+        return 0.0
+
+
+_NO_MACHINE = _NoMachine()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -273,37 +288,10 @@ def _as_float(name: str, value) -> np.ndarray:
     return a
 
 
-class _Jacobian(NamedTuple):
-    """Node speed = J_c * w_carrier + J_e * w_engine_free, per node (batched)."""
-
-    e_c: np.ndarray
-    a_c: np.ndarray
-    b_c: np.ndarray
-    e_e: np.ndarray
-    a_e: np.ndarray
-    b_e: np.ndarray
-
-
-def _jacobian(p: DriveUnitParams, mode: np.ndarray) -> _Jacobian:
-    k1, k2 = p.k1, p.k2
-    m = mode
-    e_c = np.where(m == FER, (1.0 + k1) / k1, 0.0)
-    a_c = np.where(m == FER, 0.0, 1.0 + k1)
-    b_c = np.where(m == HER, 1.0 - k1 * k2, 1.0 + k2)
-    two = (m == LER) | (m == HER)
-    e_e = np.where(two, 1.0, 0.0)
-    a_e = np.where(two, -k1, 0.0)
-    b_e = np.where(m == HER, k1 * k2, 0.0)
-    return _Jacobian(e_c, a_c, b_c, e_e, a_e, b_e)
-
-
 def engine_torque_envelope_nm(p: DriveUnitParams, engine_speed_radps) -> np.ndarray:
     """Engine brake-torque ceiling min(T_peak, P_peak / w) inside the running window, else 0."""
-    w = np.asarray(engine_speed_radps, dtype=float)
-    t = np.minimum(p.engine_max_torque_nm, p.engine_max_power_w / np.maximum(w, 1e-9))
-    running = (w >= p.engine_min_speed_radps * (1 - 1e-12)) & (
-        w <= p.engine_max_speed_radps * (1 + 1e-12))
-    return np.where(running, t, 0.0)
+    mga = mgb = _NO_MACHINE
+    return _unit_apply(4, p, mga, mgb, 0, engine_speed_radps)[0]
 
 
 # ------------------------------------------------------------------------ kinematics
@@ -318,18 +306,8 @@ def speeds(p: DriveUnitParams, mode, output_speed_radps, engine_speed_radps=0.0)
     m = _as_mode(mode)
     w_ax = _as_float("output_speed_radps", output_speed_radps)
     w_e_in = _as_float("engine_speed_radps", engine_speed_radps)
-    m, w_ax, w_e_in = np.broadcast_arrays(m, w_ax, w_e_in)
-    j = _jacobian(p, m)
-    w_c = p.final_drive_ratio * w_ax
-    w_e = j.e_c * w_c + j.e_e * w_e_in
-    w_a = j.a_c * w_c + j.a_e * w_e_in
-    w_b = j.b_c * w_c + j.b_e * w_e_in
+    w_a, w_b, w_e = _unit_apply(0, p, _NO_MACHINE, _NO_MACHINE, m, w_ax, w_e_in)
     return NodeSpeeds(mga_radps=w_a, mgb_radps=w_b, engine_radps=w_e)
-
-
-def _mga_inertia_kgm2(p: DriveUnitParams, mga: MachineParams, m) -> np.ndarray:
-    """Inertia on the MGA node: its rotor, plus the PG2 ring that HER couples to it."""
-    return mga.rotor_inertia_kgm2 + np.where(m == HER, p.pg2_ring_inertia_kgm2, 0.0)
 
 
 def rotating_energy_j(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams, mode,
@@ -345,12 +323,8 @@ def rotating_energy_j(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams
     """
     m = _as_mode(mode)
     w_ax = _as_float("output_speed_radps", output_speed_radps)
-    s = speeds(p, m, w_ax, engine_speed_radps)
-    i_a = _mga_inertia_kgm2(p, mga, m)
-    w_c = p.final_drive_ratio * w_ax
-    return 0.5 * (i_a * s.mga_radps**2 + mgb.rotor_inertia_kgm2 * s.mgb_radps**2
-                  + p.engine_inertia_kgm2 * s.engine_radps**2
-                  + p.carrier_inertia_kgm2 * w_c**2)
+    w_e = _as_float("engine_speed_radps", engine_speed_radps)
+    return _unit_apply(1, p, mga, mgb, m, w_ax, w_e)[0]
 
 
 def engine_speed_window_radps(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams,
@@ -365,43 +339,8 @@ def engine_speed_window_radps(p: DriveUnitParams, mga: MachineParams, mgb: Machi
     """
     m = _as_mode(mode)
     w_ax = _as_float("output_speed_radps", output_speed_radps)
-    m, w_ax = np.broadcast_arrays(m, w_ax)
-    k1, k2 = p.k1, p.k2
-    w_c = p.final_drive_ratio * w_ax
-    wa_max, wb_max = mga.max_speed_radps, mgb.max_speed_radps
-    e_lo = np.full(w_c.shape, p.engine_min_speed_radps)
-    e_hi = np.full(w_c.shape, p.engine_max_speed_radps)
-    # MGA: w_A = (1 + k1) w_c - k1 w_e in LER and HER
-    a_lo = ((1.0 + k1) * w_c - wa_max) / k1
-    a_hi = ((1.0 + k1) * w_c + wa_max) / k1
-    # MGB in HER: w_B = (1 - k1 k2) w_c + k1 k2 w_e
-    kk = k1 * k2
-    b_lo = (-wb_max - (1.0 - kk) * w_c) / kk
-    b_hi = (wb_max - (1.0 - kk) * w_c) / kk
-    her = m == HER
-    lo = np.maximum(e_lo, a_lo)
-    hi = np.minimum(e_hi, a_hi)
-    lo = np.where(her, np.maximum(lo, b_lo), lo)
-    hi = np.where(her, np.minimum(hi, b_hi), hi)
-    free_ok = lo <= hi
-    # empty window: the running-range point closest to the machines' window
-    mach_lo = np.where(her, np.maximum(a_lo, b_lo), a_lo)
-    mach_hi = np.where(her, np.minimum(a_hi, b_hi), a_hi)
-    nearest = np.clip(0.5 * (mach_lo + mach_hi), e_lo, e_hi)
-    lo = np.where(free_ok, lo, nearest)
-    hi = np.where(free_ok, hi, nearest)
-    # FER: fixed by kinematics
-    w_fer = (1.0 + 1.0 / k1) * w_c
-    fer_ok = ((w_fer >= p.engine_min_speed_radps) & (w_fer <= p.engine_max_speed_radps)
-              & (np.abs((1.0 + k2) * w_c) <= wb_max))
-    fer = m == FER
-    lo = np.where(fer, w_fer, lo)
-    hi = np.where(fer, w_fer, hi)
-    ev = (m == EV1) | (m == EV2)
-    lo = np.where(ev, 0.0, lo)
-    hi = np.where(ev, 0.0, hi)
-    feasible = np.where(ev, True, np.where(fer, fer_ok, free_ok))
-    return lo, hi, feasible
+    lo, hi, ok = _unit_apply(2, p, mga, mgb, m, w_ax)
+    return lo, hi, ok != 0.0
 
 
 def mode_engine_speed_radps(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams,
@@ -409,58 +348,12 @@ def mode_engine_speed_radps(p: DriveUnitParams, mga: MachineParams, mgb: Machine
     """Engine speed the mode implies: 0 in EV1/EV2 (engine at rest, OWC), fixed in FER,
     the request clipped to :func:`engine_speed_window_radps` in LER/HER."""
     req = _as_float("requested_engine_speed_radps", requested_engine_speed_radps)
-    lo, hi, _ = engine_speed_window_radps(p, mga, mgb, mode, output_speed_radps)
-    return np.clip(np.broadcast_to(req, lo.shape), lo, hi)
+    m = _as_mode(mode)
+    w_ax = _as_float("output_speed_radps", output_speed_radps)
+    return _unit_apply(3, p, mga, mgb, m, w_ax, req)[0]
 
 
 # --------------------------------------------------------------------------- torques
-
-def _ev2_split(mga, mgb, inverters, v_dc, w_a, w_b, s, j_ac, j_bc, a_lo, a_hi, b_lo, b_hi,
-               rule: str, n_grid: int = 33):
-    """MGA torque for EV2 given the generalised torque s = j_ac T_A + j_bc T_B (feasible).
-
-    Every array, the machines' and inverters' batched parameters included, has the
-    rows of the EV2 sub-batch; the loss search adds a grid axis after them."""
-    lo = np.maximum(a_lo, (s - j_bc * b_hi) / j_ac)
-    hi = np.minimum(a_hi, (s - j_bc * b_lo) / j_ac)
-    hi = np.maximum(hi, lo)
-    if rule == "proportional":
-        cap_a = np.where(s >= 0, a_hi, a_lo)
-        cap_b = np.where(s >= 0, b_hi, b_lo)
-        den = j_ac * cap_a + j_bc * cap_b
-        safe = np.where(np.abs(den) > 1e-12, den, 1.0)
-        frac = np.where(np.abs(den) > 1e-12, s / safe, 0.0)
-        return np.clip(frac * cap_a, lo, hi)
-
-    # batched parameters (one value per row) broadcast against the grid axis
-    mga, mgb = (map_param_leaves(x, lambda a: a[..., None]) for x in (mga, mgb))
-    if inverters is not None:
-        inverters = tuple(map_param_leaves(x, lambda a: a[..., None]) for x in inverters)
-
-    def loss(t_a):
-        t_b = (s[..., None] - j_ac[..., None] * t_a) / j_bc[..., None]
-        wa, wb = w_a[..., None], w_b[..., None]
-        loss_a, loss_b = machine_loss_w(mga, wa, t_a), machine_loss_w(mgb, wb, t_b)
-        total = loss_a + loss_b
-        if inverters is not None:
-            inv_a, inv_b = inverters
-            v = v_dc[..., None]
-            i_a = inverter_phase_current_a(mga, wa, t_a, v, loss_a)
-            i_b = inverter_phase_current_a(mgb, wb, t_b, v, loss_b)
-            total = total + inverter_loss_w(inv_a, i_a, v, np.abs(t_a) > 1e-9)
-            total = total + inverter_loss_w(inv_b, i_b, v, np.abs(t_b) > 1e-9)
-        return total
-
-    u = np.linspace(0.0, 1.0, n_grid)
-    grid = lo[..., None] + (hi - lo)[..., None] * u
-    grid = np.concatenate([grid, np.clip(np.zeros_like(lo), lo, hi)[..., None]], axis=-1)
-    best = np.take_along_axis(grid, np.argmin(loss(grid), axis=-1)[..., None], -1)[..., 0]
-    step = (hi - lo) / (n_grid - 1)
-    lo2, hi2 = np.maximum(lo, best - step), np.minimum(hi, best + step)
-    grid2 = lo2[..., None] + (hi2 - lo2)[..., None] * u
-    grid2 = np.concatenate([grid2, best[..., None]], axis=-1)
-    return np.take_along_axis(grid2, np.argmin(loss(grid2), axis=-1)[..., None], -1)[..., 0]
-
 
 def solve_torques(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams, mode,
                   output_speed_radps, output_torque_nm, engine_speed_radps=0.0,
@@ -495,182 +388,450 @@ def solve_torques(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams, mo
     has_ext = engine_max_torque_nm is not None
     arrays.append(_as_float("engine_max_torque_nm", engine_max_torque_nm) if has_ext
                   else np.zeros(()))
-    bcast = np.broadcast_arrays(m, *arrays)
-    shape = bcast[0].shape
-    # work on flat copies (scalars included); outputs get the broadcast shape back
-    m, w_ax, t_req, w_e_req, t_e_req, acc_ax, acc_e_req, v_dc, ext = (
-        np.array(a, copy=True).reshape(-1) for a in bcast)
+    rows = _unit_rows(p, mga, mgb, inverters)
+    shape = np.broadcast_shapes(m.shape, *(a.shape for a in arrays),
+                                rows.shape[:1] if rows.shape[0] > 1 else ())
+    n = int(np.prod(shape))
+    m = _flat_to(m, shape, np.int64)
+    fout = np.empty((len(_DU_FLOATS), n))
+    bout = np.empty((len(LimitFlags._fields), n), dtype=np.bool_)
+    _solve_torques_batch(rows, _row_index(rows, shape), EV2_GRID, EV2_RULES.index(ev2_split),
+                         inverters is not None, has_ext, m,
+                         *(_flat_to(a, shape) for a in arrays), fout, bout)
+    out = dict(zip(_DU_FLOATS, fout, strict=True))
+    return DriveUnitResult(mode=m.reshape(shape), **{k: v.reshape(shape) for k, v in out.items()},
+                           limits=LimitFlags(*(f.reshape(shape) for f in bout)))
 
-    # batched parameters (perturbed per row) get the same flat rows as the inputs
-    def flat(a):
-        return np.broadcast_to(a, shape).reshape(-1)
 
-    p, mga, mgb = (map_param_leaves(x, flat) for x in (p, mga, mgb))
-    if inverters is not None:
-        inverters = tuple(map_param_leaves(x, flat) for x in inverters)
+# ----------------------------------------------------------------- compiled kernels
+#
+# The drive unit's scalar parameters as one float64 row ``d`` (DRIVE_UNIT_ROW: the
+# ratios k1, k2 and the fields, in order); each machine as its MACHINE_ROW ``ma`` /
+# ``mb``, each inverter as its INVERTER_ROW ``ia`` / ``ib``.
 
-    k1, k2 = p.k1, p.k2
-    fd, eta = p.final_drive_ratio, p.final_drive_efficiency
-    j = _jacobian(p, m)
-    ev = (m == EV1) | (m == EV2)
-    two = (m == LER) | (m == HER)
+DRIVE_UNIT_ROW = ("k1", "k2", "final_drive_ratio", "final_drive_efficiency", "wheel_radius_m",
+                  "engine_inertia_kgm2", "carrier_inertia_kgm2", "pg2_ring_inertia_kgm2",
+                  "engine_max_torque_nm", "engine_max_power_w", "engine_min_torque_nm",
+                  "engine_min_speed_radps", "engine_max_speed_radps", "fer_engine_ratio")
+(_K1, _K2, _FD, _ETA, _RADIUS, _IE, _IC, _IRING, _ETMAX, _EPMAX, _ETMIN, _EWMIN, _EWMAX,
+ _FER) = range(len(DRIVE_UNIT_ROW))
+# the float outputs of solve_torques_k, in order (DriveUnitResult's float fields)
+_DU_FLOATS = ("axle_speed_radps", "carrier_speed_radps", "mga_speed_radps", "mgb_speed_radps",
+              "engine_speed_radps", "mga_accel_radps2", "mgb_accel_radps2",
+              "engine_accel_radps2", "mga_torque_nm", "mgb_torque_nm", "engine_torque_nm",
+              "carrier_torque_nm", "output_torque_nm", "requested_output_torque_nm",
+              "mga_max_torque_nm", "mgb_max_torque_nm", "engine_max_torque_nm",
+              "inertia_power_w", "final_drive_loss_w", "unmet_torque_nm", "unmet_power_w",
+              "unabsorbed_braking_power_w")
+EV2_RULES = ("min_loss", "proportional")
+EV2_GRID = np.linspace(0.0, 1.0, 33)  # the EV2 split's loss-search grid over [lo, hi]
 
-    # ---- speeds: carrier from the axle, engine from the mode
+
+@inline_kernel
+def _machine_loss_k(mr, w: float, t: float) -> float:
+    return machine_loss_w_k(mr[0], mr[1], mr[2], mr[3], mr[4], mr[5], mr[6], mr[7], mr[8], w, t)
+
+
+@inline_kernel
+def _machine_max_k(mr, w: float) -> float:
+    return machine_max_torque_nm_k(mr[9], mr[10], mr[11], w)
+
+
+@inline_kernel
+def _inverter_loss_k(mr, ir, w: float, t: float, v_dc: float, machine_loss: float) -> float:
+    i_ph = inverter_phase_current_a_k(mr[0], mr[1], mr[2], w, t, v_dc, machine_loss)
+    return inverter_loss_w_k(ir[0], ir[1], ir[2], ir[3], i_ph, v_dc, np.abs(t) > 1e-9)
+
+
+@inline_kernel
+def jacobian_k(d, mode: int):
+    """Scalar kernel of the mode's speed Jacobian: (e_c, a_c, b_c, e_e, a_e, b_e)."""
+    k1, k2 = d[_K1], d[_K2]
+    two = mode == LER or mode == HER
+    return ((1.0 + k1) / k1 if mode == FER else 0.0, 0.0 if mode == FER else 1.0 + k1,
+            1.0 - k1 * k2 if mode == HER else 1.0 + k2, 1.0 if two else 0.0,
+            -k1 if two else 0.0, k1 * k2 if mode == HER else 0.0)
+
+
+@inline_kernel
+def rotating_energy_j_k(d, ma, mb, mode: int, output_speed_radps: float,
+                        engine_speed_radps: float) -> float:
+    """Scalar kernel of :func:`rotating_energy_j`."""
+    e_c, a_c, b_c, e_e, a_e, b_e = jacobian_k(d, mode)
+    w_c = d[_FD] * output_speed_radps
+    w_e = e_c * w_c + e_e * engine_speed_radps
+    w_a = a_c * w_c + a_e * engine_speed_radps
+    w_b = b_c * w_c + b_e * engine_speed_radps
+    i_a = ma[12] + (d[_IRING] if mode == HER else 0.0)
+    return 0.5 * (i_a * w_a ** 2 + mb[12] * w_b ** 2 + d[_IE] * w_e ** 2 + d[_IC] * w_c ** 2)
+
+
+@inline_kernel
+def engine_speed_window_k(d, ma, mb, mode: int, output_speed_radps: float):
+    """Scalar kernel of :func:`engine_speed_window_radps`: (lo, hi, feasible)."""
+    k1, k2 = d[_K1], d[_K2]
+    w_c = d[_FD] * output_speed_radps
+    wa_max, wb_max = ma[11], mb[11]
+    e_lo, e_hi = d[_EWMIN], d[_EWMAX]
+    a_lo = ((1.0 + k1) * w_c - wa_max) / k1
+    a_hi = ((1.0 + k1) * w_c + wa_max) / k1
+    kk = k1 * k2
+    b_lo = (-wb_max - (1.0 - kk) * w_c) / kk
+    b_hi = (wb_max - (1.0 - kk) * w_c) / kk
+    her = mode == HER
+    lo = fmax(e_lo, a_lo)
+    hi = fmin(e_hi, a_hi)
+    if her:
+        lo = fmax(lo, b_lo)
+        hi = fmin(hi, b_hi)
+    free_ok = lo <= hi
+    mach_lo = fmax(a_lo, b_lo) if her else a_lo
+    mach_hi = fmin(a_hi, b_hi) if her else a_hi
+    if not free_ok:
+        nearest = clip(0.5 * (mach_lo + mach_hi), e_lo, e_hi)
+        lo = nearest
+        hi = nearest
+    if mode == FER:
+        w_fer = (1.0 + 1.0 / k1) * w_c
+        fer_ok = (w_fer >= d[_EWMIN]) and (w_fer <= d[_EWMAX]) and (
+            np.abs((1.0 + k2) * w_c) <= wb_max)
+        return w_fer, w_fer, fer_ok
+    if mode == EV1 or mode == EV2:
+        return 0.0, 0.0, True
+    return lo, hi, free_ok
+
+
+@inline_kernel
+def mode_engine_speed_radps_k(d, ma, mb, mode: int, output_speed_radps: float,
+                              requested_engine_speed_radps: float) -> float:
+    """Scalar kernel of :func:`mode_engine_speed_radps`."""
+    lo, hi, _ = engine_speed_window_k(d, ma, mb, mode, output_speed_radps)
+    return clip(requested_engine_speed_radps, lo, hi)
+
+
+@inline_kernel
+def engine_torque_envelope_nm_k(d, engine_speed_radps: float) -> float:
+    """Scalar kernel of :func:`engine_torque_envelope_nm`."""
+    w = engine_speed_radps
+    t = fmin(d[_ETMAX], d[_EPMAX] / fmax(w, 1e-9))
+    running = (w >= d[_EWMIN] * (1 - 1e-12)) and (w <= d[_EWMAX] * (1 + 1e-12))
+    return t if running else 0.0
+
+
+@inline_kernel
+def _ev2_loss_k(ma, mb, ia, ib, has_inverters: bool, v_dc: float, w_a: float, w_b: float,
+                s: float, j_ac: float, j_bc: float, t_a: float) -> float:
+    t_b = (s - j_ac * t_a) / j_bc
+    loss_a = _machine_loss_k(ma, w_a, t_a)
+    loss_b = _machine_loss_k(mb, w_b, t_b)
+    total = loss_a + loss_b
+    if has_inverters:
+        total = total + _inverter_loss_k(ma, ia, w_a, t_a, v_dc, loss_a)
+        total = total + _inverter_loss_k(mb, ib, w_b, t_b, v_dc, loss_b)
+    return total
+
+
+@inline_kernel
+def _argmin_grid_k(ma, mb, ia, ib, has_inverters, v_dc, w_a, w_b, s, j_ac, j_bc, lo, hi, u,
+                   extra):
+    """The point of lo + (hi - lo) u (then ``extra``) of least EV2 loss (np.argmin:
+    the first least value, or the first NaN)."""
+    n = u.shape[0]
+    best_t = lo
+    best_l = 0.0
+    for k in range(n + 1):
+        t = lo + (hi - lo) * u[k] if k < n else extra
+        loss = _ev2_loss_k(ma, mb, ia, ib, has_inverters, v_dc, w_a, w_b, s, j_ac, j_bc, t)
+        if k == 0 or (best_l == best_l and (loss < best_l or loss != loss)):
+            best_t, best_l = t, loss
+    return best_t
+
+
+@inline_kernel
+def ev2_split_k(ma, mb, ia, ib, has_inverters: bool, v_dc: float, w_a: float, w_b: float,
+                s: float, j_ac: float, j_bc: float, a_lo: float, a_hi: float, b_lo: float,
+                b_hi: float, rule: int, u) -> float:
+    """Scalar kernel of the EV2 torque split (MGA torque); ``rule`` 0 min_loss (grid
+    ``u`` of the unit interval), 1 proportional."""
+    lo = fmax(a_lo, (s - j_bc * b_hi) / j_ac)
+    hi = fmin(a_hi, (s - j_bc * b_lo) / j_ac)
+    hi = fmax(hi, lo)
+    if rule == 1:
+        cap_a = a_hi if s >= 0 else a_lo
+        cap_b = b_hi if s >= 0 else b_lo
+        den = j_ac * cap_a + j_bc * cap_b
+        frac = s / den if np.abs(den) > 1e-12 else 0.0
+        return clip(frac * cap_a, lo, hi)
+    best = _argmin_grid_k(ma, mb, ia, ib, has_inverters, v_dc, w_a, w_b, s, j_ac, j_bc, lo, hi,
+                          u, clip(0.0, lo, hi))
+    step = (hi - lo) / (u.shape[0] - 1)
+    lo2, hi2 = fmax(lo, best - step), fmin(hi, best + step)
+    return _argmin_grid_k(ma, mb, ia, ib, has_inverters, v_dc, w_a, w_b, s, j_ac, j_bc, lo2,
+                          hi2, u, best)
+
+
+@inline_kernel
+def solve_torques_k(d, ma, mb, ia, ib, u, rule: int, has_inverters: bool, has_ext: bool,
+                    m: int, w_ax: float, t_req: float, w_e_req: float, t_e_req: float,
+                    acc_ax: float, acc_e_req: float, v_dc: float, ext: float):
+    """Scalar kernel of :func:`solve_torques`: the 22 floats of :data:`_DU_FLOATS`,
+    then the 7 limit flags of :class:`LimitFlags`."""
+    k1, k2 = d[_K1], d[_K2]
+    fd, eta = d[_FD], d[_ETA]
+    e_c, a_c, b_c, e_e, a_e, b_e = jacobian_k(d, m)
+    ev = m == EV1 or m == EV2
+    two = m == LER or m == HER
+
     w_c = fd * w_ax
     acc_c = fd * acc_ax
-    lo_e, hi_e, window_ok = engine_speed_window_radps(p, mga, mgb, m, w_ax)
-    w_e_free = np.where(two, np.clip(w_e_req, lo_e, hi_e), 0.0)
-    w_e = j.e_c * w_c + j.e_e * w_e_free
-    fer_out = (w_e < p.engine_min_speed_radps) | (w_e > p.engine_max_speed_radps)
-    speed_flag_e = np.where(two, ~window_ok | (np.abs(w_e_free - w_e_req) > 1e-9),
-                            (m == FER) & fer_out)
-    w_a = j.a_c * w_c + j.a_e * w_e_free
-    w_b = j.b_c * w_c + j.b_e * w_e_free
+    lo_e, hi_e, window_ok = engine_speed_window_k(d, ma, mb, m, w_ax)
+    w_e_free = clip(w_e_req, lo_e, hi_e) if two else 0.0
+    w_e = e_c * w_c + e_e * w_e_free
+    fer_out = (w_e < d[_EWMIN]) or (w_e > d[_EWMAX])
+    if two:
+        speed_flag_e = (not window_ok) or (np.abs(w_e_free - w_e_req) > 1e-9)
+    else:
+        speed_flag_e = m == FER and fer_out
+    w_a = a_c * w_c + a_e * w_e_free
+    w_b = b_c * w_c + b_e * w_e_free
 
-    # ---- envelopes at those speeds
-    i_a = _mga_inertia_kgm2(p, mga, m)
-    i_b = np.full(m.shape, mgb.rotor_inertia_kgm2)
-    i_e = np.full(m.shape, p.engine_inertia_kgm2)
-    i_c = p.carrier_inertia_kgm2
-    a_max = max_torque_nm(mga, w_a)
-    b_max = max_torque_nm(mgb, w_b)
-    e_env = engine_torque_envelope_nm(p, w_e)
+    i_a = ma[12] + (d[_IRING] if m == HER else 0.0)
+    i_b = mb[12]
+    i_e = d[_IE]
+    i_c = d[_IC]
+    a_max = _machine_max_k(ma, w_a)
+    b_max = _machine_max_k(mb, w_b)
+    e_env = engine_torque_envelope_nm_k(d, w_e)
     if has_ext:
-        e_env = np.where(e_env > 0, np.clip(ext, 0.0, None), 0.0)
-    running = ~ev & (e_env > 0)
-    e_hi = np.where(ev, 0.0, e_env)
-    e_lo = np.where(running, p.engine_min_torque_nm, 0.0)
-    a_hi = np.where((m == EV1) | (m == FER), 0.0, a_max)
-    a_lo = np.where((m == EV1) | (m == FER), 0.0, -a_max)
+        e_env = fmax(ext, 0.0) if e_env > 0 else 0.0
+    running = (not ev) and (e_env > 0)
+    e_hi = 0.0 if ev else e_env
+    e_lo = d[_ETMIN] if running else 0.0
+    held = m == EV1 or m == FER
+    a_hi = 0.0 if held else a_max
+    a_lo = 0.0 if held else -a_max
     b_hi, b_lo = b_max, -b_max
 
-    # ---- generalised mass terms
-    def inertia_terms(acc_e):
-        da = j.a_c * acc_c + j.a_e * acc_e
-        db = j.b_c * acc_c + j.b_e * acc_e
-        de = j.e_c * acc_c + j.e_e * acc_e
-        m_c = j.a_c * i_a * da + j.b_c * i_b * db + j.e_c * i_e * de + i_c * acc_c
-        m_e = j.a_e * i_a * da + j.b_e * i_b * db + j.e_e * i_e * de
-        return da, db, de, m_c, m_e
-
-    m_ee = j.a_e**2 * i_a + j.b_e**2 * i_b + j.e_e**2 * i_e
-    m_ec = j.a_e * j.a_c * i_a + j.b_e * j.b_c * i_b + j.e_e * j.e_c * i_e
+    m_ee = a_e ** 2 * i_a + b_e ** 2 * i_b + e_e ** 2 * i_e
+    m_ec = a_e * a_c * i_a + b_e * b_c * i_b + e_e * e_c * i_e
     has_m_ee = m_ee > 1e-12
-    acc_e_req2 = np.where(two, acc_e_req, 0.0)
+    acc_e_req2 = acc_e_req if two else 0.0
 
-    # EV2: OWC holds the PG1 ring against reverse rotation only -> T_A - I_A dw_A/dt >= 0
-    da_req = j.a_c * acc_c + j.a_e * acc_e_req2
-    a_lo = np.where(m == EV2, np.minimum(np.maximum(-a_max, i_a * da_req), a_max), a_lo)
+    da_req = a_c * acc_c + a_e * acc_e_req2
+    if m == EV2:
+        a_lo = fmin(fmax(-a_max, i_a * da_req), a_max)
 
-    # ---- carrier torque request from the axle request (final-drive efficiency)
-    mot_req = (t_req * w_ax > 0) | ((w_ax == 0) & (t_req >= 0))
-    t_c_req = np.where(mot_req, t_req / (fd * eta), t_req * eta / fd)
+    mot_req = (t_req * w_ax > 0) or ((w_ax == 0) and (t_req >= 0))
+    t_c_req = t_req / (fd * eta) if mot_req else t_req * eta / fd
 
-    # ---- reference (unclipped) solution, for the limit flags
-    t_e_ref = np.where(ev, 0.0, t_e_req)
-    _, _, _, m_c0, m_e0 = inertia_terms(acc_e_req2)
-    r0 = m_e0 - t_e_ref  # = a_e T_A + b_e T_B in two-DOF modes
+    # reference (unclipped) solution, for the limit flags
+    t_e_ref = 0.0 if ev else t_e_req
+    da = a_c * acc_c + a_e * acc_e_req2
+    db = b_c * acc_c + b_e * acc_e_req2
+    de = e_c * acc_c + e_e * acc_e_req2
+    m_c0 = a_c * i_a * da + b_c * i_b * db + e_c * i_e * de + i_c * acc_c
+    m_e0 = a_e * i_a * da + b_e * i_b * db + e_e * i_e * de
+    r0 = m_e0 - t_e_ref
     ta_ler0 = r0 / -k1
-    safe_bc = np.where(np.abs(j.b_c) > 1e-12, j.b_c, 1.0)
-    tb_one0 = (t_c_req + m_c0 - j.a_c * ta_ler0 * (m == LER) - j.e_c * t_e_ref) / safe_bc
-    tb_her0 = (t_c_req + m_c0 + j.a_c * r0 / k1) / (1.0 + k2)
+    safe_bc = b_c if np.abs(b_c) > 1e-12 else 1.0
+    tb_one0 = (t_c_req + m_c0 - a_c * ta_ler0 * (1.0 if m == LER else 0.0)
+               - e_c * t_e_ref) / safe_bc
+    tb_her0 = (t_c_req + m_c0 + a_c * r0 / k1) / (1.0 + k2)
     ta_her0 = (k1 * k2 * tb_her0 - r0) / k1
     s0 = t_c_req + m_c0
-    cap_den = j.a_c * a_max + j.b_c * b_max  # EV2 reference: proportional split, unclipped
-    frac0 = np.where(cap_den > 1e-12, s0 / np.where(cap_den > 1e-12, cap_den, 1.0), 0.0)
-    ta_ref = np.select([m == LER, m == HER, m == EV2], [ta_ler0, ta_her0, frac0 * a_max], 0.0)
-    tb_ref = np.select([m == HER, m == EV2], [tb_her0, frac0 * b_max], tb_one0)
+    cap_den = a_c * a_max + b_c * b_max
+    frac0 = s0 / cap_den if cap_den > 1e-12 else 0.0
+    if m == LER:
+        ta_ref = ta_ler0
+    elif m == HER:
+        ta_ref = ta_her0
+    elif m == EV2:
+        ta_ref = frac0 * a_max
+    else:
+        ta_ref = 0.0
+    if m == HER:
+        tb_ref = tb_her0
+    elif m == EV2:
+        tb_ref = frac0 * b_max
+    else:
+        tb_ref = tb_one0
 
-    # ---- two-DOF modes: engine acceleration the machines can support
-    p_lo = np.minimum(j.a_e * a_lo, j.a_e * a_hi) + np.minimum(j.b_e * b_lo, j.b_e * b_hi)
-    p_hi = np.maximum(j.a_e * a_lo, j.a_e * a_hi) + np.maximum(j.b_e * b_lo, j.b_e * b_hi)
+    # two-DOF modes: engine acceleration the machines can support
+    p_lo = fmin(a_e * a_lo, a_e * a_hi) + fmin(b_e * b_lo, b_e * b_hi)
+    p_hi = fmax(a_e * a_lo, a_e * a_hi) + fmax(b_e * b_lo, b_e * b_hi)
     big_l, big_u = e_lo + p_lo, e_hi + p_hi
-    m_ee_safe = np.where(has_m_ee, m_ee, 1.0)
+    m_ee_safe = m_ee if has_m_ee else 1.0
     acc_e_lo = (big_l - m_ec * acc_c) / m_ee_safe
     acc_e_hi = (big_u - m_ec * acc_c) / m_ee_safe
-    acc_e = np.where(two & has_m_ee, np.clip(acc_e_req2, acc_e_lo, acc_e_hi), acc_e_req2)
-    accel_flag = two & (np.abs(acc_e - acc_e_req2) > 1e-9 * (1.0 + np.abs(acc_e_req2)))
-    da, db, de, m_c, m_e = inertia_terms(acc_e)
+    acc_e = clip(acc_e_req2, acc_e_lo, acc_e_hi) if two and has_m_ee else acc_e_req2
+    accel_flag = two and (np.abs(acc_e - acc_e_req2) > 1e-9 * (1.0 + np.abs(acc_e_req2)))
+    da = a_c * acc_c + a_e * acc_e
+    db = b_c * acc_c + b_e * acc_e
+    de = e_c * acc_c + e_e * acc_e
+    m_c = a_c * i_a * da + b_c * i_b * db + e_c * i_e * de + i_c * acc_c
+    m_e = a_e * i_a * da + b_e * i_b * db + e_e * i_e * de
 
-    # ---- engine torque: envelope, then what MGA/MGB can react (two-DOF modes)
-    t_e = np.clip(np.where(ev, 0.0, t_e_req), e_lo, e_hi)
-    t_e = np.where(two, np.clip(t_e, np.maximum(e_lo, m_e - p_hi), np.minimum(e_hi, m_e - p_lo)),
-                   t_e)
-    r = m_e - t_e  # a_e T_A + b_e T_B
+    # engine torque: envelope, then what MGA/MGB can react (two-DOF modes)
+    t_e = clip(0.0 if ev else t_e_req, e_lo, e_hi)
+    if two:
+        t_e = clip(t_e, fmax(e_lo, m_e - p_hi), fmin(e_hi, m_e - p_lo))
+    r = m_e - t_e
 
-    # ---- machine torques
-    # LER: the engine row fixes T_A; EV1/FER: T_A = 0; then MGB from the carrier row
-    ta_ler = np.clip(r / -k1, a_lo, a_hi)
-    ta_one = np.where(m == LER, ta_ler, 0.0)
-    tb_one = np.clip((t_c_req + m_c - j.a_c * ta_one - j.e_c * t_e) / safe_bc, b_lo, b_hi)
-    # HER: on the engine-row line, T_B within both boxes; carrier row slope 1 + k2
+    # machine torques
+    ta_ler = clip(r / -k1, a_lo, a_hi)
+    ta_one = ta_ler if m == LER else 0.0
+    tb_one = clip((t_c_req + m_c - a_c * ta_one - e_c * t_e) / safe_bc, b_lo, b_hi)
     kk = k1 * k2
-    tb_lo_h = np.maximum(b_lo, (k1 * a_lo + r) / kk)
-    tb_hi_h = np.maximum(np.minimum(b_hi, (k1 * a_hi + r) / kk), tb_lo_h)
-    tb_her = np.clip((t_c_req + m_c + j.a_c * r / k1) / (1.0 + k2), tb_lo_h, tb_hi_h)
+    tb_lo_h = fmax(b_lo, (k1 * a_lo + r) / kk)
+    tb_hi_h = fmax(fmin(b_hi, (k1 * a_hi + r) / kk), tb_lo_h)
+    tb_her = clip((t_c_req + m_c + a_c * r / k1) / (1.0 + k2), tb_lo_h, tb_hi_h)
     ta_her = (kk * tb_her - r) / k1
-    # EV2: free split of s = a_c T_A + b_c T_B within both boxes
-    t_a = np.select([m == LER, m == HER], [ta_one, ta_her], 0.0)
-    t_b = np.where(m == HER, tb_her, tb_one)
-    idx = np.nonzero(m == EV2)
-    if idx[0].size:
-        s_lo = j.a_c * a_lo + j.b_c * b_lo
-        s_hi = j.a_c * a_hi + j.b_c * b_hi
-        s = np.clip(t_c_req + m_c, s_lo, s_hi)
-        n = m.size
-        mga2, mgb2 = take_param_rows(mga, idx, n), take_param_rows(mgb, idx, n)
-        inv = (None if inverters is None
-               else tuple(take_param_rows(x, idx, n) for x in inverters))
-        ta2 = _ev2_split(mga2, mgb2, inv, v_dc[idx], w_a[idx], w_b[idx], s[idx], j.a_c[idx],
-                         j.b_c[idx], a_lo[idx], a_hi[idx], b_lo[idx], b_hi[idx], ev2_split)
-        tb2 = np.clip((s[idx] - j.a_c[idx] * ta2) / j.b_c[idx], b_lo[idx], b_hi[idx])
-        t_a = t_a.copy()
-        t_b = t_b.copy()
-        t_a[idx] = ta2
-        t_b[idx] = tb2
+    if m == LER:
+        t_a = ta_one
+    elif m == HER:
+        t_a = ta_her
+    else:
+        t_a = 0.0
+    t_b = tb_her if m == HER else tb_one
+    if m == EV2:
+        s_lo = a_c * a_lo + b_c * b_lo
+        s_hi = a_c * a_hi + b_c * b_hi
+        s = clip(t_c_req + m_c, s_lo, s_hi)
+        t_a = ev2_split_k(ma, mb, ia, ib, has_inverters, v_dc, w_a, w_b, s, a_c, b_c, a_lo,
+                          a_hi, b_lo, b_hi, rule, u)
+        t_b = clip((s - a_c * t_a) / b_c, b_lo, b_hi)
 
-    # ---- final safety clip, achieved engine acceleration, delivered torque
-    t_a = np.clip(t_a, a_lo, a_hi)
-    t_b = np.clip(t_b, b_lo, b_hi)
-    t_e = np.clip(t_e, e_lo, e_hi)
-    resid = j.e_e * t_e + j.a_e * t_a + j.b_e * t_b - m_e
-    fix = two & has_m_ee & (np.abs(resid) > 1e-9 * (1.0 + np.abs(m_e)))
-    acc_e = np.where(fix, acc_e + resid / m_ee_safe, acc_e)
-    accel_flag = accel_flag | fix
-    da, db, de, m_c, m_e = inertia_terms(acc_e)
-    t_c = j.a_c * t_a + j.b_c * t_b + j.e_c * t_e - m_c
+    # final safety clip, achieved engine acceleration, delivered torque
+    t_a = clip(t_a, a_lo, a_hi)
+    t_b = clip(t_b, b_lo, b_hi)
+    t_e = clip(t_e, e_lo, e_hi)
+    resid = e_e * t_e + a_e * t_a + b_e * t_b - m_e
+    fix = two and has_m_ee and (np.abs(resid) > 1e-9 * (1.0 + np.abs(m_e)))
+    if fix:
+        acc_e = acc_e + resid / m_ee_safe
+    accel_flag = accel_flag or fix
+    da = a_c * acc_c + a_e * acc_e
+    db = b_c * acc_c + b_e * acc_e
+    de = e_c * acc_c + e_e * acc_e
+    m_c = a_c * i_a * da + b_c * i_b * db + e_c * i_e * de + i_c * acc_c
+    t_c = a_c * t_a + b_c * t_b + e_c * t_e - m_c
 
-    mot_del = (t_c * w_c > 0) | ((w_c == 0) & (t_c >= 0))
-    t_out = np.where(mot_del, t_c * fd * eta, t_c * fd / eta)
+    mot_del = (t_c * w_c > 0) or ((w_c == 0) and (t_c >= 0))
+    t_out = t_c * fd * eta if mot_del else t_c * fd / eta
     fd_loss = t_c * w_c - t_out * w_ax
     inertia_power = i_a * da * w_a + i_b * db * w_b + i_e * de * w_e + i_c * acc_c * w_c
 
     unmet_t = t_req - t_out
     p_req, p_del = t_req * w_ax, t_out * w_ax
-    unmet_p = np.where(p_req > 0, np.maximum(p_req - p_del, 0.0), 0.0)
-    unabsorbed = np.where(p_req < 0, np.maximum(p_del - p_req, 0.0), 0.0)
+    unmet_p = fmax(p_req - p_del, 0.0) if p_req > 0 else 0.0
+    unabsorbed = fmax(p_del - p_req, 0.0) if p_req < 0 else 0.0
 
     tol = _TOL_NM
-    e_req_env = np.where(ev, 0.0, t_e_req)
-    flags = LimitFlags(
-        mga_torque=(ta_ref > a_hi + tol) | (ta_ref < a_lo - tol),
-        mgb_torque=(tb_ref > b_hi + tol) | (tb_ref < b_lo - tol),
-        engine_torque=np.abs(t_e - e_req_env) > tol,
-        mga_speed=np.abs(w_a) > mga.max_speed_radps * (1 + 1e-12),
-        mgb_speed=np.abs(w_b) > mgb.max_speed_radps * (1 + 1e-12),
-        engine_speed=speed_flag_e,
-        engine_accel=accel_flag,
-    )
-    flags = LimitFlags(*(f.reshape(shape) for f in flags))
-    out = dict(
-        mode=m, axle_speed_radps=w_ax, carrier_speed_radps=w_c,
-        mga_speed_radps=w_a, mgb_speed_radps=w_b, engine_speed_radps=w_e,
-        mga_accel_radps2=da, mgb_accel_radps2=db, engine_accel_radps2=de,
-        mga_torque_nm=t_a, mgb_torque_nm=t_b, engine_torque_nm=t_e,
-        carrier_torque_nm=t_c, output_torque_nm=t_out, requested_output_torque_nm=t_req,
-        mga_max_torque_nm=a_max, mgb_max_torque_nm=b_max, engine_max_torque_nm=e_env,
-        inertia_power_w=inertia_power, final_drive_loss_w=fd_loss,
-        unmet_torque_nm=unmet_t, unmet_power_w=unmet_p,
-        unabsorbed_braking_power_w=unabsorbed,
-    )
-    return DriveUnitResult(**{k: v.reshape(shape) for k, v in out.items()}, limits=flags)
+    e_req_env = 0.0 if ev else t_e_req
+    return (w_ax, w_c, w_a, w_b, w_e, da, db, de, t_a, t_b, t_e, t_c, t_out, t_req, a_max,
+            b_max, e_env, inertia_power, fd_loss, unmet_t, unmet_p, unabsorbed,
+            (ta_ref > a_hi + tol) or (ta_ref < a_lo - tol),
+            (tb_ref > b_hi + tol) or (tb_ref < b_lo - tol),
+            np.abs(t_e - e_req_env) > tol,
+            np.abs(w_a) > ma[11] * (1 + 1e-12),
+            np.abs(w_b) > mb[11] * (1 + 1e-12),
+            speed_flag_e, accel_flag)
+
+
+# ----------------------------------------------------------------- numpy-facing API
+#
+# The functions above broadcast these kernels: the parameters (drive unit, machines,
+# inverters; batched leaves give one row per vehicle) as float64 rows, every input
+# flattened to the broadcast shape.
+
+_ROW_OFFSETS = np.cumsum([0, len(DRIVE_UNIT_ROW), 13, 13, 4, 4])  # du, mga, mgb, tpim a, b
+
+
+def _unit_rows(p: DriveUnitParams, mga: MachineParams, mgb: MachineParams,
+               inverters=None) -> np.ndarray:
+    """(R, n) float64: the drive unit's, MGA's, MGB's and the inverters' rows (zeros
+    without inverters); R = 1, or the batch of batched leaves."""
+    from evgym.physics.inverter import INVERTER_ROW
+    from evgym.physics.machine import MACHINE_ROW
+
+    values = ([getattr(p, n) for n in DRIVE_UNIT_ROW] + [getattr(mga, n) for n in MACHINE_ROW]
+              + [getattr(mgb, n) for n in MACHINE_ROW])
+    for inv in inverters if inverters is not None else (None, None):
+        values += ([getattr(inv, n) for n in INVERTER_ROW] if inv is not None
+                   else [0.0] * len(INVERTER_ROW))
+    arrays = [np.asarray(v, dtype=float).reshape(-1) for v in values]
+    sizes = {a.size for a in arrays} - {1}
+    if len(sizes) > 1:
+        raise ValueError(f"batched drive-unit parameters disagree on the batch size: "
+                         f"{sorted(sizes)}")
+    n_rows = sizes.pop() if sizes else 1
+    return np.ascontiguousarray(np.stack([np.broadcast_to(a, (n_rows,)) for a in arrays],
+                                         axis=1))
+
+
+def _flat_to(a, shape, dtype=float) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=dtype), shape)).reshape(-1)
+
+
+def _row_index(rows: np.ndarray, shape) -> np.ndarray:
+    """Parameter row of each element (a batched leaf broadcasts as numpy broadcasts it)."""
+    if rows.shape[0] == 1:
+        return np.zeros(int(np.prod(shape)), dtype=np.int64)
+    return _flat_to(np.arange(rows.shape[0]), shape, np.int64)
+
+
+@kernel
+def _unit_batch(which: int, rows, row, mode, x, y, out0, out1, out2):
+    """Elementwise drive-unit kinematics: ``which`` 0 speeds (MGA, MGB, engine), 1 rotating
+    energy, 2 engine speed window (lo, hi, feasible), 3 mode engine speed, 4 engine
+    torque envelope."""
+    o = _ROW_OFFSETS
+    for i in range(mode.shape[0]):
+        q = rows[row[i]]
+        d, ma, mb = q[o[0]:o[1]], q[o[1]:o[2]], q[o[2]:o[3]]
+        m = mode[i]
+        if which == 0:
+            e_c, a_c, b_c, e_e, a_e, b_e = jacobian_k(d, m)
+            w_c = d[_FD] * x[i]
+            out0[i] = a_c * w_c + a_e * y[i]
+            out1[i] = b_c * w_c + b_e * y[i]
+            out2[i] = e_c * w_c + e_e * y[i]
+        elif which == 1:
+            out0[i] = rotating_energy_j_k(d, ma, mb, m, x[i], y[i])
+        elif which == 2:
+            lo, hi, ok = engine_speed_window_k(d, ma, mb, m, x[i])
+            out0[i], out1[i], out2[i] = lo, hi, 1.0 if ok else 0.0
+        elif which == 3:
+            out0[i] = mode_engine_speed_radps_k(d, ma, mb, m, x[i], y[i])
+        else:
+            out0[i] = engine_torque_envelope_nm_k(d, x[i])
+
+
+def _unit_apply(which: int, p, mga, mgb, mode, x, y=0.0):
+    """:func:`_unit_batch` over the broadcast inputs: three arrays of their shape."""
+    rows = _unit_rows(p, mga, mgb)
+    shape = np.broadcast_shapes(np.shape(mode), np.shape(x), np.shape(y),
+                                rows.shape[:1] if rows.shape[0] > 1 else ())
+    n = int(np.prod(shape))
+    outs = [np.empty(n) for _ in range(3)]
+    _unit_batch(which, rows, _row_index(rows, shape), _flat_to(mode, shape, np.int64),
+                _flat_to(x, shape), _flat_to(y, shape), *outs)
+    return tuple(o.reshape(shape) for o in outs)
+
+
+@kernel
+def _solve_torques_batch(rows, row, u, rule: int, has_inverters: bool, has_ext: bool, mode,
+                         w_ax, t_req, w_e_req, t_e_req, acc_ax, acc_e_req, v_dc, ext, fout,
+                         bout):
+    o = _ROW_OFFSETS
+    for i in range(mode.shape[0]):
+        q = rows[row[i]]
+        r = solve_torques_k(q[o[0]:o[1]], q[o[1]:o[2]], q[o[2]:o[3]], q[o[3]:o[4]],
+                            q[o[4]:o[5]], u, rule, has_inverters, has_ext, mode[i], w_ax[i],
+                            t_req[i], w_e_req[i], t_e_req[i], acc_ax[i], acc_e_req[i], v_dc[i],
+                            ext[i])
+        (fout[0, i], fout[1, i], fout[2, i], fout[3, i], fout[4, i], fout[5, i], fout[6, i],
+         fout[7, i], fout[8, i], fout[9, i], fout[10, i], fout[11, i], fout[12, i],
+         fout[13, i], fout[14, i], fout[15, i], fout[16, i], fout[17, i], fout[18, i],
+         fout[19, i], fout[20, i], fout[21, i], bout[0, i], bout[1, i], bout[2, i],
+         bout[3, i], bout[4, i], bout[5, i], bout[6, i]) = r

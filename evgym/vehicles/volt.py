@@ -51,6 +51,7 @@ auxiliary pump.
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -60,26 +61,31 @@ from evgym.config import param
 from evgym.physics import battery as batt
 from evgym.physics import engine as eng
 from evgym.physics import planetary as du
-from evgym.physics.aux_pump import AuxPumpParams, advance_switch_timer, aux_pump_power_w
-from evgym.physics.auxiliaries import AuxParams, accessory_power_w, hvac_power_w
-from evgym.physics.batching import take_param_rows
-from evgym.physics.brakes import RegenParams, split_braking
+from evgym.physics.aux_pump import AUX_PUMP_ROW, AuxPumpParams, aux_pump_power_w_k, aux_pump_row
+from evgym.physics.auxiliaries import AuxParams, hvac_power_w_k
+from evgym.physics.brakes import RegenParams, split_braking_w_k
+from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
 from evgym.physics.engine_thermal import (
+    CATALYST_ROW,
+    COOLANT_ROW,
+    PENALTY_ROW,
     CatalystParams,
-    CatalystState,
     CoolantParams,
-    CoolantState,
     FuelPenaltyParams,
-    catalyst_step,
-    coolant_step,
-    exhaust_gas,
-    fuel_penalties,
+    catalyst_step_k,
+    coolant_step_k,
+    exhaust_gas_k,
+    fuel_penalties_k,
 )
-from evgym.physics.inverter import InverterParams, inverter_loss_w, inverter_phase_current_a
-from evgym.physics.machine import MachineParams, machine_loss_w
-from evgym.physics.road_load import RoadLoadParams, road_forces
+from evgym.physics.inverter import (
+    INVERTER_ROW,
+    InverterParams,
+    inverter_loss_w_k,
+    inverter_phase_current_a_k,
+)
+from evgym.physics.machine import MACHINE_ROW, MachineParams, machine_loss_w_k
+from evgym.physics.road_load import RoadLoadParams, road_forces_n
 from evgym.vehicles.bev import StepDemand
-from evgym.vehicles.rows import scatter_rows, take_rows
 
 MODE_NAMES = du.MODE_NAMES
 # ASSUMPTION: fuel-to-battery efficiency of charge-sustaining charging, for SOC
@@ -246,26 +252,20 @@ def warm_state(p: VoltParams, batch: int, soc, temp_c=22.0) -> VoltState:
                          catalyst_c=max(2.0 * p.penalties.catalyst_light_off_c, 500.0))
 
 
-def _machine_electrical(m: MachineParams, inv: InverterParams, w, t, v_dc):
-    active = (np.abs(w) > 1e-6) | (np.abs(t) > 1e-9)
-    loss = np.where(active, machine_loss_w(m, w, t), 0.0)
-    inv_loss = inverter_loss_w(inv, inverter_phase_current_a(m, w, t, v_dc, loss), v_dc, active)
-    return t * w + loss + inv_loss, loss, inv_loss
-
-
 def engine_request(p: VoltParams, mode, axle_speed_radps, power_w):
-    """(speed, torque) the engine is asked for: optimal line in LER/HER, FER speed."""
-    pw = np.clip(np.asarray(power_w, dtype=float), 0.0, p.drive_unit.engine_max_power_w)
-    w_ool, t_ool = eng.ool_point(p.engine, pw)
-    w_fer = p.drive_unit.fer_engine_ratio * np.asarray(axle_speed_radps, dtype=float)
-    fer = mode == FER
-    w_req = np.where(fer, w_fer, w_ool)
-    t_req = np.where(fer, pw / np.maximum(w_fer, 1.0), t_ool)
-    w_req = du.mode_engine_speed_radps(p.drive_unit, p.mga, p.mgb, mode, axle_speed_radps,
-                                       w_req)
-    t_req = np.minimum(t_req, eng.max_torque_nm(p.engine, w_req))
-    er = mode >= LER
-    return np.where(er, w_req, 0.0), np.where(er, np.maximum(t_req, 0.0), 0.0)
+    """(speed, torque) the engine is asked for: optimal line in LER/HER, FER speed
+    (broadcast over the inputs and batched parameters; :func:`engine_request_k`)."""
+    kp = kernel_params(p)
+    shapes = [np.shape(mode), np.shape(axle_speed_radps), np.shape(power_w)]
+    if kp.rows.shape[0] > 1:
+        shapes.append(kp.rows.shape[:1])
+    shape = np.broadcast_shapes(*shapes)
+    n = int(np.prod(shape))
+    w, t = np.empty(n), np.empty(n)
+    _engine_request_batch(kp.rows, kp.wot_speed, kp.wot_torque, kp.ool_power, kp.ool_speed,
+                          _row_index(kp, shape), _flat(mode, shape, np.int64),
+                          _flat(axle_speed_radps, shape), _flat(power_w, shape), w, t)
+    return w.reshape(shape), t.reshape(shape)
 
 
 # Engine-surplus limiter (module doc): re-solves at most this many times, and leaves a
@@ -288,6 +288,417 @@ def engine_surplus_w(res: VoltStepResult) -> np.ndarray:
     return np.where(res.engine_on, refused + overdrive, 0.0)
 
 
+# ----------------------------------------------------------------- parameter rows
+#
+# The compiled step takes the scalar parameters of a VoltParams as one float64 row
+# per parameter set (VOLT_ROW names them, in order; a batched parameter object gives
+# one row per vehicle) and the tables (EV2 split grid, WOT curve, optimal operating
+# line, transient penalty map, battery tables) as arrays.
+
+_ROAD_FIELDS = ("a_n", "b_n_per_mps", "c_n_per_mps2", "c_ref_temp_c", "mass_kg",
+                "rotating_mass_fraction", "air_density_correction", "air_density_exponent",
+                "rolling_temp_coeff_per_c", "rolling_ref_temp_c", "headwind_mps",
+                "grade_offset")
+_REGEN_FIELDS = ("cutoff_speed_mps", "full_speed_mps", "soc_max")
+_AUX_FIELDS = ("accessory_w", "hvac_enabled", "heater_off_above_c", "heater_w_per_c",
+               "heater_max_w", "ac_on_above_c", "ac_w_per_c", "ac_max_w")
+_GROUPS = (  # (attribute, its row's names, how the row is read off the parameters)
+    ("road", _ROAD_FIELDS, None),
+    ("drive_unit", du.DRIVE_UNIT_ROW, None),
+    ("mga", MACHINE_ROW, None),
+    ("mgb", MACHINE_ROW, None),
+    ("tpim_a", INVERTER_ROW, None),
+    ("tpim_b", INVERTER_ROW, None),
+    ("battery", batt.BATTERY_ROW, None),
+    ("aux_pump", AUX_PUMP_ROW, aux_pump_row),
+    ("engine", eng.ENGINE_ROW, None),
+    ("coolant", COOLANT_ROW, None),
+    ("catalyst", CATALYST_ROW, None),
+    ("penalties", PENALTY_ROW, None),
+    ("regen", _REGEN_FIELDS, None),
+    ("aux", _AUX_FIELDS, None),
+)
+VOLT_ROW = tuple(f"{g}.{name}" for g, names, _ in _GROUPS for name in names)
+_OFF = {}
+_o = 0
+for _g, _names, _ in _GROUPS:
+    _OFF[_g] = _o
+    _o += len(_names)
+_NROW = _o
+_RD, _DU, _MA, _MB, _IA, _IB, _BT, _AP, _EN, _CL, _CT, _PN, _RG, _AX = (
+    _OFF[g] for g, _, _ in _GROUPS)
+_DU_N, _M_N, _I_N = len(du.DRIVE_UNIT_ROW), len(MACHINE_ROW), len(INVERTER_ROW)
+_BT_N, _AP_N, _EN_N = len(batt.BATTERY_ROW), len(AUX_PUMP_ROW), len(eng.ENGINE_ROW)
+_CL_N, _CT_N, _PN_N = len(COOLANT_ROW), len(CATALYST_ROW), len(PENALTY_ROW)
+EV2_GRID = np.linspace(0.0, 1.0, 33)  # the EV2 split's search grid (solve_torques' n_grid)
+
+
+class VoltKernelParams(NamedTuple):
+    """A :class:`VoltParams` as the compiled step takes it."""
+
+    rows: np.ndarray  # (1 or B, len(VOLT_ROW)) float64
+    ev2_grid: np.ndarray
+    wot_speed: np.ndarray
+    wot_torque: np.ndarray
+    ool_power: np.ndarray
+    ool_speed: np.ndarray
+    pen_dt: np.ndarray
+    pen_dw: np.ndarray
+    pen_table: np.ndarray
+    ocv_soc: np.ndarray
+    ocv_cell_v: np.ndarray
+    rc_soc: np.ndarray
+    r_soc_factor: np.ndarray
+    c_soc_factor: np.ndarray
+
+
+_KERNEL_PARAMS: dict[int, tuple] = {}
+
+
+def kernel_params(p: VoltParams) -> VoltKernelParams:
+    """The compiled step's view of ``p`` (built once per parameter object, then cached).
+
+    Batched leaves (arrays over the batch) give one row each; ``ValueError`` if
+    batched leaves disagree on the batch size. The engine's tables are shared (the
+    engine's parameters are not batched: its operating line is cached per object).
+    """
+    key = id(p)
+    hit = _KERNEL_PARAMS.get(key)
+    if hit is not None and hit[0]() is p:
+        return hit[1]
+    values = []
+    for g, names, read in _GROUPS:
+        sub = getattr(p, g)
+        values += read(sub) if read is not None else [getattr(sub, n) for n in names]
+    arrays = [np.asarray(v, dtype=float).reshape(-1) for v in values]
+    sizes = {a.size for a in arrays} - {1}
+    if len(sizes) > 1:
+        bad = {name: a.shape for name, a in zip(VOLT_ROW, arrays, strict=True) if a.size != 1}
+        raise ValueError(f"batched Volt parameters disagree on the batch size: {bad}")
+    n_rows = sizes.pop() if sizes else 1
+    rows = np.ascontiguousarray(np.stack([np.broadcast_to(a, (n_rows,)) for a in arrays],
+                                         axis=1))
+    out = VoltKernelParams(rows, EV2_GRID, *eng.engine_tables(p.engine),
+                           *batt.battery_tables(p.battery))
+    if len(_KERNEL_PARAMS) > 256:  # parameter objects come and go (sensitivity rounds)
+        _KERNEL_PARAMS.clear()
+    _KERNEL_PARAMS[key] = (weakref.ref(p), out)
+    return out
+
+
+# ----------------------------------------------------------------- compiled kernels
+
+# rows of the float output of the compiled step (the float fields of VoltStepResult)
+_INT_FIELDS = ("mode", "switched", "engine_on", "engine_started", "limit_hit")
+_OUT_FIELDS = tuple(f for f in VoltStepResult._fields if f not in _INT_FIELDS)
+_N_OUT = len(_OUT_FIELDS)
+(_O_WHEEL, _O_ROLL, _O_AERO, _O_GRADE, _O_KIN, _O_FRIC, _O_AXLE, _O_WE, _O_TE, _O_PE,
+ _O_FBASE, _O_FUEL, _O_FUELW, _O_ELOSS, _O_PCAT, _O_PCOLD, _O_PCRANK, _O_PTRANS, _O_COOL,
+ _O_CAT, _O_WA, _O_TA, _O_WB, _O_TB, _O_LA, _O_LB, _O_IA, _O_IB, _O_FD, _O_INER, _O_SYNC,
+ _O_ACC, _O_HVAC, _O_PUMP, _O_BP, _O_BI, _O_BV, _O_BL, _O_CELL, _O_SOC, _O_BT, _O_UW,
+ _O_UB) = range(_N_OUT)
+# rows of the float state output: soc, v1, v2, temperature, engine speed, engine torque,
+# coolant, catalyst, time since switch
+_N_STATE = 9
+# rows of the int output: mode, switched, engine on, engine started, limit hit
+_N_INT = 5
+
+
+@inline_kernel
+def _machine_electrical_k(mr, ir, w: float, t: float, v_dc: float):
+    """(electrical power, machine loss, inverter loss) W of a machine and its inverter."""
+    active = (np.abs(w) > 1e-6) or (np.abs(t) > 1e-9)
+    loss = machine_loss_w_k(mr[0], mr[1], mr[2], mr[3], mr[4], mr[5], mr[6], mr[7], mr[8], w,
+                            t) if active else 0.0
+    i_ph = inverter_phase_current_a_k(mr[0], mr[1], mr[2], w, t, v_dc, loss)
+    inv = inverter_loss_w_k(ir[0], ir[1], ir[2], ir[3], i_ph, v_dc, active)
+    return t * w + loss + inv, loss, inv
+
+
+@inline_kernel
+def engine_request_k(d, ma, mb, er, wot_speed, wot_torque, ool_power, ool_speed, mode: int,
+                     axle_speed_radps: float, power_w: float):
+    """Scalar kernel of :func:`engine_request`: (speed, torque)."""
+    pw = clip(power_w, 0.0, d[du._EPMAX])
+    w_ool, t_ool = eng.ool_point_k(er, wot_speed, wot_torque, ool_power, ool_speed, pw)
+    w_fer = d[du._FER] * axle_speed_radps
+    fer = mode == FER
+    w_req = w_fer if fer else w_ool
+    t_req = pw / fmax(w_fer, 1.0) if fer else t_ool
+    w_req = du.mode_engine_speed_radps_k(d, ma, mb, mode, axle_speed_radps, w_req)
+    t_req = fmin(t_req, eng.max_torque_nm_k(er, wot_speed, wot_torque, w_req))
+    if mode >= LER:
+        return w_req, fmax(t_req, 0.0)
+    return 0.0, 0.0
+
+
+@kernel
+def _volt_once_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw, pen_table,
+                 ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, v0_mps: float,
+                 v1_mps: float, grade: float, ambient_c: float, dt: float, soc: float,
+                 rc1_v: float, rc2_v: float, temp_c: float, prev_mode: int, engine_on: bool,
+                 engine_speed: float, engine_torque: float, coolant_c: float,
+                 catalyst_c: float, time_since_switch_s: float, mode_req: int,
+                 engine_power_w: float, regen_fraction: float, out, state_out, int_out,
+                 i: int):
+    """One solve of a vehicle's step at the controls as given: column ``i`` of
+    ``out`` (:data:`_OUT_FIELDS`), ``state_out`` and ``int_out``."""
+    d = q[_DU:_DU + _DU_N]
+    ma = q[_MA:_MA + _M_N]
+    mb = q[_MB:_MB + _M_N]
+    ia = q[_IA:_IA + _I_N]
+    ib = q[_IB:_IB + _I_N]
+    bp = q[_BT:_BT + _BT_N]
+    ap = q[_AP:_AP + _AP_N]
+    er = q[_EN:_EN + _EN_N]
+    cr = q[_CL:_CL + _CL_N]
+    kr = q[_CT:_CT + _CT_N]
+    pr = q[_PN:_PN + _PN_N]
+    v = 0.5 * (v0_mps + v1_mps)
+    accel = (v1_mps - v0_mps) / dt
+    mode = min(max(mode_req, 0), N_MODES - 1)
+    rolling_n, aero_n, grade_n, inertia_n = road_forces_n(
+        q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7], q[8], q[9], q[10], q[11], 0.0, v,
+        accel, grade, ambient_c)
+    wheel = (rolling_n + aero_n + grade_n + inertia_n) * v
+    m_eq = q[4] * (1.0 + q[5])
+    kinetic = 0.5 * m_eq * (v1_mps ** 2 - v0_mps ** 2) / dt
+    r = d[du._RADIUS]
+    w_ax = v / r
+    acc_ax = accel / r
+    w_ax_safe = fmax(w_ax, 1e-9)
+
+    # what the drive unit is asked for at the axle: traction, or the regen share
+    a = _AX
+    hvac = hvac_power_w_k(q[a + 1], q[a + 2], q[a + 3], q[a + 4], q[a + 5], q[a + 6],
+                          q[a + 7], ambient_c)
+    loads = q[a] + hvac
+    v_dc = batt.pack_ocv_v_k(bp, ocv_soc, ocv_cell_v, soc, temp_c)
+    rc = batt.pack_rc_k(bp, rc_soc, r_soc_factor, c_soc_factor, soc, temp_c)
+    p_dis_max, p_ch_max = batt.power_limits_w_k(bp, v_dc, rc[0], soc, rc1_v, rc2_v, dt)
+    braking = wheel < 0.0
+    regen_target = split_braking_w_k(q[_RG], q[_RG + 1], q[_RG + 2], wheel, v, regen_fraction,
+                                     soc)
+    regen_target = fmax(regen_target, -(p_ch_max + loads))
+    axle_req_w = regen_target if braking else wheel
+    t_axle_req = axle_req_w / w_ax_safe if w_ax > 1e-6 else 0.0
+
+    # engine operating request and its speed change (spin-up on a start)
+    w_e_req, t_e_req = engine_request_k(d, ma, mb, er, wot_speed, wot_torque, ool_power,
+                                        ool_speed, mode, w_ax, engine_power_w)
+    acc_e = (w_e_req - engine_speed) / dt
+    ext = eng.max_torque_nm_k(er, wot_speed, wot_torque, w_e_req)
+    res = du.solve_torques_k(d, ma, mb, ia, ib, u, 0, True, True, mode, w_ax, t_axle_req,
+                             w_e_req, t_e_req, acc_ax, acc_e, v_dc, ext)
+    w_a, w_b, w_e_du = res[2], res[3], res[4]
+    t_a, t_b, t_e_du, t_out = res[8], res[9], res[10], res[12]
+    e_env, inertia_power, fd_loss = res[16], res[17], res[18]
+    limit_hit = res[22] or res[23] or res[24] or res[25] or res[26] or res[27] or res[28]
+
+    axle_w = t_out * w_ax
+    unmet_wheel = 0.0 if braking else wheel - axle_w
+    friction = axle_w - wheel if braking else 0.0
+
+    pa, a_loss, a_inv = _machine_electrical_k(ma, ia, w_a, t_a, v_dc)
+    pb, b_loss, b_inv = _machine_electrical_k(mb, ib, w_b, t_b, v_dc)
+
+    # mode switch, pump, engine events
+    switched = mode != prev_mode
+    t_switch = 0.0 if switched else time_since_switch_s + dt
+    pump = aux_pump_power_w_k(ap, mode, t_out, v, t_switch, dt)
+    on = mode >= LER and e_env > 0.0
+    started = on and not engine_on
+    w_e = w_e_du
+    t_e = t_e_du if on else 0.0
+    base_gps = eng.fuel_rate_gps_k(er, wot_speed, wot_torque, w_e, t_e, on)
+    running_before = on and engine_on
+    pen_cat, pen_cold, pen_crank, pen_trans = fuel_penalties_k(
+        pr, pen_dt, pen_dw, pen_table, base_gps, on, started, coolant_c, catalyst_c,
+        fmax(w_e, 1.0) if started else 1.0,
+        w_e - engine_speed if running_before else 0.0,
+        t_e - engine_torque if running_before else 0.0)
+    fuel_g = base_gps * dt + ((pen_cat + pen_cold) * dt + pen_crank + pen_trans)
+    lhv = er[eng._LHV]
+    fuel_w = fuel_g * 1e-3 * lhv / dt
+    brake_w = t_e * w_e
+    engine_loss = fuel_w - brake_w
+
+    # thermal states
+    cool_next = coolant_step_k(cr, coolant_c, fuel_w, ambient_c, dt)[3]
+    h_exh, m_exh = exhaust_gas_k(kr, cr[2], fuel_g / dt, brake_w, lhv)
+    cat_next = catalyst_step_k(kr, catalyst_c, h_exh, m_exh, v, ambient_c, dt)[3]
+
+    # rotating energy (module doc)
+    ke0 = du.rotating_energy_j_k(d, ma, mb, prev_mode, v0_mps / r, engine_speed)
+    ke1 = du.rotating_energy_j_k(d, ma, mb, mode, v1_mps / r, w_e if on else 0.0)
+    sync = (ke1 - ke0) / dt - inertia_power
+
+    # bus and battery
+    request = pa + pb + loads + pump + sync
+    (b_power, b_current, b_voltage, _, b_cell, batt_loss, b_unmet, _, soc_next, rc1_next,
+     rc2_next, temp_next) = batt.battery_step_k(bp, v_dc, rc, p_dis_max, p_ch_max, soc, rc1_v,
+                                                rc2_v, temp_c, request, ambient_c, dt, 1)
+    out[_O_WHEEL, i] = wheel
+    out[_O_ROLL, i] = rolling_n * v
+    out[_O_AERO, i] = aero_n * v
+    out[_O_GRADE, i] = grade_n * v
+    out[_O_KIN, i] = kinetic
+    out[_O_FRIC, i] = friction
+    out[_O_AXLE, i] = axle_w
+    out[_O_WE, i] = w_e
+    out[_O_TE, i] = t_e
+    out[_O_PE, i] = brake_w
+    out[_O_FBASE, i] = base_gps
+    out[_O_FUEL, i] = fuel_g
+    out[_O_FUELW, i] = fuel_w
+    out[_O_ELOSS, i] = engine_loss
+    out[_O_PCAT, i] = pen_cat * dt
+    out[_O_PCOLD, i] = pen_cold * dt
+    out[_O_PCRANK, i] = pen_crank
+    out[_O_PTRANS, i] = pen_trans
+    out[_O_COOL, i] = cool_next
+    out[_O_CAT, i] = cat_next
+    out[_O_WA, i] = w_a
+    out[_O_TA, i] = t_a
+    out[_O_WB, i] = w_b
+    out[_O_TB, i] = t_b
+    out[_O_LA, i] = a_loss
+    out[_O_LB, i] = b_loss
+    out[_O_IA, i] = a_inv
+    out[_O_IB, i] = b_inv
+    out[_O_FD, i] = fd_loss
+    out[_O_INER, i] = inertia_power
+    out[_O_SYNC, i] = sync
+    out[_O_ACC, i] = loads - hvac
+    out[_O_HVAC, i] = hvac
+    out[_O_PUMP, i] = pump
+    out[_O_BP, i] = b_power
+    out[_O_BI, i] = b_current
+    out[_O_BV, i] = b_voltage
+    out[_O_BL, i] = batt_loss
+    out[_O_CELL, i] = b_cell
+    out[_O_SOC, i] = soc_next
+    out[_O_BT, i] = temp_next
+    out[_O_UW, i] = unmet_wheel
+    out[_O_UB, i] = b_unmet
+    state_out[0, i] = soc_next
+    state_out[1, i] = rc1_next
+    state_out[2, i] = rc2_next
+    state_out[3, i] = temp_next
+    state_out[4, i] = w_e if on else 0.0
+    state_out[5, i] = t_e
+    state_out[6, i] = cool_next
+    state_out[7, i] = cat_next
+    state_out[8, i] = t_switch
+    int_out[0, i] = mode
+    int_out[1, i] = switched
+    int_out[2, i] = on
+    int_out[3, i] = started
+    int_out[4, i] = limit_hit
+
+
+@kernel
+def volt_step_row(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw, pen_table,
+                  ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, v0_mps: float,
+                  v1_mps: float, grade: float, ambient_c: float, dt: float, soc: float,
+                  rc1_v: float, rc2_v: float, temp_c: float, prev_mode: int, engine_on: bool,
+                  engine_speed: float, engine_torque: float, coolant_c: float,
+                  catalyst_c: float, time_since_switch_s: float, mode_req: int,
+                  engine_power_w: float, regen_fraction: float, limit_surplus: bool, out,
+                  state_out, int_out, i: int) -> None:
+    """One vehicle's step (parameter row ``q``), with the engine-surplus limiter
+    (module doc): writes column ``i`` of ``out``, ``state_out`` and ``int_out``."""
+    power = engine_power_w
+    prev_p, prev_s = 0.0, 0.0
+    for k in range(SURPLUS_PASSES + 1):
+        _volt_once_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
+                     pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor,
+                     v0_mps, v1_mps, grade, ambient_c, dt, soc, rc1_v, rc2_v, temp_c,
+                     prev_mode, engine_on, engine_speed, engine_torque, coolant_c, catalyst_c,
+                     time_since_switch_s, mode_req, power, regen_fraction, out, state_out,
+                     int_out, i)
+        if not limit_surplus or k == SURPLUS_PASSES:
+            return
+        # engine_surplus_w of this solve
+        wheel = out[_O_WHEEL, i]
+        refused = fmax(-out[_O_UB, i], 0.0)
+        overdrive = fmax(out[_O_AXLE, i] - wheel, 0.0) if wheel >= 0.0 else 0.0
+        s_now = refused + overdrive if int_out[2, i] != 0 else 0.0
+        if not s_now > SURPLUS_TOL_W:
+            return
+        p_now = out[_O_PE, i]
+        step = s_now / SURPLUS_PATH_EFFICIENCY
+        if k > 0:
+            slope = (prev_s - s_now) / fmax(prev_p - p_now, 1e-9)
+            if slope > 0.05:
+                step = s_now / fmax(slope, 0.05)
+        prev_p, prev_s = p_now, s_now
+        power = fmax(p_now - step, 0.0)
+
+
+@kernel
+def volt_step_batch(rows, row, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
+                    pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, v0_mps,
+                    v1_mps, grade, ambient_c, dt: float, soc, rc1_v, rc2_v, temp_c, prev_mode,
+                    engine_on, engine_speed, engine_torque, coolant_c, catalyst_c,
+                    time_since_switch_s, mode, engine_power_w, regen_fraction,
+                    limit_surplus: bool, out, state_out, int_out) -> int:
+    """The step of every vehicle of a batch (1-D inputs of one length B; ``rows`` one
+    parameter row or B). Returns 0, or 1 + the index of the first input (v0, v1,
+    grade, ambient, engine power, regen fraction) that is not finite (nothing is
+    stepped then). ``row[i]``: the parameter row of vehicle ``i``."""
+    n = v0_mps.shape[0]
+    for i in range(n):
+        for k, x in enumerate((v0_mps[i], v1_mps[i], grade[i], ambient_c[i],
+                               engine_power_w[i], regen_fraction[i])):
+            if not np.isfinite(x):
+                return k + 1
+    for i in range(n):
+        q = rows[row[i]]
+        volt_step_row(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
+                      pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor,
+                      v0_mps[i], v1_mps[i], grade[i], ambient_c[i], dt, soc[i], rc1_v[i],
+                      rc2_v[i], temp_c[i], prev_mode[i], engine_on[i], engine_speed[i],
+                      engine_torque[i], coolant_c[i], catalyst_c[i], time_since_switch_s[i],
+                      mode[i], engine_power_w[i], regen_fraction[i], limit_surplus, out,
+                      state_out, int_out, i)
+    return 0
+
+
+@kernel
+def _engine_request_batch(rows, wot_speed, wot_torque, ool_power, ool_speed, row, mode,
+                          axle_speed_radps, power_w, w_out, t_out):
+    for i in range(mode.shape[0]):
+        q = rows[row[i]]
+        w_out[i], t_out[i] = engine_request_k(
+            q[_DU:_DU + _DU_N], q[_MA:_MA + _M_N], q[_MB:_MB + _M_N], q[_EN:_EN + _EN_N],
+            wot_speed, wot_torque, ool_power, ool_speed, mode[i], axle_speed_radps[i],
+            power_w[i])
+
+
+# ----------------------------------------------------------------- numpy-facing API
+
+_INPUT_NAMES = ("demand.v0_mps", "demand.v1_mps", "demand.grade", "demand.ambient_c",
+                "controls.engine_power_w", "controls.regen_fraction")
+
+
+def _row_index(kp: VoltKernelParams, shape) -> np.ndarray:
+    """The parameter row of each element of ``shape`` (flat): a batched leaf of B rows
+    broadcasts against the last axis, as numpy broadcasts it."""
+    n_rows = kp.rows.shape[0]
+    if n_rows == 1:
+        return np.zeros(int(np.prod(shape)), dtype=np.int64)
+    return _flat(np.arange(n_rows), shape, np.int64)
+
+
+def _flat(a, shape, dtype=float) -> np.ndarray:
+    """``a`` broadcast to ``shape``, as a contiguous 1-D array of ``dtype``."""
+    a = np.asarray(a, dtype=dtype)
+    if a.shape != shape:
+        a = np.broadcast_to(a, shape)
+    return np.ascontiguousarray(a).reshape(-1)
+
+
 def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
               controls: VoltControls, *, limit_surplus: bool = True
               ) -> tuple[VoltStepResult, VoltState]:
@@ -297,153 +708,54 @@ def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
     with the request lowered by the surplus (module doc, "Engine power the vehicle
     cannot take"). ``limit_surplus=False`` leaves every request as given (the
     surplus is then reported as refused charge or axle overdrive): the DP prices
-    each of its controls as one fixed engine operating point, so it uses that."""
-    res, nxt = _volt_step_once(p, state, demand, controls)
-    if not limit_surplus:
-        return res, nxt
-    prev_p = prev_s = None
-    for _ in range(SURPLUS_PASSES):
-        surplus = engine_surplus_w(res)
-        idx = np.flatnonzero(surplus > SURPLUS_TOL_W)
-        if idx.size == 0:
-            break
-        n = surplus.shape[0]
-        mode = np.broadcast_to(controls.mode, (n,))
-        regen = np.broadcast_to(controls.regen_fraction, (n,))
-        power, s_now = res.engine_power_w[idx], surplus[idx]
-        # first pass: surplus / path efficiency; then a secant step on each row's own
-        # surplus-vs-power slope (overdrive through a split mode changes less than
-        # one for one with the engine power)
-        step = s_now / SURPLUS_PATH_EFFICIENCY
-        if prev_p is not None:
-            slope = (prev_s[idx] - s_now) / np.maximum(prev_p[idx] - power, 1e-9)
-            step = np.where(slope > 0.05, s_now / np.maximum(slope, 0.05), step)
-        prev_p, prev_s = res.engine_power_w.copy(), surplus
-        sub = VoltControls(mode=mode[idx], engine_power_w=np.maximum(power - step, 0.0),
-                           regen_fraction=regen[idx])
-        # the parameters too: a batched leaf (a perturbed parameter set per row) must
-        # come at the same rows as the states
-        r2, n2 = _volt_step_once(take_param_rows(p, idx, n), take_rows(state, idx),
-                                 take_rows(demand, idx), sub)
-        res, nxt = scatter_rows(res, idx, r2), scatter_rows(nxt, idx, n2)
-    return res, nxt
+    each of its controls as one fixed engine operating point, so it uses that.
+
+    The compiled kernel :func:`volt_step_batch` does the work; this wraps its inputs
+    (any shapes that broadcast together, and batched parameters) and its outputs.
+    ``ValueError`` if a demand or control value is not finite.
+    """
+    kp = kernel_params(p)
+    b = state.battery
+    inputs = (demand.v0_mps, demand.v1_mps, demand.grade, demand.ambient_c, b.soc, b.v1_v,
+              b.v2_v, b.temp_c, state.mode, state.engine_on, state.engine_speed_radps,
+              state.engine_torque_nm, state.coolant_c, state.catalyst_c,
+              state.time_since_switch_s, controls.mode, controls.engine_power_w,
+              controls.regen_fraction)
+    shapes = [np.shape(x) for x in inputs]
+    if kp.rows.shape[0] > 1:
+        shapes.append(kp.rows.shape[:1])
+    shape = np.broadcast_shapes(*shapes)
+    n = int(np.prod(shape))
+    kinds = {8: np.int64, 9: np.bool_, 15: np.int64}
+    flat = [_flat(x, shape, kinds.get(k, float)) for k, x in enumerate(inputs)]
+    out = np.empty((_N_OUT, n))
+    state_out = np.empty((_N_STATE, n))
+    int_out = np.empty((_N_INT, n), dtype=np.int64)
+    bad = volt_step_batch(kp.rows, _row_index(kp, shape), kp.ev2_grid, kp.wot_speed,
+                          kp.wot_torque, kp.ool_power, kp.ool_speed, kp.pen_dt, kp.pen_dw,
+                          kp.pen_table, kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc, kp.r_soc_factor,
+                          kp.c_soc_factor, *flat[:4], float(demand.dt_s), *flat[4:],
+                          bool(limit_surplus), out, state_out, int_out)
+    if bad:
+        raise ValueError(f"volt_step: {_INPUT_NAMES[bad - 1]} must be finite, got non-finite "
+                         "values")
+    return wrap_step_outputs(out, state_out, int_out, shape)
 
 
-def _volt_step_once(p: VoltParams, state: VoltState, demand: StepDemand,
-                    controls: VoltControls) -> tuple[VoltStepResult, VoltState]:
-    """One solve of :func:`volt_step` at the controls as given."""
-    dt = demand.dt_s
-    v = demand.v_mean_mps
-    mode = np.clip(np.asarray(controls.mode, dtype=np.int64), 0, N_MODES - 1)
-    f = road_forces(p.road, v, demand.accel_mps2, demand.grade, demand.ambient_c)
-    wheel = f.total_n * v
-    m_eq = p.road.mass_kg * (1.0 + p.road.rotating_mass_fraction)
-    kinetic = 0.5 * m_eq * (demand.v1_mps**2 - demand.v0_mps**2) / dt
-    r = p.drive_unit.wheel_radius_m
-    w_ax = v / r
-    acc_ax = demand.accel_mps2 / r
-    w_ax_safe = np.maximum(w_ax, 1e-9)
-
-    # what the drive unit is asked for at the axle: traction, or the regen share
-    loads = accessory_power_w(p.aux, v.shape) + hvac_power_w(p.aux, demand.ambient_c)
-    _, p_ch_max = batt.power_limits_w(p.battery, state.battery, dt)
-    braking = wheel < 0.0
-    regen_target = split_braking(p.regen, wheel, v, controls.regen_fraction,
-                                 state.battery.soc)
-    regen_target = np.maximum(regen_target, -(p_ch_max + loads))  # the bus cannot take more
-    axle_req_w = np.where(braking, regen_target, wheel)
-    t_axle_req = np.where(w_ax > 1e-6, axle_req_w / w_ax_safe, 0.0)
-
-    # engine operating request and its speed change (spin-up on a start)
-    w_e_req, t_e_req = engine_request(p, mode, w_ax, controls.engine_power_w)
-    acc_e = (w_e_req - state.engine_speed_radps) / dt
-    v_dc = batt.pack_ocv_v(p.battery, state.battery.soc, state.battery.temp_c)
-    res = du.solve_torques(
-        p.drive_unit, p.mga, p.mgb, mode, w_ax, t_axle_req, w_e_req, t_e_req, acc_ax, acc_e,
-        engine_max_torque_nm=eng.max_torque_nm(p.engine, w_e_req),
-        inverters=(p.tpim_a, p.tpim_b), dc_voltage_v=v_dc)
-
-    axle_w = res.output_torque_nm * w_ax
-    # the solver never delivers more than requested, so both are >= 0 up to rounding
-    unmet_wheel = np.where(braking, 0.0, wheel - axle_w)
-    friction = np.where(braking, axle_w - wheel, 0.0)
-
-    # machines and inverters
-    pa, a_loss, a_inv = _machine_electrical(p.mga, p.tpim_a, res.mga_speed_radps,
-                                            res.mga_torque_nm, v_dc)
-    pb, b_loss, b_inv = _machine_electrical(p.mgb, p.tpim_b, res.mgb_speed_radps,
-                                            res.mgb_torque_nm, v_dc)
-
-    # mode switch, pump, engine events
-    switched = mode != state.mode
-    t_switch = advance_switch_timer(state.mode, mode, state.time_since_switch_s, dt)
-    pump = aux_pump_power_w(p.aux_pump, mode, res.output_torque_nm, v, t_switch, dt)
-    # the engine runs in the ER modes, where its speed lies in its running window: FER
-    # ties it to the wheels, and below 1000 rpm (or over its top speed) it cannot run
-    # there (a stall: no fuel, no torque; the next ER step is a start)
-    on = (mode >= LER) & (res.engine_max_torque_nm > 0.0)
-    started = on & ~state.engine_on
-    w_e, t_e = res.engine_speed_radps, np.where(on, res.engine_torque_nm, 0.0)
-    base_gps = eng.fuel_rate_gps(p.engine, w_e, t_e, on)
-    running_before = on & state.engine_on
-    pens = fuel_penalties(
-        p.penalties, p.engine, base_gps, on, started, state.coolant_c, state.catalyst_c,
-        start_speed_radps=np.where(started, np.maximum(w_e, 1.0), 1.0),
-        d_speed_radps=np.where(running_before, w_e - state.engine_speed_radps, 0.0),
-        d_torque_nm=np.where(running_before, t_e - state.engine_torque_nm, 0.0))
-    fuel_g = base_gps * dt + pens.total_g(dt)
-    lhv = p.engine.fuel_lhv_j_per_kg
-    fuel_w = fuel_g * 1e-3 * lhv / dt
-    brake_w = t_e * w_e
-    engine_loss = fuel_w - brake_w
-
-    # thermal states
-    _, cool_next = coolant_step(p.coolant, CoolantState(state.coolant_c), fuel_w,
-                                demand.ambient_c, dt)
-    exhaust = exhaust_gas(p.catalyst, p.coolant, fuel_g / dt, brake_w, lhv)
-    _, cat_next = catalyst_step(p.catalyst, CatalystState(state.catalyst_c), exhaust, v,
-                                demand.ambient_c, dt)
-
-    # rotating energy: the drive unit's kinetic energy at the end of the step minus at
-    # its start (previous mode and engine speed at the step's start speed). The inertia
-    # torques above book I dw/dt within this step's mode; at a mode switch the node
-    # speeds jump (a new clutch constraint), and in LER/HER they book the engine's
-    # speed change at its final speed. What they leave out the machines exchange
-    # with the bus, as they synchronise the oncoming clutch (an ASSUMPTION: at no
-    # extra machine loss). Without it a DP cycled HER <-> FER for free energy.
-    ke0 = du.rotating_energy_j(p.drive_unit, p.mga, p.mgb, state.mode, demand.v0_mps / r,
-                               state.engine_speed_radps)
-    ke1 = du.rotating_energy_j(p.drive_unit, p.mga, p.mgb, mode, demand.v1_mps / r,
-                               np.where(on, w_e, 0.0))
-    sync = (ke1 - ke0) / dt - res.inertia_power_w
-
-    # bus and battery
-    request = pa + pb + loads + pump + sync
-    res_b, next_b = batt.battery_step(p.battery, state.battery, request, demand.ambient_c, dt)
-    hvac = hvac_power_w(p.aux, demand.ambient_c)
-
-    result = VoltStepResult(
-        wheel_power_w=wheel, rolling_power_w=f.rolling_n * v, aero_power_w=f.aero_n * v,
-        grade_power_w=f.grade_n * v, kinetic_power_w=kinetic, friction_brake_w=friction,
-        axle_power_w=axle_w, mode=mode, switched=switched, engine_on=on,
-        engine_started=started, engine_speed_radps=w_e, engine_torque_nm=t_e,
-        engine_power_w=brake_w, fuel_base_gps=base_gps, fuel_g=fuel_g, fuel_power_w=fuel_w,
-        engine_loss_w=engine_loss, pen_catalyst_g=pens.catalyst_heating_gps * dt,
-        pen_cold_start_g=pens.cold_start_gps * dt, pen_cranking_g=pens.cranking_g,
-        pen_transient_g=pens.transient_g, coolant_c=cool_next.temp_c,
-        catalyst_c=cat_next.temp_c, mga_speed_radps=res.mga_speed_radps,
-        mga_torque_nm=res.mga_torque_nm, mgb_speed_radps=res.mgb_speed_radps,
-        mgb_torque_nm=res.mgb_torque_nm, mga_loss_w=a_loss, mgb_loss_w=b_loss,
-        tpim_a_loss_w=a_inv, tpim_b_loss_w=b_inv, final_drive_loss_w=res.final_drive_loss_w,
-        inertia_power_w=res.inertia_power_w, rotor_sync_w=sync, limit_hit=res.limits.any,
-        accessory_w=loads - hvac, hvac_w=hvac, aux_pump_w=pump,
-        batt_power_w=res_b.power_w, batt_current_a=res_b.current_a,
-        batt_voltage_v=res_b.voltage_v, batt_loss_w=res_b.loss_w,
-        cell_power_w=res_b.cell_power_w, soc=next_b.soc, batt_temp_c=next_b.temp_c,
-        unmet_wheel_w=unmet_wheel, unmet_batt_w=res_b.unmet_w,
-    )
+def wrap_step_outputs(out, state_out, int_out, shape=None):
+    """(VoltStepResult, VoltState) over the arrays :func:`volt_step_batch` filled."""
+    if shape is not None and shape != out.shape[1:]:
+        out = out.reshape((_N_OUT, *shape))
+        state_out = state_out.reshape((_N_STATE, *shape))
+        int_out = int_out.reshape((_N_INT, *shape))
+    f = dict(zip(_OUT_FIELDS, out, strict=True))
+    flags = int_out[1:].astype(bool)
+    result = VoltStepResult(mode=int_out[0], switched=flags[0], engine_on=flags[1],
+                            engine_started=flags[2], limit_hit=flags[3], **f)
     next_state = VoltState(
-        battery=next_b, mode=mode, engine_on=on, engine_speed_radps=np.where(on, w_e, 0.0),
-        engine_torque_nm=t_e, coolant_c=cool_next.temp_c, catalyst_c=cat_next.temp_c,
-        time_since_switch_s=t_switch)
+        battery=batt.BatteryState(soc=state_out[0], v1_v=state_out[1], v2_v=state_out[2],
+                                  temp_c=state_out[3]),
+        mode=int_out[0].copy(), engine_on=flags[1].copy(), engine_speed_radps=state_out[4],
+        engine_torque_nm=state_out[5], coolant_c=state_out[6], catalyst_c=state_out[7],
+        time_since_switch_s=state_out[8])
     return result, next_state

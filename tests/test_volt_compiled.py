@@ -126,3 +126,90 @@ def test_non_finite_controls_are_refused(field):
     demand = StepDemand(np.full(2, 10.0), np.full(2, 11.0), np.zeros(2), np.full(2, 20.0), 1.0)
     with pytest.raises(ValueError, match=f"controls.{field} must be finite"):
         volt_step(VOLT, state, demand, controls)
+
+
+# --------------------------------------------------------------------------- env step
+
+CORE_CASES = [
+    ("mode", {"mode_engine_min_power_w": 5e3}),
+    ("mode", {"cold_start": True, "init_soc": (0.16, 0.3)}),
+    ("mode+power", {"soc_correction": False}),
+    ("control", {"cold_start": True}),
+    ("continuous", {"switch_penalty": 0.3, "unmet_penalty": 2.0}),
+]
+
+
+def _assert_same(a, b, what):
+    np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=what)
+    assert np.asarray(a).dtype == np.asarray(b).dtype, what
+
+
+@pytest.mark.parametrize(("mode", "extra"), CORE_CASES)
+def test_compiled_env_step_equals_the_hooks(mode, extra):
+    """VoltCore's compiled step gives what the hooks' composition (EpisodeCore.step,
+    the numpy definition of controls, reward, info and observation) gives."""
+    import copy
+
+    from evgym.envs.core import EpisodeCore, check_batch_actions
+    from evgym.envs.volt_env import VoltCore
+
+    kwargs = {"init_soc": (0.16, 0.9), **extra}
+    core = VoltCore(8, action_mode=mode, cycles=["udds", "us06"], random_segment=True,
+                    min_segment_s=20.0, max_segment_s=60.0, ambient_c=(-10.0, 35.0),
+                    route_preview_s=(10.0, 30.0), **kwargs)
+    for i in range(core.num_envs):
+        core.seed(i, 200 + i)
+    core.reset_envs(np.arange(core.num_envs))
+    space = core.single_action_space
+    space.seed(11)
+    for _ in range(40):
+        ref = copy.deepcopy(core)
+        actions = check_batch_actions(space, np.array([space.sample() for _ in
+                                                       range(core.num_envs)]), core.num_envs)
+        r, term, trunc, terms, info = core.step(actions)
+        r0, term0, trunc0, terms0, info0 = EpisodeCore.step(ref, actions)
+        _assert_same(r, r0, "reward")
+        _assert_same(term, term0, "terminated")
+        _assert_same(trunc, trunc0, "truncated")
+        assert list(terms) == list(terms0)
+        for k in terms0:
+            _assert_same(terms[k], terms0[k], k)
+        assert set(info) == set(info0)
+        for k in info0:
+            _assert_same(info[k], info0[k], k)
+        _assert_same(core.observe(), EpisodeCore.observe(ref), "observation")
+        now, now0 = core.info_now(), EpisodeCore.info_now(ref)
+        for k in now0:
+            _assert_same(now[k], now0[k], k)
+        for part, part0 in zip(core.last_step_physics(), ref.last_step_physics(), strict=True):
+            for a, b in zip(part, part0, strict=True):
+                if isinstance(a, tuple):
+                    for x, y in zip(a, b, strict=True):
+                        np.testing.assert_array_equal(x, y)
+                elif a is not None:
+                    np.testing.assert_array_equal(a, b)
+        done = term | trunc
+        if done.any():
+            core.reset_envs(np.flatnonzero(done))
+
+
+def test_a_replaced_hook_is_used_by_the_step():
+    from evgym.envs.volt_env import VoltCore
+
+    core = VoltCore(2, action_mode="mode+power", cycles=["udds"])
+    core.reset_envs([0, 1])
+    seen = []
+    physics_step = core.physics_step
+
+    def recorded(state, demand, controls):
+        out = physics_step(state, demand, controls)
+        seen.append(out[0].fuel_g.copy())
+        return out
+
+    core.physics_step = recorded  # on the instance, as agents.harness does
+    _, _, _, _, info = core.step(np.array([[2, 5], [4, 10]]))
+    assert len(seen) == 1
+    np.testing.assert_array_equal(seen[0], info["fuel_g"])
+    del core.physics_step
+    core.step(np.array([[2, 5], [4, 10]]))
+    assert len(seen) == 1  # the compiled step again

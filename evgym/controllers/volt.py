@@ -26,14 +26,22 @@ not fitted to any fuel result.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
+from evgym.physics import battery as batt
 from evgym.physics import engine as eng
 from evgym.physics import machine
-from evgym.physics.auxiliaries import hvac_power_w
+from evgym.physics import planetary as du
+from evgym.physics.auxiliaries import hvac_power_w, hvac_power_w_k
 from evgym.physics.batching import map_param_leaves
+from evgym.physics.compiled import clip, fmax, fmin, kernel
+from evgym.physics.engine_thermal import _LIGHT_OFF as PEN_LIGHT_OFF
+from evgym.physics.machine import max_torque_nm_k as machine_max_torque_nm_k
+from evgym.physics.road_load import road_forces_n
+from evgym.vehicles import volt as vk
 from evgym.vehicles.bev import StepDemand
 from evgym.vehicles.rows import repeat_rows
 from evgym.vehicles.volt import (
@@ -197,3 +205,114 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
     best = _ER_MODES[np.argmin(unmet, axis=1)]
     switch = pref_unmet > s.unmet_tolerance_w + unmet.min(axis=1)
     return np.where(engine_on & switch, best, preferred)
+
+
+# ----------------------------------------------------------------- compiled kernels
+#
+# The supervisor for one vehicle (the env's "mode" action and the rule-based agent in
+# the compiled env step); the same rules as volt_supervisor / mode_engine_power_w, in
+# the same order. ``sup``: the VoltSupervisorParams values (SUPERVISOR_ROW order);
+# ``cs``: (target SOC, band).
+
+SUPERVISOR_ROW = tuple(f.name for f in dataclasses.fields(VoltSupervisorParams))
+(_EV2_T, _EV2_P, _ON_P, _OFF_P, _MIN_ON, _SOC_GAIN, _E_MIN, _LER_V, _HER_V, _FER_P, _PT_EFF,
+ _RATE, _UNMET_TOL, _FLOOR) = range(len(SUPERVISOR_ROW))
+
+
+def supervisor_row(s: VoltSupervisorParams | None = None) -> np.ndarray:
+    """The values of :data:`SUPERVISOR_ROW` as float64."""
+    s = s or VoltSupervisorParams()
+    return np.array([float(getattr(s, n)) for n in SUPERVISOR_ROW])
+
+
+@kernel
+def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
+                      pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, sup,
+                      target_soc: float, band_soc: float, v0_mps: float, v1_mps: float,
+                      grade: float, ambient_c: float, dt: float, soc: float, rc1_v: float,
+                      rc2_v: float, temp_c: float, prev_mode: int, engine_on: bool,
+                      engine_speed: float, engine_torque: float, coolant_c: float,
+                      catalyst_c: float, time_since_switch_s: float, scratch, scratch_state,
+                      scratch_int):
+    """Scalar kernel of :func:`volt_supervisor`: (mode, engine power W, wheel power W,
+    bus loads W) of one vehicle (parameter row ``q`` and tables as
+    :func:`evgym.vehicles.volt.volt_step_row` takes them); ``scratch*``: one-column
+    arrays for the ER-mode candidates' steps."""
+    d = q[vk._DU:vk._DU + vk._DU_N]
+    mb = q[vk._MB:vk._MB + vk._M_N]
+    er = q[vk._EN:vk._EN + vk._EN_N]
+    v = 0.5 * (v0_mps + v1_mps)
+    accel = (v1_mps - v0_mps) / dt
+    f = road_forces_n(q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7], q[8], q[9], q[10],
+                      q[11], 0.0, v, accel, grade, ambient_c)
+    wheel = (f[0] + f[1] + f[2] + f[3]) * v
+    in_cs = soc < target_soc + band_soc
+    on_time = time_since_switch_s if engine_on else 0.0
+    soc_start = fmax(target_soc - band_soc, q[vk._BT + batt._SOC_MIN] + sup[_FLOOR])
+    want_on = wheel > sup[_ON_P] or soc < soc_start
+    lit = catalyst_c >= q[vk._PN + PEN_LIGHT_OFF]
+    may_stop = (wheel < sup[_OFF_P]) and (soc >= target_soc) and (
+        on_time >= sup[_MIN_ON]) and lit
+    run = in_cs and ((not may_stop) if engine_on else want_on)
+    a = vk._AX
+    loads = q[a] + hvac_power_w_k(q[a + 1], q[a + 2], q[a + 3], q[a + 4], q[a + 5], q[a + 6],
+                                  q[a + 7], ambient_c)
+    e_max = d[du._EPMAX]
+    p_e = fmax(wheel, 0.0) / sup[_PT_EFF] + loads + sup[_SOC_GAIN] * (target_soc - soc)
+    p_e = clip(p_e, sup[_E_MIN], e_max)
+    p_prev = engine_speed * engine_torque
+    step = sup[_RATE] * dt
+    p_lim = clip(p_e, p_prev - step, p_prev + step)
+    if engine_on:
+        p_e = fmax(p_lim, sup[_E_MIN])
+    r = d[du._RADIUS]
+    w_ax = v / r
+    if run:
+        # er_mode_by_speed
+        w_fer = d[du._FER] * w_ax
+        fer_ok = (w_fer >= d[du._EWMIN]) and (p_e <= fmin(
+            sup[_FER_P], 0.9 * eng.max_torque_nm_k(er, wot_speed, wot_torque, w_fer) * w_fer))
+        if v < sup[_LER_V]:
+            mode = LER
+        elif v > sup[_HER_V]:
+            mode = HER
+        else:
+            mode = FER if fer_ok else LER
+        # _feasible_er_mode: the ER mode with the least unmet power if the preferred
+        # one misses more than the tolerance
+        pref_unmet, best_unmet, best = 0.0, 0.0, LER
+        for j in range(3):
+            m = LER + j
+            vk.volt_step_row(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
+                             pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
+                             c_soc_factor, v0_mps, v1_mps, grade, ambient_c, dt, soc, rc1_v,
+                             rc2_v, temp_c, prev_mode, engine_on, engine_speed, engine_torque,
+                             coolant_c, catalyst_c, time_since_switch_s, m, p_e, 1.0, True,
+                             scratch, scratch_state, scratch_int, 0)
+            unmet = scratch[vk._O_UW, 0] + fmax(scratch[vk._O_UB, 0], 0.0)
+            if j == 0 or unmet < best_unmet:
+                best_unmet, best = unmet, m
+            if m == mode:
+                pref_unmet = unmet
+        if pref_unmet > sup[_UNMET_TOL] + best_unmet:
+            mode = best
+        return mode, p_e, wheel, loads
+    # _ev_mode
+    w_b = (1.0 + d[du._K2]) * d[du._FD] * w_ax
+    t_axle = wheel / fmax(w_ax, 1e-6) if w_ax > 1e-6 else 0.0
+    ev1_axle_max = machine_max_torque_nm_k(mb[9], mb[10], mb[11], w_b) * (
+        (1.0 + d[du._K2]) * d[du._FD])
+    heavy = (t_axle > sup[_EV2_T] * ev1_axle_max) or (wheel > sup[_EV2_P] * mb[10])
+    return (EV2 if heavy else EV1), 0.0, wheel, loads
+
+
+@kernel
+def mode_engine_power_w_k(sup, target_soc: float, engine_max_power_w: float, soc: float,
+                          rule_power_w: float, wheel_w: float, loads_w: float,
+                          min_power_w: float) -> float:
+    """Scalar kernel of :func:`mode_engine_power_w` given the supervisor's power, the
+    wheel power and the bus loads."""
+    need = (fmax(wheel_w, 0.0) / sup[_PT_EFF] + loads_w
+            + sup[_SOC_GAIN] * fmax(target_soc - soc, 0.0))
+    need = clip(need, sup[_E_MIN], engine_max_power_w)
+    return fmax(rule_power_w if rule_power_w > 0.0 else need, min_power_w)

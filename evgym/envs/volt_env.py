@@ -18,7 +18,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from evgym.controllers.volt import mode_engine_power_w
+from evgym.controllers.volt import mode_engine_power_w, supervisor_row
+from evgym.envs import volt_kernels as vk
 from evgym.envs.bev_env import (
     BATT_TEMP_BOUNDS,
     BATT_TEMP_SCALE_C,
@@ -26,7 +27,14 @@ from evgym.envs.bev_env import (
     POWER_BOUNDS,
     POWER_SCALE_W,
 )
-from evgym.envs.core import EpisodeCore, _flag, _positive
+from evgym.envs.core import (
+    ACCEL_SCALE_MPS2,
+    AMBIENT_SCALE_C,
+    SPEED_SCALE_MPS,
+    EpisodeCore,
+    _flag,
+    _positive,
+)
 from evgym.envs.options import (
     AMBIENT_CHECK,
     DEFAULT_UNMET_PENALTY,
@@ -37,7 +45,9 @@ from evgym.envs.options import (
     options_signature,
 )
 from evgym.envs.single_base import CoreEnv
+from evgym.physics.battery import BatteryState
 from evgym.physics.road_load import road_forces
+from evgym.vehicles import volt as vk_step
 from evgym.vehicles.bev import StepDemand
 from evgym.vehicles.kind import vehicle_params
 from evgym.vehicles.volt import (
@@ -46,7 +56,9 @@ from evgym.vehicles.volt import (
     MODE_NAMES,
     N_MODES,
     VoltControls,
+    VoltState,
     initial_state,
+    kernel_params,
     volt_step,
     warm_state,
 )
@@ -226,6 +238,7 @@ class VoltCore(EpisodeCore):
         return self._action_space
 
     def reset_envs(self, indices, options=None, segment=None) -> None:
+        self._made = None  # what step() made no longer holds
         # initial_state needs each new episode's starting ambient (cold start)
         self._resetting = np.asarray(indices, dtype=np.int64).reshape(-1)
         super().reset_envs(indices, options, segment)
@@ -388,10 +401,194 @@ class VoltCore(EpisodeCore):
             "time_since_switch_s": np.array(state.time_since_switch_s, dtype=float),
         }
 
+    # ---- compiled step (volt_kernels): the hooks above, fused into one call per step
+
+    # the hooks the compiled step fuses; replacing one on an instance selects the
+    # hooks' composition (EpisodeCore.step) for that instance
+    _STEP_HOOKS = ("make_demand", "controls_from_actions", "rule_engine_power_w",
+                   "physics_step", "reward_terms", "step_info", "soc", "soc_correction_j",
+                   "episode_ends", "state_info")
+
+    def _hooks_are_fused(self, names) -> bool:
+        """Whether the hooks ``names`` are VoltCore's own (what the compiled step fuses)."""
+        cls = type(self)
+        return not any(n in self.__dict__ or getattr(cls, n) is not _FUSED_HOOKS[n]
+                       for n in names)
+
+    def _kernel_consts(self):
+        """What the compiled step needs besides the per-step arrays (built once)."""
+        consts = getattr(self, "_consts", None)
+        if consts is None:
+            kp = kernel_params(self.params)
+            settings = np.zeros(vk.N_SETTINGS)
+            settings[vk.C_DT] = self.dt_s
+            settings[vk.C_MODE] = vk.ACTION_MODE_CODES[self.action_mode]
+            settings[vk.C_N_LEVELS] = self.n_power_levels
+            settings[vk.C_ENGINE_MAX_W] = self.engine_max_power_w
+            settings[vk.C_MIN_POWER_W] = self.mode_engine_min_power_w
+            settings[vk.C_SWITCH_PENALTY] = self.switch_penalty
+            settings[vk.C_UNMET_PENALTY] = self.unmet_penalty
+            settings[vk.C_ENERGY_UNIT] = ENERGY_UNIT_J
+            settings[vk.C_SOC_MIN] = self.soc_min
+            settings[vk.C_PREVIEW] = self.preview_steps
+            settings[vk.C_LHV_J_PER_G] = self.fuel_lhv_j_per_g
+            settings[vk.C_TARGET_SOC] = self.target_soc
+            settings[vk.C_BAND_SOC] = float(self.params.charge_sustaining.band_soc)
+            settings[vk.C_SOC_CORRECTION] = float(self.soc_correction)
+            settings[vk.C_CORRECTION_EXTRA] = 1.0 / self.cs_efficiency - 1.0
+            settings[vk.C_BATT_ENERGY_J] = self.batt_nominal_energy_j
+            settings[vk.C_SCALES:] = (SPEED_SCALE_MPS, ACCEL_SCALE_MPS2, POWER_SCALE_W,
+                                      BATT_TEMP_SCALE_C, ENGINE_SPEED_SCALE_RADPS,
+                                      COOLANT_SCALE_C, CATALYST_SCALE_C,
+                                      TIME_SINCE_SWITCH_SCALE_S, AMBIENT_SCALE_C)
+            consts = self._consts = (
+                kp, supervisor_row(), np.ascontiguousarray(self.power_levels_w, dtype=float),
+                np.stack([self._speed, self._grade, self._amb, self._time_s]), settings,
+                np.stack([self.obs_low, self.obs_high]).astype(float),
+                int(self.route_steps.size))
+        return consts
+
+    def _route_columns(self, obs: np.ndarray, bounds: np.ndarray, n_route: int) -> None:
+        """Fill the route-preview columns of ``obs`` (clipped into ``bounds``)."""
+        if n_route:
+            obs[:, -n_route - 1:] = np.clip(self.route_features(), bounds[0, -n_route - 1:],
+                                            bounds[1, -n_route - 1:])
+
+    def step(self, actions: np.ndarray, speeds: tuple[np.ndarray, np.ndarray] | None = None,
+             ends: np.ndarray | None = None):
+        """:meth:`EpisodeCore.step` in one compiled call (:func:`volt_kernels.volt_env_step_k`).
+
+        Same results as the hooks (``controls_from_actions``, ``physics_step``,
+        ``reward_terms``, ``step_info``) and ``observe`` compute; the next
+        observation is made in the same call and kept for :meth:`observe`.
+        ``speeds`` / ``ends`` (outside speeds and episode ends) and the
+        ``mode_engine_rule`` of another supervisor take the hooks' composition.
+        """
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        if speeds is not None or ends is not None \
+                or not self._hooks_are_fused(self._STEP_HOOKS):
+            self._made = None
+            return super().step(actions, speeds=speeds, ends=ends)
+        self._ends_outside = None
+        kp, sup, levels, cycles, settings, bounds, n_route = self._kernel_consts()
+        n = self.num_envs
+        st, b = self.state, self.state.battery
+        fb = np.empty((vk.N_FLOAT, n))
+        ib = np.empty((vk.N_INT, n), dtype=np.int64)
+        bb = np.empty((2, n), dtype=bool)
+        obs = np.empty((n, bounds.shape[1]), dtype=np.float32)
+        vk.volt_env_step_k(kp.rows, kp.ev2_grid, kp.wot_speed, kp.wot_torque, kp.ool_power,
+                           kp.ool_speed, kp.pen_dt, kp.pen_dw, kp.pen_table, kp.ocv_soc,
+                           kp.ocv_cell_v, kp.rc_soc, kp.r_soc_factor, kp.c_soc_factor, sup,
+                           levels, cycles, self.cycle_index, self.k, self.end, self.amb_const,
+                           self.episode_step, b.soc, b.v1_v, b.v2_v, b.temp_c, st.mode,
+                           st.engine_on, st.engine_speed_radps, st.engine_torque_nm,
+                           st.coolant_c, st.catalyst_c, st.time_since_switch_s,
+                           np.asarray(actions, dtype=float).reshape(n, -1), settings, bounds,
+                           fb, ib, bb, obs)
+        s0 = vk.F_STATE
+        flags = ib[1:vk_step._N_INT].astype(bool)
+        self.state = VoltState(
+            battery=BatteryState(fb[s0], fb[s0 + 1], fb[s0 + 2], fb[s0 + 3]),
+            mode=ib[0].copy(), engine_on=flags[1].copy(), engine_speed_radps=fb[s0 + 4],
+            engine_torque_nm=fb[s0 + 5], coolant_c=fb[s0 + 6], catalyst_c=fb[s0 + 7],
+            time_since_switch_s=fb[s0 + 8])
+        self._physics_blocks = (fb, ib)  # _last_physics is built from them on demand
+        self.k = ib[vk.I_K]
+        self.episode_step = ib[vk.I_EPISODE_STEP]
+        self._route_columns(obs, bounds, n_route)
+        self._made = (self.state, self.k, obs, fb[vk.F_NOW:vk.F_NOW + 3])
+        r0, x0 = vk.F_REWARD, vk.F_EXTRA
+        o = dict(zip(vk_step._OUT_FIELDS, fb, strict=False))
+        terms = {"fuel": fb[r0 + 1], "battery": fb[r0 + 2], "switch": fb[r0 + 3],
+                 "unmet": fb[r0 + 4], "soc_correction": fb[r0 + 5]}
+        info = {
+            "accel_mps2": fb[x0], "wheel_power_w": o["wheel_power_w"],
+            "axle_power_w": o["axle_power_w"], "friction_brake_w": o["friction_brake_w"],
+            "fuel_g": o["fuel_g"], "fuel_j": fb[x0 + 1], "fuel_power_w": o["fuel_power_w"],
+            "fuel_base_g": fb[x0 + 2], "pen_catalyst_g": o["pen_catalyst_g"],
+            "pen_cold_start_g": o["pen_cold_start_g"], "pen_cranking_g": o["pen_cranking_g"],
+            "pen_transient_g": o["pen_transient_g"], "penalty_g": fb[x0 + 3],
+            "engine_power_w": o["engine_power_w"], "engine_torque_nm": o["engine_torque_nm"],
+            "engine_started": flags[2], "switched": flags[0],
+            "mga_speed_radps": o["mga_speed_radps"], "mga_torque_nm": o["mga_torque_nm"],
+            "mgb_speed_radps": o["mgb_speed_radps"], "mgb_torque_nm": o["mgb_torque_nm"],
+            "batt_power_w": o["batt_power_w"], "batt_energy_j": fb[x0 + 4],
+            "batt_current_a": o["batt_current_a"], "batt_voltage_v": o["batt_voltage_v"],
+            "aux_pump_w": o["aux_pump_w"], "hvac_w": o["hvac_w"], "unmet_power_w": fb[x0 + 5],
+            "unmet_energy_j": fb[x0 + 6], "limit_hit": flags[3],
+            "soc_correction_j": fb[x0 + 7], "mode_requested": ib[vk.I_REQUESTED].copy(),
+            "engine_power_request_w": fb[x0 + 8].copy(),
+        }
+        if self.record_history:
+            self._record_history(info, self.state)
+        return fb[r0], bb[vk.B_TERMINATED], bb[vk.B_TRUNCATED], terms, info
+
+    @property
+    def _last_physics(self):
+        """(demand, controls, result) of the last step; built from the compiled step's
+        blocks when first asked for (most steps never are)."""
+        blocks = self.__dict__.get("_physics_blocks")
+        if blocks is not None:
+            fb, ib = blocks
+            result, _ = vk_step.wrap_step_outputs(fb[:vk_step._N_OUT],
+                                                  fb[vk.F_STATE:vk.F_STATE + vk_step._N_STATE],
+                                                  ib[:vk_step._N_INT])
+            d0 = vk.F_DEMAND
+            controls = VoltControls(mode=ib[vk.I_REQUESTED],
+                                    engine_power_w=fb[vk.F_EXTRA + 8],
+                                    regen_fraction=np.ones(fb.shape[1]))
+            self._last_physics = (StepDemand(*fb[d0:d0 + 4], self.dt_s), controls, result)
+        return self.__dict__.get("_last_physics_value")
+
+    @_last_physics.setter
+    def _last_physics(self, value) -> None:
+        self.__dict__["_last_physics_value"] = value
+        self.__dict__["_physics_blocks"] = None
+
+    def _made_by_step(self):
+        """(observation, now block) the last compiled step made, if they still hold."""
+        made = getattr(self, "_made", None)
+        if made is None or made[0] is not self.state or made[1] is not self.k:
+            return None
+        return made[2], made[3]
+
+    def cycle_info(self) -> dict[str, np.ndarray]:
+        made = self._made_by_step()
+        if made is None:
+            return super().cycle_info()
+        now = made[1]
+        return {"time_s": now[0].copy(), "speed_mps": now[1].copy(), "ambient_c": now[2].copy(),
+                "episode_step": self.episode_step.copy(),
+                "cycle": self._cycle_name_array[self.cycle_index]}
+
+    def observe(self) -> np.ndarray:
+        """Observation of every env, float32 (num_envs, obs_dim), clipped into bounds."""
+        made = self._made_by_step()
+        if made is not None:
+            return made[0].copy()
+        if not self._hooks_are_fused(("vehicle_features", "make_demand", "wheel_demand_w")):
+            return super().observe()
+        kp, _, _, cycles, settings, bounds, n_route = self._kernel_consts()
+        st = self.state
+        obs = np.empty((self.num_envs, bounds.shape[1]), dtype=np.float32)
+        vk.volt_observe_k(kp.rows, cycles, self.cycle_index, self.k, self.end, self.amb_const,
+                          st.battery.soc, st.battery.temp_c, st.engine_speed_radps,
+                          st.engine_on, st.coolant_c, st.catalyst_c, st.mode,
+                          st.time_since_switch_s, settings, bounds, obs)
+        self._route_columns(obs, bounds, n_route)
+        return obs
+
     def render_frame(self, i: int) -> np.ndarray:
         panels = [("soc", "SOC", 1.0), ("mode", "mode (0 EV1..4 HER)", 1.0),
                   ("engine_power_w", "engine kW", 1e-3)]
         return self.draw_dashboard(i, panels, f"{self.params.name} [{self.action_mode}]")
+
+
+# VoltCore's hooks as defined above: the compiled step computes what they compute
+_FUSED_HOOKS = {name: getattr(VoltCore, name) for name in
+                VoltCore._STEP_HOOKS + ("vehicle_features", "make_demand", "wheel_demand_w")}
 
 
 def build_volt_core(num_envs: int, options: VoltEnvOptions | None = None,

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import clip, fmin, inline_kernel
+from evgym.physics.compiled import broadcast_kernel, clip, fmax, fmin, inline_kernel
 
 N_MODES = 5  # EV1, EV2, LER, FER, HER (evgym.physics.planetary)
 
@@ -80,20 +80,6 @@ class AuxPumpParams:
         return a * tau * (1.0 - np.exp(-d / tau)) / self.efficiency
 
 
-def _spike_shaft_w(p: AuxPumpParams, t0, dt_s):
-    """Spike shaft power at t0 (dt_s None) or its mean over [t0, t0 + dt_s]."""
-    a, tau, d = p.switch_spike_w, p.switch_spike_tau_s, p.switch_spike_duration_s
-    if dt_s is None:
-        return np.where((t0 >= 0.0) & (t0 < d), a * np.exp(-np.maximum(t0, 0.0) / tau), 0.0)
-    dt = float(dt_s)
-    if not np.isfinite(dt) or dt <= 0.0:
-        raise ValueError(f"dt_s must be a positive number, got {dt_s!r}")
-    lo = np.clip(t0, 0.0, d)
-    hi = np.clip(t0 + dt, 0.0, d)
-    energy = a * tau * (np.exp(-lo / tau) - np.exp(-hi / tau))
-    return energy / dt
-
-
 def aux_pump_power_w(p: AuxPumpParams, mode, axle_torque_nm, speed_mps, time_since_switch_s,
                      dt_s: float | None = None) -> np.ndarray:
     """Electrical load of the auxiliary pump on the HV bus (W >= 0), batched.
@@ -114,10 +100,11 @@ def aux_pump_power_w(p: AuxPumpParams, mode, axle_torque_nm, speed_mps, time_sin
             raise ValueError(f"{name} must be finite")
     if np.any(np.isnan(t_sw)):
         raise ValueError("time_since_switch_s must not be NaN (use np.inf for no switch)")
-    base = np.asarray(p.mode_base_w, dtype=float)[m.astype(np.int64)]
-    shaft = base + p.torque_w_per_nm * np.abs(t) + p.speed_w_per_mps * np.abs(v)
-    shaft = shaft + _spike_shaft_w(p, t_sw, dt_s)
-    return np.minimum(shaft / p.efficiency, p.max_electrical_w)
+    if dt_s is not None:
+        dt = float(dt_s)
+        if not np.isfinite(dt) or dt <= 0.0:
+            raise ValueError(f"dt_s must be a positive number, got {dt_s!r}")
+    return _AUX_PUMP(*aux_pump_row(p), m, t, v, t_sw, 0.0 if dt_s is None else float(dt_s))
 
 
 def advance_switch_timer(prev_mode, mode, time_since_switch_s, dt_s: float) -> np.ndarray:
@@ -147,13 +134,30 @@ def aux_pump_row(p: AuxPumpParams) -> list:
 @inline_kernel
 def aux_pump_power_w_k(ar, mode: int, axle_torque_nm: float, speed_mps: float,
                        time_since_switch_s: float, dt_s: float) -> float:
-    """Scalar kernel of :func:`aux_pump_power_w` with ``dt_s`` (the spike's mean over
-    the step)."""
+    """Scalar kernel of :func:`aux_pump_power_w`: ``dt_s`` > 0 the spike's mean over the
+    step, else its value at ``time_since_switch_s``."""
     k = N_MODES
     shaft = ar[mode] + ar[k] * np.abs(axle_torque_nm) + ar[k + 1] * np.abs(speed_mps)
     a, tau, d = ar[k + 3], ar[k + 4], ar[k + 5]
-    lo = clip(time_since_switch_s, 0.0, d)
-    hi = clip(time_since_switch_s + dt_s, 0.0, d)
-    energy = a * tau * (np.exp(-lo / tau) - np.exp(-hi / tau))
-    shaft = shaft + energy / dt_s
+    t0 = time_since_switch_s
+    if dt_s > 0.0:
+        lo = clip(t0, 0.0, d)
+        hi = clip(t0 + dt_s, 0.0, d)
+        energy = a * tau * (np.exp(-lo / tau) - np.exp(-hi / tau))
+        spike = energy / dt_s
+    else:
+        spike = a * np.exp(-fmax(t0, 0.0) / tau) if t0 >= 0.0 and t0 < d else 0.0
+    shaft = shaft + spike
     return fmin(shaft / ar[k + 2], ar[k + 6])
+
+
+def _aux_pump_e(b0, b1, b2, b3, b4, torque_w_per_nm, speed_w_per_mps, efficiency, spike_w,
+                tau_s, duration_s, max_electrical_w, mode, axle_torque_nm, speed_mps,
+                time_since_switch_s, dt_s):
+    ar = np.array((b0, b1, b2, b3, b4, torque_w_per_nm, speed_w_per_mps, efficiency, spike_w,
+                   tau_s, duration_s, max_electrical_w))
+    return aux_pump_power_w_k(ar, np.int64(mode), axle_torque_nm, speed_mps,
+                              time_since_switch_s, dt_s)
+
+
+_AUX_PUMP = broadcast_kernel(_aux_pump_e, 17)

@@ -164,15 +164,8 @@ def initial_state(p: BatteryParams, soc, temp_c, batch: int | None = None) -> Ba
 
 
 def pack_ocv_v(p: BatteryParams, soc, temp_c) -> np.ndarray:
-    s = np.clip(np.asarray(soc, dtype=float), 0.0, 1.0)
-    cell = np.interp(s, p.ocv_soc, p.ocv_cell_v)
-    cell = cell + p.ocv_temp_coeff_v_per_c * (np.asarray(temp_c, dtype=float) - p.ref_temp_c)
-    return cell * p.n_series
-
-
-def _arrhenius(p: BatteryParams, temp_c) -> np.ndarray:
-    t_k = np.asarray(temp_c, dtype=float) + KELVIN_OFFSET
-    return np.exp(p.arrhenius_theta_k * (1.0 / t_k - 1.0 / (p.ref_temp_c + KELVIN_OFFSET)))
+    """Pack open-circuit voltage (V) at (SOC, T) (SOC clipped to [0, 1])."""
+    return _battery_apply(0, p, soc, temp_c)[0]
 
 
 class PackRC(NamedTuple):
@@ -185,14 +178,7 @@ class PackRC(NamedTuple):
 
 def pack_rc(p: BatteryParams, soc, temp_c) -> PackRC:
     """Pack R0, R1, C1, R2, C2 at (SOC, T)."""
-    s = np.clip(np.asarray(soc, dtype=float), 0.0, 1.0)
-    rf = np.interp(s, p.rc_soc, p.r_soc_factor) * _arrhenius(p, temp_c) * (
-        1.0 + p.resistance_growth)
-    cf = np.interp(s, p.rc_soc, p.c_soc_factor)
-    rs = p.n_series / p.n_parallel
-    cs = p.n_parallel / p.n_series
-    return PackRC(p.r0_cell_ohm * rs * rf, p.r1_cell_ohm * rs * rf, p.c1_cell_f * cs * cf,
-                  p.r2_cell_ohm * rs * rf, p.c2_cell_f * cs * cf)
+    return PackRC(*_battery_apply(1, p, soc, temp_c)[:5])
 
 
 def power_limits_w(p: BatteryParams, state: BatteryState, dt_s: float | None = None):
@@ -201,67 +187,18 @@ def power_limits_w(p: BatteryParams, state: BatteryState, dt_s: float | None = N
     With ``dt_s`` the currents are also capped so that one step of that length
     keeps SOC inside the usable window [soc_min, soc_max] (the BMS window).
     """
-    ocv = pack_ocv_v(p, state.soc, state.temp_c)
-    rc = pack_rc(p, state.soc, state.temp_c)
-    hyst = p.hysteresis_cell_v * p.n_series
-    r0 = np.maximum(rc.r0_ohm, 1e-9)
-    e_dis = ocv - hyst - state.v1_v - state.v2_v
-    e_ch = ocv + hyst - state.v1_v - state.v2_v
-    v_min, v_max = p.cell_v_min * p.n_series, p.cell_v_max * p.n_series
-    i_dis = np.minimum.reduce([
-        np.full_like(e_dis, p.max_discharge_current_a),
-        np.maximum((e_dis - v_min) / r0, 0.0),
-        np.maximum(e_dis / (2.0 * r0), 0.0),
-    ])
-    i_ch = np.minimum(p.max_charge_current_a, np.maximum((v_max - e_ch) / r0, 0.0))
-    if dt_s is not None:
-        i_dis = np.minimum(i_dis, np.maximum(state.soc - p.soc_min, 0.0) * p.capacity_c / dt_s)
-        i_ch = np.minimum(i_ch, np.maximum(p.soc_max - state.soc, 0.0) * p.capacity_c / dt_s)
-    p_dis = np.minimum(e_dis * i_dis - r0 * i_dis**2, p.max_discharge_power_w)
-    p_ch = np.minimum(e_ch * i_ch + r0 * i_ch**2, p.max_charge_power_w)
-    p_dis = np.where(state.soc > p.soc_min, np.maximum(p_dis, 0.0), 0.0)
-    p_ch = np.where(state.soc < p.soc_max, np.maximum(p_ch, 0.0), 0.0)
-    return p_dis, p_ch
-
-
-def _rc_advance(v, r, c, current, dt):
-    tau = np.maximum(r * c, 1e-12)
-    decay = np.exp(-dt / tau)
-    return v * decay + r * current * (1.0 - decay)
+    out = _battery_apply(2, p, state.soc, state.temp_c, state.v1_v, state.v2_v,
+                         dt_s=0.0 if dt_s is None else float(dt_s))
+    return out[0], out[1]
 
 
 def battery_step(p: BatteryParams, state: BatteryState, power_w, ambient_c, dt_s: float,
                  thermal_substeps: int = 1) -> tuple[BatteryResult, BatteryState]:
     """Deliver terminal ``power_w`` (clipped to the limits) for ``dt_s`` seconds."""
-    req = np.asarray(power_w, dtype=float)
-    p_dis, p_ch = power_limits_w(p, state, dt_s)
-    applied = np.clip(req, -p_ch, p_dis)
-    ocv = pack_ocv_v(p, state.soc, state.temp_c)
-    rc = pack_rc(p, state.soc, state.temp_c)
-    hyst = p.hysteresis_cell_v * p.n_series * np.sign(applied)
-    e = ocv - hyst - state.v1_v - state.v2_v
-    disc = np.maximum(e * e - 4.0 * rc.r0_ohm * applied, 0.0)
-    current = 2.0 * applied / (e + np.sqrt(disc))
-    v_t = e - rc.r0_ohm * current
-    cell_power = ocv * current
-    loss = (ocv - v_t) * current
-    soc_next = state.soc - current * dt_s / p.capacity_c
-    v1 = _rc_advance(state.v1_v, rc.r1_ohm, rc.c1_f, current, dt_s)
-    v2 = _rc_advance(state.v2_v, rc.r2_ohm, rc.c2_f, current, dt_s)
-    temp = np.array(state.temp_c, dtype=float, copy=True)
-    amb = np.asarray(ambient_c, dtype=float)
-    h = dt_s / thermal_substeps
-    rejected = np.zeros_like(temp)
-    for _ in range(thermal_substeps):
-        q_out = (p.convection_w_per_m2k * p.surface_area_m2 * (temp - amb)
-                 + p.emissivity * STEFAN_BOLTZMANN * p.surface_area_m2
-                 * ((temp + KELVIN_OFFSET) ** 4 - (amb + KELVIN_OFFSET) ** 4))
-        temp = temp + h * (loss - q_out) / p.heat_capacity_j_per_k
-        rejected = rejected + q_out / thermal_substeps
-    result = BatteryResult(power_w=applied, current_a=current, voltage_v=v_t, ocv_v=ocv,
-                           cell_power_w=cell_power, loss_w=loss, unmet_w=req - applied,
-                           heat_rejected_w=rejected)
-    return result, BatteryState(soc=soc_next, v1_v=v1, v2_v=v2, temp_c=temp)
+    out = _battery_apply(3, p, state.soc, state.temp_c, state.v1_v, state.v2_v, power_w,
+                         ambient_c, float(dt_s), int(thermal_substeps))
+    result = BatteryResult(*out[:8])
+    return result, BatteryState(soc=out[8], v1_v=out[9], v2_v=out[10], temp_c=out[11])
 
 
 # ----------------------------------------------------------------- compiled kernels
@@ -379,3 +316,56 @@ def battery_step_k(bp, ocv_v: float, rc, p_dis_w: float, p_ch_w: float, soc: flo
         rejected = rejected + q_out / thermal_substeps
     return (applied, current, v_t, ocv_v, cell_power, loss, power_w - applied, rejected,
             soc_next, v1, v2, temp)
+
+
+@kernel
+def _battery_batch(which: int, rows, row, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
+                   c_soc_factor, soc, temp_c, v1_v, v2_v, power_w, ambient_c, dt_s: float,
+                   thermal_substeps: int, out) -> None:
+    """Elementwise battery kernels: ``which`` 0 OCV, 1 pack RC, 2 power limits, 3 step."""
+    for i in range(soc.shape[0]):
+        bp = rows[row[i]]
+        ocv = pack_ocv_v_k(bp, ocv_soc, ocv_cell_v, soc[i], temp_c[i])
+        if which == 0:
+            out[0, i] = ocv
+            continue
+        rc = pack_rc_k(bp, rc_soc, r_soc_factor, c_soc_factor, soc[i], temp_c[i])
+        if which == 1:
+            out[0, i], out[1, i], out[2, i], out[3, i], out[4, i] = rc
+            continue
+        p_dis, p_ch = power_limits_w_k(bp, ocv, rc[0], soc[i], v1_v[i], v2_v[i], dt_s)
+        if which == 2:
+            out[0, i], out[1, i] = p_dis, p_ch
+            continue
+        (out[0, i], out[1, i], out[2, i], out[3, i], out[4, i], out[5, i], out[6, i],
+         out[7, i], out[8, i], out[9, i], out[10, i], out[11, i]) = battery_step_k(
+            bp, ocv, rc, p_dis, p_ch, soc[i], v1_v[i], v2_v[i], temp_c[i], power_w[i],
+            ambient_c[i], dt_s, thermal_substeps)
+
+
+def _battery_apply(which: int, p: BatteryParams, soc, temp_c, v1_v=0.0, v2_v=0.0,
+                   power_w=0.0, ambient_c=0.0, dt_s: float = 0.0, thermal_substeps: int = 1):
+    """:func:`_battery_batch` over the broadcast inputs (and batched parameters, one
+    row each, broadcast as numpy broadcasts them): 12 arrays of their shape."""
+    arrays = [np.asarray(v, dtype=float).reshape(-1) for v in battery_row(p)]
+    sizes = {a.size for a in arrays} - {1}
+    if len(sizes) > 1:
+        raise ValueError(f"batched battery parameters disagree on the batch size: "
+                         f"{sorted(sizes)}")
+    n_rows = sizes.pop() if sizes else 1
+    rows = np.ascontiguousarray(np.stack([np.broadcast_to(a, (n_rows,)) for a in arrays],
+                                         axis=1))
+    inputs = (soc, temp_c, v1_v, v2_v, power_w, ambient_c)
+    shape = np.broadcast_shapes(*(np.shape(x) for x in inputs),
+                                (n_rows,) if n_rows > 1 else ())
+    n = int(np.prod(shape))
+
+    def flat(a, dtype=float):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=dtype),
+                                                    shape)).reshape(-1)
+
+    row = flat(np.arange(n_rows), np.int64) if n_rows > 1 else np.zeros(n, dtype=np.int64)
+    out = np.empty((12, n))
+    _battery_batch(which, rows, row, *battery_tables(p), *(flat(x) for x in inputs),
+                   float(dt_s), int(thermal_substeps), out)
+    return [o.reshape(shape) for o in out]

@@ -99,7 +99,7 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, interp
+from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, interp, kernel
 from evgym.physics.road_load import KELVIN_OFFSET
 
 RPM_TO_RADPS = 2.0 * np.pi / 60.0
@@ -350,9 +350,7 @@ class TransientResult(NamedTuple):
 
 def max_torque_nm(p: EngineParams, speed_radps) -> np.ndarray:
     """WOT brake torque; held at the first breakpoint below it, zero above max speed."""
-    w = np.asarray(speed_radps, dtype=float)
-    t = np.interp(w, p.wot_speed_radps, p.wot_torque_nm)
-    return np.where((w >= 0.0) & (w <= p.max_speed_radps * (1.0 + 1e-12)), t, 0.0)
+    return _engine_apply(0, p, speed_radps)[0]
 
 
 def mean_piston_speed_mps(p: EngineParams, speed_radps) -> np.ndarray:
@@ -369,7 +367,7 @@ def friction_torque_nm(p: EngineParams, speed_radps) -> np.ndarray:
 
 def motoring_torque_nm(p: EngineParams, speed_radps) -> np.ndarray:
     """Drag torque of the unfuelled engine at closed throttle (friction + pumping), >= 0."""
-    return friction_torque_nm(p, speed_radps) + p.pmep0_pa * p.torque_per_mep_m3
+    return _engine_apply(1, p, speed_radps)[0]
 
 
 def clip_torque_nm(p: EngineParams, speed_radps, torque_nm) -> np.ndarray:
@@ -383,31 +381,12 @@ def clip_torque_nm(p: EngineParams, speed_radps, torque_nm) -> np.ndarray:
 
 def _willans(p: EngineParams, speed_radps):
     """Coefficients of p_me = A p_mf + B p_mf^2 - C at each speed (all in Pa)."""
-    cm = mean_piston_speed_mps(p, speed_radps)
-    e0 = p.e00 + p.e01_s_per_m * cm + p.e02_s2_per_m2 * cm * cm
-    b = np.minimum(p.e10_per_pa + p.e11_s_per_m_pa * cm, 0.0)
-    fmep = p.fmep_a_pa + p.fmep_b_pa_per_mps * cm + p.fmep_c_pa_per_mps2 * cm * cm
-    # fuel MEP at WOT with no pumping loss: b q^2 + e0 q - (bmep_wot + fmep) = 0
-    bmep_wot = max_torque_nm(p, np.minimum(np.abs(speed_radps), p.max_speed_radps)) / (
-        p.torque_per_mep_m3)
-    q_wot = _stable_root(e0, b, bmep_wot + fmep)
-    a = e0 + p.pmep0_pa / np.maximum(q_wot, 1.0)
-    c = fmep + p.pmep0_pa
-    return a, b, c
-
-
-def _stable_root(a, b, rhs):
-    """Smallest positive root q of b q^2 + a q = rhs (b <= 0), 0 where rhs <= 0."""
-    rhs = np.maximum(rhs, 0.0)
-    disc = np.maximum(a * a + 4.0 * b * rhs, 0.0)
-    return 2.0 * rhs / np.maximum(a + np.sqrt(disc), 1e-12)
+    return _engine_apply(2, p, speed_radps)
 
 
 def fuel_mep_pa(p: EngineParams, speed_radps, torque_nm) -> np.ndarray:
     """Fuel mean effective pressure p_mf for brake torque ``torque_nm`` (>= 0)."""
-    a, b, c = _willans(p, speed_radps)
-    bmep = np.asarray(torque_nm, dtype=float) / p.torque_per_mep_m3
-    return _stable_root(a, b, bmep + c)
+    return _engine_apply(3, p, speed_radps, torque_nm)[0]
 
 
 def torque_from_fuel_nm(p: EngineParams, speed_radps, fuel_gps) -> np.ndarray:
@@ -429,11 +408,7 @@ def fuel_rate_gps(p: EngineParams, speed_radps, torque_nm, on=True) -> np.ndarra
     Torque is clipped to the envelope (WOT above, fuel cut-off below), speed to
     [0, max speed].
     """
-    w = np.clip(np.abs(np.asarray(speed_radps, dtype=float)), 0.0, p.max_speed_radps)
-    t = clip_torque_nm(p, w, torque_nm)
-    q = fuel_mep_pa(p, w, t)
-    mf = q * p.displacement_m3 * w / (4.0 * np.pi * p.fuel_lhv_j_per_kg)
-    return np.where(np.asarray(on, dtype=bool), mf * 1e3, 0.0)
+    return _engine_apply(4, p, speed_radps, torque_nm, np.asarray(on, dtype=bool))[0]
 
 
 def fuel_power_w(p: EngineParams, fuel_gps) -> np.ndarray:
@@ -513,9 +488,7 @@ def ool_point(p: EngineParams, power_w, n: int = 151, n_speed: int = 800):
     torque is P / w, clipped to the WOT torque at that speed.
     """
     line = optimal_operating_line(p, n, n_speed)
-    pw = np.clip(np.asarray(power_w, dtype=float), 0.0, line.power_w[-1])
-    w = np.interp(pw, line.power_w, line.speed_radps)
-    t = np.minimum(pw / w, max_torque_nm(p, w))
+    w, t, _ = _engine_apply(5, p, power_w, tables=(line.power_w, line.speed_radps, _NO_TABLE))
     return w, t
 
 
@@ -734,17 +707,6 @@ def transient_penalty_map(p: EngineParams) -> TransientPenaltyMap:
     return _penalty_map_cached(p)
 
 
-def _bilinear(xg, yg, table, x, y):
-    x = np.clip(x, xg[0], xg[-1])
-    y = np.clip(y, yg[0], yg[-1])
-    i = np.clip(np.searchsorted(xg, x, side="right") - 1, 0, xg.size - 2)
-    j = np.clip(np.searchsorted(yg, y, side="right") - 1, 0, yg.size - 2)
-    fx = (x - xg[i]) / (xg[i + 1] - xg[i])
-    fy = (y - yg[j]) / (yg[j + 1] - yg[j])
-    return ((1 - fx) * (1 - fy) * table[i, j] + fx * (1 - fy) * table[i + 1, j]
-            + (1 - fx) * fy * table[i, j + 1] + fx * fy * table[i + 1, j + 1])
-
-
 def transient_penalty_g(p: EngineParams, d_speed_radps, d_torque_nm) -> np.ndarray:
     """Transient fuel penalty (g, >= 0) of one change in engine operating point.
 
@@ -753,9 +715,8 @@ def transient_penalty_g(p: EngineParams, d_speed_radps, d_torque_nm) -> np.ndarr
     changes beyond the map are clipped to its edge. Zero change gives zero.
     """
     m = transient_penalty_map(p)
-    dw, dt = np.broadcast_arrays(np.asarray(d_speed_radps, dtype=float),
-                                 np.asarray(d_torque_nm, dtype=float))
-    return np.maximum(_bilinear(m.d_torque_nm, m.d_speed_radps, m.penalty_g, dt, dw), 0.0)
+    return _engine_apply(6, p, d_speed_radps, d_torque_nm,
+                         tables=(m.d_torque_nm, m.d_speed_radps, m.penalty_g))[0]
 
 
 
@@ -804,23 +765,42 @@ def _stable_root_k(a: float, b: float, rhs: float) -> float:
 
 
 @inline_kernel
+def motoring_torque_nm_k(er, speed_radps: float) -> float:
+    """Scalar kernel of :func:`motoring_torque_nm`."""
+    cm = er[_STROKE] * np.abs(speed_radps) / np.pi
+    fmep = er[_FA] + er[_FB] * cm + er[_FC] * cm * cm
+    return fmep * er[_TPM] + er[_PMEP0] * er[_TPM]
+
+
+@inline_kernel
+def willans_k(er, wot_speed, wot_torque, speed_radps: float):
+    """Coefficients (A, B, C) of p_me = A p_mf + B p_mf^2 - C at ``speed_radps`` (Pa)."""
+    cm = er[_STROKE] * np.abs(speed_radps) / np.pi
+    e0 = er[_E00] + er[_E01] * cm + er[_E02] * cm * cm
+    b = fmin(er[_E10] + er[_E11] * cm, 0.0)
+    fmep = er[_FA] + er[_FB] * cm + er[_FC] * cm * cm
+    # fuel MEP at WOT with no pumping loss: b q^2 + e0 q - (bmep_wot + fmep) = 0
+    bmep_wot = max_torque_nm_k(er, wot_speed, wot_torque,
+                               fmin(np.abs(speed_radps), er[_WMAX])) / er[_TPM]
+    q_wot = _stable_root_k(e0, b, bmep_wot + fmep)
+    return e0 + er[_PMEP0] / fmax(q_wot, 1.0), b, fmep + er[_PMEP0]
+
+
+@inline_kernel
+def fuel_mep_pa_k(er, wot_speed, wot_torque, speed_radps: float, torque_nm: float) -> float:
+    """Scalar kernel of :func:`fuel_mep_pa`."""
+    a, b, c = willans_k(er, wot_speed, wot_torque, speed_radps)
+    return _stable_root_k(a, b, torque_nm / er[_TPM] + c)
+
+
+@inline_kernel
 def fuel_rate_gps_k(er, wot_speed, wot_torque, speed_radps: float, torque_nm: float,
                     on: bool) -> float:
     """Scalar kernel of :func:`fuel_rate_gps`."""
     w = clip(np.abs(speed_radps), 0.0, er[_WMAX])
-    cm = er[_STROKE] * np.abs(w) / np.pi
-    fmep = er[_FA] + er[_FB] * cm + er[_FC] * cm * cm
-    motoring = fmep * er[_TPM] + er[_PMEP0] * er[_TPM]
-    t_wot = max_torque_nm_k(er, wot_speed, wot_torque, w)
-    t = clip(torque_nm, -motoring, t_wot)
-    # _willans at w
-    e0 = er[_E00] + er[_E01] * cm + er[_E02] * cm * cm
-    b = fmin(er[_E10] + er[_E11] * cm, 0.0)
-    bmep_wot = max_torque_nm_k(er, wot_speed, wot_torque, fmin(np.abs(w), er[_WMAX])) / er[_TPM]
-    q_wot = _stable_root_k(e0, b, bmep_wot + fmep)
-    a = e0 + er[_PMEP0] / fmax(q_wot, 1.0)
-    c = fmep + er[_PMEP0]
-    q = _stable_root_k(a, b, t / er[_TPM] + c)
+    t = clip(torque_nm, -motoring_torque_nm_k(er, w),
+             max_torque_nm_k(er, wot_speed, wot_torque, w))
+    q = fuel_mep_pa_k(er, wot_speed, wot_torque, w, t)
     mf = q * er[_DISP] * w / (4.0 * np.pi * er[_LHV])
     return mf * 1e3 if on else 0.0
 
@@ -856,6 +836,70 @@ def transient_penalty_g_k(pen_dt, pen_dw, pen_table, d_speed_radps: float,
     v = ((1 - fx) * (1 - fy) * pen_table[i, j] + fx * (1 - fy) * pen_table[i + 1, j]
          + (1 - fx) * fy * pen_table[i, j + 1] + fx * fy * pen_table[i + 1, j + 1])
     return fmax(v, 0.0)
+
+
+@kernel
+def _engine_batch(which: int, er, wot_speed, wot_torque, t0, t1, t2, x, y, z, out0, out1,
+                  out2):
+    """Elementwise engine kernels: ``which`` 0 WOT torque (x), 1 motoring torque (x),
+    2 Willans coefficients (x), 3 fuel MEP (x, y), 4 fuel rate (x, y, on z), 5 OOL
+    point (power x; line t0, t1), 6 transient penalty (dw x, dT y; map t0, t1, t2)."""
+    for i in range(x.shape[0]):
+        if which == 0:
+            out0[i] = max_torque_nm_k(er, wot_speed, wot_torque, x[i])
+        elif which == 1:
+            out0[i] = motoring_torque_nm_k(er, x[i])
+        elif which == 2:
+            out0[i], out1[i], out2[i] = willans_k(er, wot_speed, wot_torque, x[i])
+        elif which == 3:
+            out0[i] = fuel_mep_pa_k(er, wot_speed, wot_torque, x[i], y[i])
+        elif which == 4:
+            out0[i] = fuel_rate_gps_k(er, wot_speed, wot_torque, x[i], y[i], z[i] != 0.0)
+        elif which == 5:
+            out0[i], out1[i] = ool_point_k(er, wot_speed, wot_torque, t0, t1, x[i])
+        else:
+            out0[i] = transient_penalty_g_k(t0, t1, t2.reshape((t0.shape[0], t1.shape[0])),
+                                            x[i], y[i])
+
+
+_NO_TABLE = np.zeros(2)
+
+
+def _engine_consts(p: EngineParams):
+    """(row, WOT speed, WOT torque) of ``p`` as float64 arrays (cached per object)."""
+    hit = _CONSTS.get(id(p))
+    if hit is not None and hit[0] is p:
+        return hit[1]
+    row = [np.asarray(v, dtype=float) for v in engine_row(p)]
+    if any(v.size != 1 for v in row):
+        raise ValueError("batched engine parameters are not supported (the engine's "
+                         "optimal operating line and maps are built per parameter set)")
+    consts = (np.array([float(v) for v in row]),
+              np.ascontiguousarray(p.wot_speed_radps, dtype=float),
+              np.ascontiguousarray(p.wot_torque_nm, dtype=float))
+    if len(_CONSTS) > 64:
+        _CONSTS.clear()
+    _CONSTS[id(p)] = (p, consts)
+    return consts
+
+
+_CONSTS: dict[int, tuple] = {}
+
+
+def _engine_apply(which: int, p: EngineParams, x, y=0.0, z=0.0, tables=(_NO_TABLE,) * 3):
+    """:func:`_engine_batch` over the broadcast ``x``, ``y``, ``z``: three arrays."""
+    er, ws, wt = _engine_consts(p)
+    shape = np.broadcast_shapes(np.shape(x), np.shape(y), np.shape(z))
+    n = int(np.prod(shape))
+    outs = [np.empty(n) for _ in range(3)]
+
+    def flat(a):
+        return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float),
+                                                    shape)).reshape(-1)
+
+    t0, t1, t2 = (np.ascontiguousarray(t, dtype=float).reshape(-1) for t in tables)
+    _engine_batch(which, er, ws, wt, t0, t1, t2, flat(x), flat(y), flat(z), *outs)
+    return tuple(o.reshape(shape) for o in outs)
 
 __all__ = [
     "AIR_GAMMA", "AIR_GAS_CONSTANT_J_PER_KGK", "GASOLINE_LHV_J_PER_KG", "RPM_TO_RADPS",

@@ -58,13 +58,12 @@ from typing import NamedTuple
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
+from evgym.physics.compiled import broadcast_kernel, clip, fmax, fmin, inline_kernel, kernel
 from evgym.physics.engine import (
     GASOLINE_LHV_J_PER_KG,
     RPM_TO_RADPS,
     EngineParams,
     transient_penalty_g,
-    transient_penalty_g_k,
 )
 from evgym.physics.road_load import KELVIN_OFFSET
 
@@ -118,24 +117,10 @@ class CoolantResult(NamedTuple):
     radiator_w: np.ndarray  # mean heat removed by the open thermostat / radiator
 
 
-def _lumped_fraction(k_w_per_k, heat_capacity, dt_s):
-    """(1 - exp(-k dt / C)) / k, and exp(-k dt / C); the k -> 0 limit is dt / C."""
-    k = np.asarray(k_w_per_k, dtype=float)
-    x = k * dt_s / heat_capacity
-    decay = np.exp(-x)
-    safe = np.where(x > 1e-12, x, 1.0)
-    frac = np.where(x > 1e-12, -np.expm1(-safe) / safe, 1.0 - 0.5 * x) * dt_s / heat_capacity
-    return frac, decay
-
-
 def lumped_temperature_c(temp0_c, heat_w, conductance_w_per_k, heat_capacity_j_per_k,
                          ambient_c, t_s):
     """Exact solution of C dT/dt = Q - k (T - T_amb) after ``t_s`` at constant inputs."""
-    t0 = np.asarray(temp0_c, dtype=float)
-    frac, _ = _lumped_fraction(conductance_w_per_k, heat_capacity_j_per_k, t_s)
-    net = np.asarray(heat_w, dtype=float) - np.asarray(conductance_w_per_k, dtype=float) * (
-        t0 - np.asarray(ambient_c, dtype=float))
-    return t0 + net * frac
+    return _LUMPED(temp0_c, heat_w, conductance_w_per_k, heat_capacity_j_per_k, ambient_c, t_s)
 
 
 def coolant_step(p: CoolantParams, state: CoolantState, fuel_power_w, ambient_c,
@@ -143,38 +128,13 @@ def coolant_step(p: CoolantParams, state: CoolantState, fuel_power_w, ambient_c,
     """Advance the coolant ``dt_s`` seconds with fuel power (mdot_f * LHV) held constant.
 
     ``fuel_power_w`` is the chemical power of all fuel burnt, penalties included
-    (see :func:`evgym.physics.engine.fuel_power_w`).
+    (see :func:`evgym.physics.engine.fuel_power_w`). A state above the thermostat's
+    set point is pulled down to it at once (radiator open).
     """
-    c = p.heat_capacity_j_per_k
-    k = p.conductance_w_per_k
-    amb = np.asarray(ambient_c, dtype=float)
-    q = p.heat_fraction * np.maximum(np.asarray(fuel_power_w, dtype=float), 0.0)
-    t_raw = np.asarray(state.temp_c, dtype=float)
-    t_cap = p.thermostat_c
-    # a state above the set point is pulled down to it at once (radiator open)
-    excess_j = c * np.maximum(t_raw - t_cap, 0.0)
-    t0 = np.minimum(t_raw, t_cap)
-    t0, amb, q = np.broadcast_arrays(t0, amb, q)
-    t_free = lumped_temperature_c(t0, q, k, c, amb, dt_s)
-    hold = q - k * (t_cap - amb)  # net heat at the set point; > 0: thermostat holds
-    crosses = t_free > t_cap
-    # time to reach the set point: T_eq + (T0 - T_eq) e^{-k t / c} = T_cap
-    # (k may be an array when a batch carries several coolant parameter sets)
-    k_arr = np.asarray(k, dtype=float)
-    k_safe = np.maximum(k_arr, 1e-12)
-    t_eq = amb + q / k_safe
-    ratio = np.where(crosses, (t_eq - t0) / np.maximum(t_eq - t_cap, 1e-12), 1.0)
-    t_star = np.where(k_arr > 0.0, c / k_safe * np.log(np.maximum(ratio, 1.0)),
-                      np.where(crosses, c * (t_cap - t0) / np.maximum(q, 1e-12), dt_s))
-    t_star = np.clip(t_star, 0.0, dt_s)
-    temp = np.where(crosses, t_cap, t_free)
-    heat_in_j = q * dt_s
-    # energy: Q dt = C (T1 - T0) + convection + radiator
-    radiator_j = np.where(crosses, np.maximum(hold, 0.0) * (dt_s - t_star), 0.0) + excess_j
-    convection_j = heat_in_j + excess_j - c * (temp - t0) - radiator_j
-    result = CoolantResult(heat_in_w=q, convection_w=convection_j / dt_s,
-                           radiator_w=radiator_j / dt_s)
-    return result, CoolantState(temp_c=temp)
+    args = (p.heat_capacity_j_per_k, p.conductance_w_per_k, p.heat_fraction, p.thermostat_c,
+            state.temp_c, fuel_power_w, ambient_c, dt_s)
+    q, conv, rad, temp = (_COOLANT(k, *args) for k in range(4))
+    return CoolantResult(heat_in_w=q, convection_w=conv, radiator_w=rad), CoolantState(temp)
 
 
 # ------------------------------------------------------------------------ catalyst
@@ -243,22 +203,18 @@ class CatalystResult(NamedTuple):
 def exhaust_gas(cat: CatalystParams, coolant: CoolantParams, fuel_gps, brake_power_w,
                 lhv_j_per_kg: float = GASOLINE_LHV_J_PER_KG) -> ExhaustGas:
     """Exhaust enthalpy and mass flow from the engine energy balance (module doc)."""
-    mf = np.maximum(np.asarray(fuel_gps, dtype=float), 0.0) * 1e-3
-    fuel_w = mf * lhv_j_per_kg
-    share = 1.0 - coolant.heat_fraction - cat.upstream_loss_fraction
-    h = np.maximum(share * fuel_w - np.maximum(np.asarray(brake_power_w, dtype=float), 0.0),
-                   0.0)
-    return ExhaustGas(enthalpy_w=h, mass_flow_kgps=mf * (1.0 + cat.air_fuel_ratio))
+    args = (cat.upstream_loss_fraction, cat.air_fuel_ratio, coolant.heat_fraction, fuel_gps,
+            brake_power_w, lhv_j_per_kg)
+    return ExhaustGas(enthalpy_w=_EXHAUST(0, *args), mass_flow_kgps=_EXHAUST(1, *args))
+
+
+def _catalyst_args(p: CatalystParams):
+    return tuple(getattr(p, n) for n in CATALYST_ROW)
 
 
 def catalyst_conductance_w_per_k(p: CatalystParams, vehicle_speed_mps, ambient_c):
     """h(T_amb, v) A (thesis eq. 3.13)."""
-    v = np.abs(np.asarray(vehicle_speed_mps, dtype=float))
-    t_k = np.asarray(ambient_c, dtype=float) + KELVIN_OFFSET
-    prop = (t_k / (p.ref_temp_c + KELVIN_OFFSET)) ** p.temp_exponent
-    h = p.natural_convection_w_per_m2k + p.forced_convection_w_per_m2k * prop * (
-        v / p.ref_speed_mps) ** p.speed_exponent
-    return h * p.area_m2
+    return _CATALYST(4, *_catalyst_args(p), 20.0, 0.0, 0.0, vehicle_speed_mps, ambient_c, 1.0)
 
 
 def catalyst_equilibrium_c(p: CatalystParams, exhaust: ExhaustGas, vehicle_speed_mps,
@@ -274,22 +230,11 @@ def catalyst_step(p: CatalystParams, state: CatalystState, exhaust: ExhaustGas,
                   vehicle_speed_mps, ambient_c, dt_s: float
                   ) -> tuple[CatalystResult, CatalystState]:
     """Advance the brick temperature ``dt_s`` seconds, exactly, with inputs held."""
-    amb = np.asarray(ambient_c, dtype=float)
-    t0 = np.asarray(state.temp_c, dtype=float)
-    ka = catalyst_conductance_w_per_k(p, vehicle_speed_mps, amb)
-    kg = np.asarray(exhaust.mass_flow_kgps, dtype=float) * p.exhaust_cp_j_per_kgk
-    k = kg + ka
-    c = p.heat_capacity_j_per_k
-    q = np.asarray(exhaust.enthalpy_w, dtype=float)
-    t1 = lumped_temperature_c(t0, q, k, c, amb, dt_s)
-    # mean (T - T_amb) over the step, exactly: (T0 - T_amb) + net0 dt / C * h(x)
-    x = k * dt_s / c
-    xs = np.where(x > 1e-4, x, 1.0)
-    hx = np.where(x > 1e-4, (xs - 1.0 + np.exp(-xs)) / (xs * xs), 0.5 - x / 6.0 + x * x / 24.0)
-    mean_dt = (t0 - amb) + (q - k * (t0 - amb)) * dt_s / c * hx
-    result = CatalystResult(gas_heat_w=q - kg * mean_dt, convection_w=ka * mean_dt,
-                            conductance_w_per_k=np.broadcast_to(ka, np.shape(t1)).copy())
-    return result, CatalystState(temp_c=t1)
+    args = (*_catalyst_args(p), state.temp_c, exhaust.enthalpy_w, exhaust.mass_flow_kgps,
+            vehicle_speed_mps, ambient_c, dt_s)
+    gas, conv, ka, t1 = (_CATALYST(k, *args) for k in range(4))
+    return (CatalystResult(gas_heat_w=gas, convection_w=conv, conductance_w_per_k=ka),
+            CatalystState(temp_c=t1))
 
 
 # ------------------------------------------------------------------ fuel penalties
@@ -370,22 +315,19 @@ class FuelPenalties(NamedTuple):
                 + self.cranking_g + self.transient_g)
 
 
+def _penalty_args(p: FuelPenaltyParams):
+    return tuple(getattr(p, n) for n in PENALTY_ROW)
+
+
 def cold_start_extra(p: FuelPenaltyParams, coolant_c) -> np.ndarray:
     """Extra fuel fraction at coolant temperature (0 at and above the threshold)."""
-    t = np.asarray(coolant_c, dtype=float)
-    slope = p.cold_start_extra_at_ref / (p.cold_start_threshold_c - p.cold_start_ref_temp_c)
-    extra = np.clip(slope * (p.cold_start_threshold_c - t), 0.0, p.cold_start_extra_max)
-    return np.where(t < p.cold_start_threshold_c, extra, 0.0)
+    return _PENALTY(4, *_penalty_args(p), 0.0, 0.0, 0.0, coolant_c, 0.0, 0.0, 0.0)
 
 
 def cranking_fuel_g(p: FuelPenaltyParams, coolant_c, start_speed_radps) -> np.ndarray:
     """Fuel of one engine start (g) at coolant temperature and start speed (Fig. 4.16)."""
-    t = np.clip(np.asarray(coolant_c, dtype=float), p.cranking_min_coolant_c, None)
-    f_t = 1.0 + p.cranking_per_k * np.maximum(p.cranking_warm_ref_c - t, 0.0)
-    w = np.abs(np.asarray(start_speed_radps, dtype=float))
-    f_w = np.maximum(1.0 + p.cranking_speed_sensitivity
-                     * (w / p.cranking_ref_speed_radps - 1.0), 0.25)
-    return p.cranking_warm_g * f_t * f_w
+    return _PENALTY(5, *_penalty_args(p), 0.0, 0.0, 0.0, coolant_c, 0.0, start_speed_radps,
+                    0.0)
 
 
 def fuel_penalties(p: FuelPenaltyParams, engine: EngineParams, base_fuel_gps, on, started,
@@ -400,38 +342,21 @@ def fuel_penalties(p: FuelPenaltyParams, engine: EngineParams, base_fuel_gps, on
     start speed); d_speed_radps / d_torque_nm: change of the engine operating
     point since the previous step while running.
     """
-    base = np.maximum(np.asarray(base_fuel_gps, dtype=float), 0.0)
-    on = np.asarray(on, dtype=bool)
-    started = np.asarray(started, dtype=bool) & on
-    cool = np.asarray(coolant_c, dtype=float)
-    cat = np.asarray(catalyst_c, dtype=float)
-    shape = np.broadcast_shapes(base.shape, on.shape, started.shape, cool.shape, cat.shape,
-                                np.shape(d_speed_radps), np.shape(d_torque_nm))
-    zero = np.zeros(shape)
-    if p.catalyst_heating_enabled:
-        cat_gps = np.where(on & (cat < p.catalyst_light_off_c),
-                           p.catalyst_heating_extra * base, 0.0) + zero
-    else:
-        cat_gps = zero.copy()
-    if p.cold_start_enabled:
-        cold_gps = np.where(on, cold_start_extra(p, cool) * base, 0.0) + zero
-    else:
-        cold_gps = zero.copy()
-    if p.cranking_enabled:
-        w_start = (p.cranking_ref_speed_radps if start_speed_radps is None
-                   else start_speed_radps)
-        crank = np.where(started, cranking_fuel_g(p, cool, w_start), 0.0) + zero
-    else:
-        crank = zero.copy()
-    if p.transient_enabled:
-        tr = transient_penalty_g(engine, d_speed_radps, d_torque_nm)
-        trans = np.where(on & ~started, tr, 0.0) + zero
-    else:
-        trans = zero.copy()
-    return FuelPenalties(catalyst_heating_gps=cat_gps * p.catalyst_heating_scale,
-                         cold_start_gps=cold_gps * p.cold_start_scale,
-                         cranking_g=crank * p.cranking_scale,
-                         transient_g=trans * p.transient_scale)
+    pa = _penalty_args(p)
+    w_start = p.cranking_ref_speed_radps if start_speed_radps is None else start_speed_radps
+    on_f = np.asarray(on, dtype=bool).astype(float)
+    started_f = np.asarray(started, dtype=bool).astype(float)
+    cat, cold, crank = (_PENALTY(k, *pa, base_fuel_gps, on_f, started_f, coolant_c, catalyst_c,
+                                 w_start, 0.0) for k in range(3))
+    # the map is built only where the penalty is on
+    tr = transient_penalty_g(engine, d_speed_radps, d_torque_nm) if p.transient_enabled else 0.0
+    trans = _PENALTY(3, *pa, 0.0, on_f, started_f, 0.0, 0.0, 0.0, tr)
+    shape = np.broadcast_shapes(np.shape(cat), np.shape(trans), np.shape(d_speed_radps),
+                                np.shape(d_torque_nm))
+    cat, cold, crank, trans = (np.array(np.broadcast_to(x, shape), dtype=float)
+                               for x in (cat, cold, crank, trans))
+    return FuelPenalties(catalyst_heating_gps=cat, cold_start_gps=cold, cranking_g=crank,
+                         transient_g=trans)
 
 
 
@@ -568,10 +493,11 @@ def cranking_fuel_g_k(pr, coolant_c: float, start_speed_radps: float) -> float:
 
 
 @inline_kernel
-def fuel_penalties_k(pr, pen_dt, pen_dw, pen_table, base_fuel_gps: float, on: bool,
-                     started: bool, coolant_c: float, catalyst_c: float,
-                     start_speed_radps: float, d_speed_radps: float, d_torque_nm: float):
-    """Scalar kernel of :func:`fuel_penalties` (``start_speed_radps`` given):
+def fuel_penalties_k(pr, base_fuel_gps: float, on: bool, started: bool, coolant_c: float,
+                     catalyst_c: float, start_speed_radps: float, transient_map_g: float):
+    """Scalar kernel of :func:`fuel_penalties` (``start_speed_radps`` given;
+    ``transient_map_g`` the transient map's grams of the step's operating-point change,
+    :func:`evgym.physics.engine.transient_penalty_g_k`, used where the engine runs on):
     (catalyst heating g/s, cold start g/s, cranking g, transient g)."""
     base = fmax(base_fuel_gps, 0.0)
     started = started and on
@@ -586,10 +512,62 @@ def fuel_penalties_k(pr, pen_dt, pen_dw, pen_table, base_fuel_gps: float, on: bo
         crank = (cranking_fuel_g_k(pr, coolant_c, start_speed_radps) if started else 0.0) + 0.0
     trans = 0.0
     if pr[_TRANS_ON] != 0.0:
-        tr = transient_penalty_g_k(pen_dt, pen_dw, pen_table, d_speed_radps, d_torque_nm)
-        trans = (tr if on and not started else 0.0) + 0.0
+        trans = (transient_map_g if on and not started else 0.0) + 0.0
     return (cat * pr[_CAT_SCALE], cold * pr[_COLD_SCALE], crank * pr[_CRANK_SCALE],
             trans * pr[_TRANS_SCALE])
+
+
+def _lumped_e(temp0_c, heat_w, conductance_w_per_k, heat_capacity_j_per_k, ambient_c, t_s):
+    return lumped_temperature_c_k(temp0_c, heat_w, conductance_w_per_k, heat_capacity_j_per_k,
+                                  ambient_c, t_s)
+
+
+def _coolant_e(which, c, k, heat_fraction, thermostat_c, temp_c, fuel_power_w, ambient_c,
+               dt_s):
+    out = coolant_step_k(np.array((c, k, heat_fraction, thermostat_c)), temp_c, fuel_power_w,
+                         ambient_c, dt_s)
+    return out[np.int64(which)]
+
+
+def _exhaust_e(which, upstream_loss_fraction, air_fuel_ratio, heat_fraction, fuel_gps,
+               brake_power_w, lhv_j_per_kg):
+    kr = np.zeros(len(CATALYST_ROW))
+    kr[8], kr[9] = air_fuel_ratio, upstream_loss_fraction
+    out = exhaust_gas_k(kr, heat_fraction, fuel_gps, brake_power_w, lhv_j_per_kg)
+    return out[np.int64(which)]
+
+
+def _catalyst_e(which, c, nat, forced, ref_speed, ref_temp, speed_exp, temp_exp, cp, afr,
+                upstream, area, temp_c, enthalpy_w, mass_flow_kgps, vehicle_speed_mps,
+                ambient_c, dt_s):
+    kr = np.array((c, nat, forced, ref_speed, ref_temp, speed_exp, temp_exp, cp, afr,
+                   upstream, area))
+    if which == 4.0:
+        return catalyst_conductance_w_per_k_k(kr, vehicle_speed_mps, ambient_c)
+    out = catalyst_step_k(kr, temp_c, enthalpy_w, mass_flow_kgps, vehicle_speed_mps,
+                          ambient_c, dt_s)
+    return out[np.int64(which)]
+
+
+def _penalty_e(which, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15,
+               p16, p17, p18, p19, base_fuel_gps, on, started, coolant_c, catalyst_c,
+               start_speed_radps, transient_g):
+    pr = np.array((p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, p10, p11, p12, p13, p14, p15, p16,
+                   p17, p18, p19))
+    if which == 4.0:
+        return cold_start_extra_k(pr, coolant_c)
+    if which == 5.0:
+        return cranking_fuel_g_k(pr, coolant_c, start_speed_radps)
+    out = fuel_penalties_k(pr, base_fuel_gps, on != 0.0, started != 0.0, coolant_c,
+                           catalyst_c, start_speed_radps, transient_g)
+    return out[np.int64(which)]
+
+
+_LUMPED = broadcast_kernel(_lumped_e, 6)
+_COOLANT = broadcast_kernel(_coolant_e, 9)
+_EXHAUST = broadcast_kernel(_exhaust_e, 7)
+_CATALYST = broadcast_kernel(_catalyst_e, 18)
+_PENALTY = broadcast_kernel(_penalty_e, 28)
 
 __all__ = [
     "CatalystParams", "CatalystResult", "CatalystState", "CoolantParams", "CoolantResult",

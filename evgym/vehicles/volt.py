@@ -66,6 +66,7 @@ from evgym.physics.auxiliaries import AuxParams, hvac_power_w_k
 from evgym.physics.brakes import RegenParams, split_braking_w_k
 from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
 from evgym.physics.engine_thermal import (
+    _TRANS_ON,
     CATALYST_ROW,
     COOLANT_ROW,
     PENALTY_ROW,
@@ -512,11 +513,14 @@ def _volt_once_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_
     t_e = t_e_du if on else 0.0
     base_gps = eng.fuel_rate_gps_k(er, wot_speed, wot_torque, w_e, t_e, on)
     running_before = on and engine_on
+    tr_g = 0.0
+    if on and not started and pr[_TRANS_ON] != 0.0:  # the map's grams, where they count
+        tr_g = eng.transient_penalty_g_k(pen_dt, pen_dw, pen_table,
+                                         w_e - engine_speed if running_before else 0.0,
+                                         t_e - engine_torque if running_before else 0.0)
     pen_cat, pen_cold, pen_crank, pen_trans = fuel_penalties_k(
-        pr, pen_dt, pen_dw, pen_table, base_gps, on, started, coolant_c, catalyst_c,
-        fmax(w_e, 1.0) if started else 1.0,
-        w_e - engine_speed if running_before else 0.0,
-        t_e - engine_torque if running_before else 0.0)
+        pr, base_gps, on, started, coolant_c, catalyst_c, fmax(w_e, 1.0) if started else 1.0,
+        tr_g)
     fuel_g = base_gps * dt + ((pen_cat + pen_cold) * dt + pen_crank + pen_trans)
     lhv = er[eng._LHV]
     fuel_w = fuel_g * 1e-3 * lhv / dt

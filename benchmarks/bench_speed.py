@@ -1,10 +1,11 @@
-"""Step speed of the BEV envs beside CartPole-v1, in one process (issue 23's targets).
+"""Step speed of the evgym envs beside CartPole-v1, in one process (issue 23's targets).
 
 Run from the repository root::
 
     python benchmarks/bench_speed.py            # about a minute
     python benchmarks/bench_speed.py --quick    # a few seconds
     python benchmarks/bench_speed.py --repeats 5 --json speed.json
+    python benchmarks/bench_speed.py --only Volt    # rows whose env id contains "Volt"
 
 What it prints (each figure measured in this run, in this process):
 
@@ -12,16 +13,17 @@ What it prints (each figure measured in this run, in this process):
   ratios to CartPole much less so);
 - single env: ``gymnasium.make(id, action_mode=...)`` stepped with actions drawn
   from its action space before the timed loop (``reset()`` at each episode end,
-  inside the loop), for ``evgym/BoltBEV-v0`` (regen) and ``evgym/Bolt2Speed-v0``
-  (gear, regen, gear+regen). Each repeat times CartPole-v1 the same way right
+  inside the loop), for ``evgym/BoltBEV-v0`` (regen), ``evgym/Bolt2Speed-v0``
+  (gear, regen, gear+regen) and ``evgym/VoltPHEV-v0`` (mode, mode+power, control,
+  continuous). Each repeat times CartPole-v1 the same way right
   before the env; the ratio is the env's step time over CartPole's in that
   repeat. Printed: median step time, and the median, lowest and highest ratio;
 - vector env: ``gymnasium.make_vec(id, num_envs=N,
   vectorization_mode="vector_entry_point")`` at N = 1, 64, 1024 and 4096 with one
   fixed random batch of actions (autoreset is the env's), env-steps/s = N x vector
   steps per second, best of the repeats;
-- the issue's targets next to the figures: single BEV step <= 5x CartPole's,
-  vector env at 1024 >= 3,000,000 env-steps/s.
+- the issue's targets next to the figures: single BEV step <= 5x CartPole's
+  (Volt <= 10x), vector env at 1024 >= 3,000,000 env-steps/s (Volt >= 300,000).
 
 It uses only ``gymnasium.make`` / ``make_vec`` with the registered ids, so the same
 script measures an older checkout for a before/after: copy it into that checkout's
@@ -43,11 +45,15 @@ import gymnasium as gym
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 SINGLE = (("evgym/BoltBEV-v0", "regen"), ("evgym/Bolt2Speed-v0", "gear"),
-          ("evgym/Bolt2Speed-v0", "regen"), ("evgym/Bolt2Speed-v0", "gear+regen"))
-VECTOR = (("evgym/BoltBEV-v0", "regen"), ("evgym/Bolt2Speed-v0", "gear"))
+          ("evgym/Bolt2Speed-v0", "regen"), ("evgym/Bolt2Speed-v0", "gear+regen"),
+          ("evgym/VoltPHEV-v0", "mode"), ("evgym/VoltPHEV-v0", "mode+power"),
+          ("evgym/VoltPHEV-v0", "control"), ("evgym/VoltPHEV-v0", "continuous"))
+VECTOR = (("evgym/BoltBEV-v0", "regen"), ("evgym/Bolt2Speed-v0", "gear"),
+          ("evgym/VoltPHEV-v0", "mode"), ("evgym/VoltPHEV-v0", "mode+power"))
 BATCHES = (1, 64, 1024, 4096)
-TARGET_SINGLE_RATIO = 5.0
-TARGET_VECTOR_1024 = 3.0e6
+# issue 23's targets, by env: (single-env step time / CartPole's, env-steps/s at 1024)
+TARGETS = {"evgym/BoltBEV-v0": (5.0, 3.0e6), "evgym/Bolt2Speed-v0": (5.0, 3.0e6),
+           "evgym/VoltPHEV-v0": (10.0, 3.0e5)}
 
 
 def single_step_s(env_id: str, n: int, seed: int = 0, **kwargs) -> float:
@@ -91,7 +97,11 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="small counts")
     ap.add_argument("--repeats", type=int, default=None, help="repeats (default 3; quick 1)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    ap.add_argument("--only", metavar="TEXT", default="",
+                    help="only the rows whose env id contains TEXT (e.g. Volt)")
     args = ap.parse_args(argv)
+    single_rows = [r for r in SINGLE if args.only in r[0]]
+    vector_rows = [r for r in VECTOR if args.only in r[0]]
     reps = args.repeats or (1 if args.quick else 3)
     n_single = 1_000 if args.quick else 5_000
     env_steps = 20_000 if args.quick else 200_000  # per vector row (env-steps), at most
@@ -105,8 +115,9 @@ def main(argv=None) -> int:
     out: dict = {"load": load, "single": [], "vector": []}
     print("\nsingle env (gymnasium.make), step time and ratio to CartPole-v1 in the same repeat")
     print(f"{'env':<22} {'action mode':<11} {'step us':>8} {'CartPole us':>11} "
-          f"{'ratio':>6} {'min':>6} {'max':>6}  target <= {TARGET_SINGLE_RATIO:g}")
-    for env_id, mode in SINGLE:
+          f"{'ratio':>6} {'min':>6} {'max':>6}  target")
+    for env_id, mode in single_rows:
+        target = TARGETS[env_id][0]
         ts, cs = [], []
         for r in range(reps):
             cs.append(single_step_s("CartPole-v1", n_single * 4, seed=r))
@@ -115,15 +126,16 @@ def main(argv=None) -> int:
         med = statistics.median(ratios)
         print(f"{env_id:<22} {mode:<11} {statistics.median(ts) * 1e6:8.1f} "
               f"{statistics.median(cs) * 1e6:11.1f} {med:6.1f} {min(ratios):6.1f} "
-              f"{max(ratios):6.1f}  {'met' if med <= TARGET_SINGLE_RATIO else 'not met'}")
+              f"{max(ratios):6.1f}  <= {target:g}: {'met' if med <= target else 'not met'}")
         out["single"].append({"env": env_id, "mode": mode, "step_s": ts, "cartpole_s": cs,
                               "ratios": ratios})
     cart = max(1.0 / single_step_s("CartPole-v1", n_single * 4, seed=r) for r in range(reps))
     print(f"\nvector env (make_vec, vector_entry_point), env-steps/s, best of {reps}; "
           f"CartPole-v1 single env: {cart:,.0f} steps/s")
     print(f"{'env':<22} {'action mode':<11} " + " ".join(f"{b:>11}" for b in BATCHES)
-          + f"  target at 1024 >= {TARGET_VECTOR_1024:,.0f}")
-    for env_id, mode in VECTOR:
+          + "  target at 1024")
+    for env_id, mode in vector_rows:
+        target = TARGETS[env_id][1]
         rates = []
         for b in BATCHES:
             n = max(20, min(2_000, env_steps // b))  # vector steps
@@ -131,7 +143,7 @@ def main(argv=None) -> int:
                              for r in range(reps)))
         r1024 = rates[BATCHES.index(1024)]
         print(f"{env_id:<22} {mode:<11} " + " ".join(f"{x:11,.0f}" for x in rates)
-              + f"  {'met' if r1024 >= TARGET_VECTOR_1024 else 'not met'}")
+              + f"  >= {target:,.0f}: {'met' if r1024 >= target else 'not met'}")
         out["vector"].append({"env": env_id, "mode": mode,
                               "env_steps_per_s": dict(zip(BATCHES, rates, strict=True))})
     out["cartpole_steps_per_s"] = cart

@@ -174,7 +174,7 @@ def test_compiled_env_step_equals_the_hooks(mode, extra):
         assert list(terms) == list(terms0)
         for k in terms0:
             _assert_same(terms[k], terms0[k], k)
-        assert set(info) == set(info0)
+        assert list(info) == list(info0)
         for k in info0:
             _assert_same(info[k], info0[k], k)
         _assert_same(core.observe(), EpisodeCore.observe(ref), "observation")

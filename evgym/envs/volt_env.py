@@ -500,27 +500,11 @@ class VoltCore(EpisodeCore):
         self._route_columns(obs, bounds, n_route)
         self._made = (self.state, self.k, obs, fb[vk.F_NOW:vk.F_NOW + 3])
         r0, x0 = vk.F_REWARD, vk.F_EXTRA
-        o = dict(zip(vk_step._OUT_FIELDS, fb, strict=False))
         terms = {"fuel": fb[r0 + 1], "battery": fb[r0 + 2], "switch": fb[r0 + 3],
                  "unmet": fb[r0 + 4], "soc_correction": fb[r0 + 5]}
-        info = {
-            "accel_mps2": fb[x0], "wheel_power_w": o["wheel_power_w"],
-            "axle_power_w": o["axle_power_w"], "friction_brake_w": o["friction_brake_w"],
-            "fuel_g": o["fuel_g"], "fuel_j": fb[x0 + 1], "fuel_power_w": o["fuel_power_w"],
-            "fuel_base_g": fb[x0 + 2], "pen_catalyst_g": o["pen_catalyst_g"],
-            "pen_cold_start_g": o["pen_cold_start_g"], "pen_cranking_g": o["pen_cranking_g"],
-            "pen_transient_g": o["pen_transient_g"], "penalty_g": fb[x0 + 3],
-            "engine_power_w": o["engine_power_w"], "engine_torque_nm": o["engine_torque_nm"],
-            "engine_started": flags[2], "switched": flags[0],
-            "mga_speed_radps": o["mga_speed_radps"], "mga_torque_nm": o["mga_torque_nm"],
-            "mgb_speed_radps": o["mgb_speed_radps"], "mgb_torque_nm": o["mgb_torque_nm"],
-            "batt_power_w": o["batt_power_w"], "batt_energy_j": fb[x0 + 4],
-            "batt_current_a": o["batt_current_a"], "batt_voltage_v": o["batt_voltage_v"],
-            "aux_pump_w": o["aux_pump_w"], "hvac_w": o["hvac_w"], "unmet_power_w": fb[x0 + 5],
-            "unmet_energy_j": fb[x0 + 6], "limit_hit": flags[3],
-            "soc_correction_j": fb[x0 + 7], "mode_requested": ib[vk.I_REQUESTED].copy(),
-            "engine_power_request_w": fb[x0 + 8].copy(),
-        }
+        info = {name: (flags[row] if is_flag else fb[row]) for name, is_flag, row in _INFO_ROWS}
+        info["mode_requested"] = ib[vk.I_REQUESTED].copy()
+        info["engine_power_request_w"] = fb[x0 + 8].copy()
         if self.record_history:
             self._record_history(info, self.state)
         return fb[r0], bb[vk.B_TERMINATED], bb[vk.B_TRUNCATED], terms, info
@@ -585,6 +569,20 @@ class VoltCore(EpisodeCore):
                   ("engine_power_w", "engine kW", 1e-3)]
         return self.draw_dashboard(i, panels, f"{self.params.name} [{self.action_mode}]")
 
+
+# info of the compiled step, in the order of VoltCore.step_info: (name, a flag, row of
+# the float block or of the flags: switched, engine on, started, limit hit)
+_FLAG_ROWS = {"switched": 0, "engine_started": 2, "limit_hit": 3}
+_INFO_ROWS = tuple(
+    (name, name in _FLAG_ROWS, _FLAG_ROWS[name] if name in _FLAG_ROWS
+     else vk.F_EXTRA + vk.EXTRA_ROWS.index(name) if name in vk.EXTRA_ROWS
+     else vk_step._OUT_FIELDS.index(name)) for name in (
+        "accel_mps2", "wheel_power_w", "axle_power_w", "friction_brake_w", "fuel_g", "fuel_j",
+        "fuel_power_w", "fuel_base_g", "pen_catalyst_g", "pen_cold_start_g", "pen_cranking_g",
+        "pen_transient_g", "penalty_g", "engine_power_w", "engine_torque_nm", "engine_started",
+        "switched", "mga_speed_radps", "mga_torque_nm", "mgb_speed_radps", "mgb_torque_nm",
+        "batt_power_w", "batt_energy_j", "batt_current_a", "batt_voltage_v", "aux_pump_w",
+        "hvac_w", "unmet_power_w", "unmet_energy_j", "limit_hit", "soc_correction_j"))
 
 # VoltCore's hooks as defined above: the compiled step computes what they compute
 _FUSED_HOOKS = {name: getattr(VoltCore, name) for name in

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import broadcast_kernel, clip, fmax, fmin, inline_kernel
+from evgym.physics.compiled import broadcast_kernel, clip, fmax, fmin, kernel
 
 N_MODES = 5  # EV1, EV2, LER, FER, HER (evgym.physics.planetary)
 
@@ -131,7 +131,7 @@ def aux_pump_row(p: AuxPumpParams) -> list:
             p.max_electrical_w]
 
 
-@inline_kernel
+@kernel
 def aux_pump_power_w_k(ar, mode: int, axle_torque_nm: float, speed_mps: float,
                        time_since_switch_s: float, dt_s: float) -> float:
     """Scalar kernel of :func:`aux_pump_power_w`: ``dt_s`` > 0 the spike's mean over the

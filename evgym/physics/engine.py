@@ -749,7 +749,7 @@ def engine_tables(p: EngineParams) -> tuple[np.ndarray, ...]:
         m.d_speed_radps, m.penalty_g))
 
 
-@inline_kernel
+@kernel
 def max_torque_nm_k(er, wot_speed, wot_torque, speed_radps: float) -> float:
     """Scalar kernel of :func:`max_torque_nm`."""
     t = interp(speed_radps, wot_speed, wot_torque)
@@ -764,7 +764,7 @@ def _stable_root_k(a: float, b: float, rhs: float) -> float:
     return 2.0 * rhs / fmax(a + np.sqrt(disc), 1e-12)
 
 
-@inline_kernel
+@kernel
 def motoring_torque_nm_k(er, speed_radps: float) -> float:
     """Scalar kernel of :func:`motoring_torque_nm`."""
     cm = er[_STROKE] * np.abs(speed_radps) / np.pi
@@ -772,7 +772,7 @@ def motoring_torque_nm_k(er, speed_radps: float) -> float:
     return fmep * er[_TPM] + er[_PMEP0] * er[_TPM]
 
 
-@inline_kernel
+@kernel
 def willans_k(er, wot_speed, wot_torque, speed_radps: float):
     """Coefficients (A, B, C) of p_me = A p_mf + B p_mf^2 - C at ``speed_radps`` (Pa)."""
     cm = er[_STROKE] * np.abs(speed_radps) / np.pi
@@ -786,14 +786,14 @@ def willans_k(er, wot_speed, wot_torque, speed_radps: float):
     return e0 + er[_PMEP0] / fmax(q_wot, 1.0), b, fmep + er[_PMEP0]
 
 
-@inline_kernel
+@kernel
 def fuel_mep_pa_k(er, wot_speed, wot_torque, speed_radps: float, torque_nm: float) -> float:
     """Scalar kernel of :func:`fuel_mep_pa`."""
     a, b, c = willans_k(er, wot_speed, wot_torque, speed_radps)
     return _stable_root_k(a, b, torque_nm / er[_TPM] + c)
 
 
-@inline_kernel
+@kernel
 def fuel_rate_gps_k(er, wot_speed, wot_torque, speed_radps: float, torque_nm: float,
                     on: bool) -> float:
     """Scalar kernel of :func:`fuel_rate_gps`."""
@@ -805,7 +805,7 @@ def fuel_rate_gps_k(er, wot_speed, wot_torque, speed_radps: float, torque_nm: fl
     return mf * 1e3 if on else 0.0
 
 
-@inline_kernel
+@kernel
 def ool_point_k(er, wot_speed, wot_torque, ool_power, ool_speed, power_w: float):
     """Scalar kernel of :func:`ool_point` (its default line): (speed, torque)."""
     pw = clip(power_w, 0.0, ool_power[ool_power.shape[0] - 1])
@@ -823,7 +823,7 @@ def _cell_k(grid, x: float) -> int:
     return min(max(k - 1, 0), n - 2)
 
 
-@inline_kernel
+@kernel
 def transient_penalty_g_k(pen_dt, pen_dw, pen_table, d_speed_radps: float,
                           d_torque_nm: float) -> float:
     """Scalar kernel of :func:`transient_penalty_g`."""

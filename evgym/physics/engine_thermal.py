@@ -402,7 +402,7 @@ def lumped_temperature_c_k(temp0_c: float, heat_w: float, conductance_w_per_k: f
     return temp0_c + net * frac
 
 
-@inline_kernel
+@kernel
 def coolant_step_k(cr, temp_c: float, fuel_power_w: float, ambient_c: float, dt_s: float):
     """Scalar kernel of :func:`coolant_step`: (heat in W, convection W, radiator W,
     next temperature degC)."""
@@ -432,7 +432,7 @@ def coolant_step_k(cr, temp_c: float, fuel_power_w: float, ambient_c: float, dt_
     return q, convection_j / dt_s, radiator_j / dt_s, temp
 
 
-@inline_kernel
+@kernel
 def exhaust_gas_k(kr, heat_fraction: float, fuel_gps: float, brake_power_w: float,
                   lhv_j_per_kg: float):
     """Scalar kernel of :func:`exhaust_gas` (``kr`` the catalyst row): (enthalpy W,
@@ -444,7 +444,7 @@ def exhaust_gas_k(kr, heat_fraction: float, fuel_gps: float, brake_power_w: floa
     return h, mf * (1.0 + kr[8])
 
 
-@inline_kernel
+@kernel
 def catalyst_conductance_w_per_k_k(kr, vehicle_speed_mps: float, ambient_c: float) -> float:
     """Scalar kernel of :func:`catalyst_conductance_w_per_k`."""
     v = np.abs(vehicle_speed_mps)
@@ -454,7 +454,7 @@ def catalyst_conductance_w_per_k_k(kr, vehicle_speed_mps: float, ambient_c: floa
     return h * kr[10]
 
 
-@inline_kernel
+@kernel
 def catalyst_step_k(kr, temp_c: float, enthalpy_w: float, mass_flow_kgps: float,
                     vehicle_speed_mps: float, ambient_c: float, dt_s: float):
     """Scalar kernel of :func:`catalyst_step`: (gas heat W, convection W, conductance
@@ -492,7 +492,7 @@ def cranking_fuel_g_k(pr, coolant_c: float, start_speed_radps: float) -> float:
     return pr[_CRANK_G] * f_t * f_w
 
 
-@inline_kernel
+@kernel
 def fuel_penalties_k(pr, base_fuel_gps: float, on: bool, started: bool, coolant_c: float,
                      catalyst_c: float, start_speed_radps: float, transient_map_g: float):
     """Scalar kernel of :func:`fuel_penalties` (``start_speed_radps`` given;

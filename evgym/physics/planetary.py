@@ -453,7 +453,7 @@ def jacobian_k(d, mode: int):
             -k1 if two else 0.0, k1 * k2 if mode == HER else 0.0)
 
 
-@inline_kernel
+@kernel
 def rotating_energy_j_k(d, ma, mb, mode: int, output_speed_radps: float,
                         engine_speed_radps: float) -> float:
     """Scalar kernel of :func:`rotating_energy_j`."""
@@ -466,7 +466,7 @@ def rotating_energy_j_k(d, ma, mb, mode: int, output_speed_radps: float,
     return 0.5 * (i_a * w_a ** 2 + mb[12] * w_b ** 2 + d[_IE] * w_e ** 2 + d[_IC] * w_c ** 2)
 
 
-@inline_kernel
+@kernel
 def engine_speed_window_k(d, ma, mb, mode: int, output_speed_radps: float):
     """Scalar kernel of :func:`engine_speed_window_radps`: (lo, hi, feasible)."""
     k1, k2 = d[_K1], d[_K2]
@@ -501,7 +501,7 @@ def engine_speed_window_k(d, ma, mb, mode: int, output_speed_radps: float):
     return lo, hi, free_ok
 
 
-@inline_kernel
+@kernel
 def mode_engine_speed_radps_k(d, ma, mb, mode: int, output_speed_radps: float,
                               requested_engine_speed_radps: float) -> float:
     """Scalar kernel of :func:`mode_engine_speed_radps`."""
@@ -531,7 +531,7 @@ def _ev2_loss_k(ma, mb, ia, ib, has_inverters: bool, v_dc: float, w_a: float, w_
     return total
 
 
-@inline_kernel
+@kernel
 def _argmin_grid_k(ma, mb, ia, ib, has_inverters, v_dc, w_a, w_b, s, j_ac, j_bc, lo, hi, u,
                    extra):
     """The point of lo + (hi - lo) u (then ``extra``) of least EV2 loss (np.argmin:
@@ -547,7 +547,7 @@ def _argmin_grid_k(ma, mb, ia, ib, has_inverters, v_dc, w_a, w_b, s, j_ac, j_bc,
     return best_t
 
 
-@inline_kernel
+@kernel
 def ev2_split_k(ma, mb, ia, ib, has_inverters: bool, v_dc: float, w_a: float, w_b: float,
                 s: float, j_ac: float, j_bc: float, a_lo: float, a_hi: float, b_lo: float,
                 b_hi: float, rule: int, u) -> float:
@@ -570,7 +570,7 @@ def ev2_split_k(ma, mb, ia, ib, has_inverters: bool, v_dc: float, w_a: float, w_
                           hi2, u, best)
 
 
-@inline_kernel
+@kernel
 def solve_torques_k(d, ma, mb, ia, ib, u, rule: int, has_inverters: bool, has_ext: bool,
                     m: int, w_ax: float, t_req: float, w_e_req: float, t_e_req: float,
                     acc_ax: float, acc_e_req: float, v_dc: float, ext: float):

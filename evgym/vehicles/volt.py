@@ -416,7 +416,7 @@ def _machine_electrical_k(mr, ir, w: float, t: float, v_dc: float):
     return t * w + loss + inv, loss, inv
 
 
-@inline_kernel
+@kernel
 def engine_request_k(d, ma, mb, er, wot_speed, wot_torque, ool_power, ool_speed, mode: int,
                      axle_speed_radps: float, power_w: float):
     """Scalar kernel of :func:`engine_request`: (speed, torque)."""

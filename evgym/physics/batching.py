@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-from collections.abc import Callable
+import weakref
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["is_batched_leaf", "map_param_leaves", "take_param_rows"]
+__all__ = ["is_batched_leaf", "map_param_leaves", "parameter_rows", "per_object_cache",
+           "take_param_rows"]
 
 
 def is_batched_leaf(value: Any) -> bool:
@@ -80,3 +82,42 @@ def take_param_rows(params: Any, idx, batch: int) -> Any:
         return a[idx]
 
     return map_param_leaves(params, take)
+
+
+def parameter_rows(values: Sequence, names: Sequence[str], what: str) -> np.ndarray:
+    """The scalar parameters ``values`` (named ``names``) as the compiled steps take
+    them: one float64 row per parameter set, ``(1, len(values))`` when every value
+    is shared, ``(B, len(values))`` when some are batched over B rows (shared
+    values repeated). ``ValueError`` naming the leaves (``what``: the vehicle kind)
+    if batched values disagree on B."""
+    arrays = [np.asarray(v, dtype=float).reshape(-1) for v in values]
+    sizes = {a.size for a in arrays} - {1}
+    if len(sizes) > 1:
+        bad = {name: a.shape for name, a in zip(names, arrays, strict=True) if a.size != 1}
+        raise ValueError(f"batched {what} parameters disagree on the batch size: {bad}")
+    n_rows = sizes.pop() if sizes else 1
+    return np.ascontiguousarray(np.stack([np.broadcast_to(a, (n_rows,)) for a in arrays],
+                                         axis=1))
+
+
+def per_object_cache(build: Callable[[Any], Any], limit: int = 256) -> Callable[[Any], Any]:
+    """``build(p)`` memoised per parameter object (by identity, held weakly): the
+    compiled steps' view of a parameter object is built once. The cache is emptied
+    past ``limit`` entries (parameter objects come and go in sensitivity rounds)."""
+    cache: dict[int, tuple] = {}
+
+    def cached(p):
+        hit = cache.get(id(p))
+        if hit is not None and hit[0]() is p:
+            return hit[1]
+        out = build(p)
+        if len(cache) > limit:
+            cache.clear()
+        cache[id(p)] = (weakref.ref(p), out)
+        return out
+
+    cached.__doc__ = build.__doc__
+    cached.__name__ = build.__name__
+    cached.__wrapped__ = build
+    return cached
+

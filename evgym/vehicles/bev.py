@@ -13,7 +13,6 @@ torque is zero.
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -22,6 +21,7 @@ import numpy as np
 from evgym.config import param
 from evgym.physics import battery as batt
 from evgym.physics.auxiliaries import AuxParams, hvac_with_warmup_w_k
+from evgym.physics.batching import parameter_rows, per_object_cache
 from evgym.physics.brakes import RegenParams, split_braking_w_k
 from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
 from evgym.physics.gearbox import GearboxParams
@@ -190,19 +190,13 @@ class BEVKernelParams(NamedTuple):
     c_soc_factor: np.ndarray
 
 
-_KERNEL_PARAMS: dict[int, tuple] = {}
-
-
+@per_object_cache
 def kernel_params(p: BEVParams) -> BEVKernelParams:
     """The compiled step's view of ``p`` (built once per parameter object, then cached).
 
     Batched leaves (arrays over the batch, :func:`evgym.physics.batching.is_batched_leaf`)
     give one row each; ``ValueError`` if batched leaves disagree on the batch size.
     """
-    key = id(p)
-    hit = _KERNEL_PARAMS.get(key)
-    if hit is not None and hit[0]() is p:
-        return hit[1]
     values = ([getattr(p.road, f) for f in _ROAD_FIELDS]
               + [getattr(p.gearbox, f) for f in _GEARBOX_FIELDS]
               + [getattr(p.machine, f) for f in _MACHINE_FIELDS]
@@ -210,22 +204,10 @@ def kernel_params(p: BEVParams) -> BEVKernelParams:
               + [getattr(p.regen, f) for f in _REGEN_FIELDS]
               + [getattr(p.aux, f) for f in _AUX_FIELDS]
               + batt.battery_row(p.battery))
-    arrays = [np.asarray(v, dtype=float).reshape(-1) for v in values]
-    sizes = {a.size for a in arrays} - {1}
-    if len(sizes) > 1:
-        bad = {name: a.shape for name, a in zip(BEV_ROW, arrays, strict=True) if a.size != 1}
-        raise ValueError(f"batched BEV parameters disagree on the batch size: {bad}")
-    n_rows = sizes.pop() if sizes else 1
-    rows = np.ascontiguousarray(np.stack([np.broadcast_to(a, (n_rows,)) for a in arrays],
-                                         axis=1))
     tables = [np.ascontiguousarray(p.gearbox.ratios, dtype=float),
               np.ascontiguousarray(p.gearbox.efficiencies, dtype=float),
               *batt.battery_tables(p.battery)]
-    out = BEVKernelParams(rows, *tables)
-    if len(_KERNEL_PARAMS) > 256:  # parameter objects come and go (sensitivity rounds)
-        _KERNEL_PARAMS.clear()
-    _KERNEL_PARAMS[key] = (weakref.ref(p), out)
-    return out
+    return BEVKernelParams(parameter_rows(values, BEV_ROW, "BEV"), *tables)
 
 
 # ----------------------------------------------------------------- compiled kernels

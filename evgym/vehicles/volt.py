@@ -51,7 +51,6 @@ auxiliary pump.
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -63,6 +62,7 @@ from evgym.physics import engine as eng
 from evgym.physics import planetary as du
 from evgym.physics.aux_pump import AUX_PUMP_ROW, AuxPumpParams, aux_pump_power_w_k, aux_pump_row
 from evgym.physics.auxiliaries import AuxParams, hvac_power_w_k
+from evgym.physics.batching import parameter_rows, per_object_cache
 from evgym.physics.brakes import RegenParams, split_braking_w_k
 from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
 from evgym.physics.engine_thermal import (
@@ -353,9 +353,7 @@ class VoltKernelParams(NamedTuple):
     c_soc_factor: np.ndarray
 
 
-_KERNEL_PARAMS: dict[int, tuple] = {}
-
-
+@per_object_cache
 def kernel_params(p: VoltParams) -> VoltKernelParams:
     """The compiled step's view of ``p`` (built once per parameter object, then cached).
 
@@ -363,28 +361,12 @@ def kernel_params(p: VoltParams) -> VoltKernelParams:
     batched leaves disagree on the batch size. The engine's tables are shared (the
     engine's parameters are not batched: its operating line is cached per object).
     """
-    key = id(p)
-    hit = _KERNEL_PARAMS.get(key)
-    if hit is not None and hit[0]() is p:
-        return hit[1]
     values = []
     for g, names, read in _GROUPS:
         sub = getattr(p, g)
         values += read(sub) if read is not None else [getattr(sub, n) for n in names]
-    arrays = [np.asarray(v, dtype=float).reshape(-1) for v in values]
-    sizes = {a.size for a in arrays} - {1}
-    if len(sizes) > 1:
-        bad = {name: a.shape for name, a in zip(VOLT_ROW, arrays, strict=True) if a.size != 1}
-        raise ValueError(f"batched Volt parameters disagree on the batch size: {bad}")
-    n_rows = sizes.pop() if sizes else 1
-    rows = np.ascontiguousarray(np.stack([np.broadcast_to(a, (n_rows,)) for a in arrays],
-                                         axis=1))
-    out = VoltKernelParams(rows, EV2_GRID, *eng.engine_tables(p.engine),
-                           *batt.battery_tables(p.battery))
-    if len(_KERNEL_PARAMS) > 256:  # parameter objects come and go (sensitivity rounds)
-        _KERNEL_PARAMS.clear()
-    _KERNEL_PARAMS[key] = (weakref.ref(p), out)
-    return out
+    return VoltKernelParams(parameter_rows(values, VOLT_ROW, "Volt"), EV2_GRID,
+                            *eng.engine_tables(p.engine), *batt.battery_tables(p.battery))
 
 
 # ----------------------------------------------------------------- compiled kernels

@@ -23,7 +23,7 @@ from evgym.envs.core import (
     ACCEL_SCALE_MPS2,
     AMBIENT_SCALE_C,
     SPEED_SCALE_MPS,
-    EpisodeCore,
+    CompiledStepCore,
     _positive,
 )
 from evgym.envs.options import (
@@ -89,7 +89,7 @@ class BEVEnvOptions(EnvOptions):
                                                          "(assumption)", _non_negative)
 
 
-class BEVCore(EpisodeCore):
+class BEVCore(CompiledStepCore):
     """Episode core for a :class:`BEVParams` vehicle (any number of gears).
 
     Vehicle features of the observation: wheel demand power of the coming step
@@ -338,45 +338,14 @@ class BEVCore(EpisodeCore):
             self._record_history(info, self.state)
         return fb[r0], bb[bk.B_TERMINATED], bb[bk.B_TRUNCATED], terms, info
 
-    @property
-    def _last_physics(self):
-        """(demand, controls, result) of the last step; built from the compiled step's
-        blocks when first asked for (most steps never are)."""
-        blocks = self.__dict__.get("_physics_blocks")
-        if blocks is not None:
-            fb, ib, bb = blocks
-            f = list(fb)
-            result = BEVStepResult(*f[:7], ib[bk.I_GEAR], bb[bk.B_OVERRIDDEN],
-                                   bb[bk.B_SHIFTED], *f[7:_N_OUT])
-            d0 = bk.F_DEMAND
-            controls = BEVControls(gear=ib[bk.I_REQUESTED], regen_fraction=f[bk.F_FRAC])
-            self._last_physics = (StepDemand(*f[d0:d0 + 4], self.dt_s), controls, result)
-        return self.__dict__.get("_last_physics_value")
-
-    @_last_physics.setter
-    def _last_physics(self, value) -> None:
-        self.__dict__["_last_physics_value"] = value
-        self.__dict__["_physics_blocks"] = None
-
-    def _made_by_step(self):
-        """(observation, now block) the last compiled step made, if they still hold."""
-        made = getattr(self, "_made", None)
-        if made is None or made[0] is not self.state or made[1] is not self.k:
-            return None
-        return made[2], made[3]
-
-    def cycle_info(self) -> dict[str, np.ndarray]:
-        made = self._made_by_step()
-        if made is None:
-            return super().cycle_info()
-        now = made[1]
-        return {"time_s": now[0].copy(), "speed_mps": now[1].copy(), "ambient_c": now[2].copy(),
-                "episode_step": self.episode_step.copy(),
-                "cycle": self._cycle_name_array[self.cycle_index]}
-
-    def reset_envs(self, indices, options=None, segment=None) -> None:
-        self._made = None  # what step() made no longer holds
-        super().reset_envs(indices, options, segment=segment)
+    def physics_from_blocks(self, blocks):
+        fb, ib, bb = blocks
+        f = list(fb)
+        result = BEVStepResult(*f[:7], ib[bk.I_GEAR], bb[bk.B_OVERRIDDEN],
+                               bb[bk.B_SHIFTED], *f[7:_N_OUT])
+        d0 = bk.F_DEMAND
+        controls = BEVControls(gear=ib[bk.I_REQUESTED], regen_fraction=f[bk.F_FRAC])
+        return StepDemand(*f[d0:d0 + 4], self.dt_s), controls, result
 
     def observe(self) -> np.ndarray:
         """Observation of every env, float32 (num_envs, obs_dim), clipped into bounds."""

@@ -796,3 +796,52 @@ class EpisodeCore(ABC):
         canvas.draw()
         frame = np.asarray(canvas.buffer_rgba())[..., :3].copy()
         return frame
+
+
+class CompiledStepCore(EpisodeCore):
+    """An :class:`EpisodeCore` whose ``step`` runs one compiled kernel (the BEV and
+    Volt cores): what that step made is kept, and the views built from it on demand.
+
+    The step stores ``self._made = (state, k, observation, now block)``, the
+    observation and the (time, speed, ambient) rows it computed for the next sample,
+    and ``self.__dict__["_physics_blocks"]``, the raw output blocks; ``observe`` and
+    ``cycle_info`` read the former while the state and sample index are still those
+    objects, and ``_last_physics`` builds (demand, controls, result) from the latter
+    on first access (:meth:`physics_from_blocks`, most steps are never asked).
+    """
+
+    @abstractmethod
+    def physics_from_blocks(self, blocks) -> tuple:
+        """(demand, controls, result) of the last step from its output blocks."""
+
+    @property
+    def _last_physics(self):
+        blocks = self.__dict__.get("_physics_blocks")
+        if blocks is not None:
+            self._last_physics = self.physics_from_blocks(blocks)
+        return self.__dict__.get("_last_physics_value")
+
+    @_last_physics.setter
+    def _last_physics(self, value) -> None:
+        self.__dict__["_last_physics_value"] = value
+        self.__dict__["_physics_blocks"] = None
+
+    def _made_by_step(self):
+        """(observation, now block) the last compiled step made, if they still hold."""
+        made = getattr(self, "_made", None)
+        if made is None or made[0] is not self.state or made[1] is not self.k:
+            return None
+        return made[2], made[3]
+
+    def cycle_info(self) -> dict[str, np.ndarray]:
+        made = self._made_by_step()
+        if made is None:
+            return super().cycle_info()
+        now = made[1]
+        return {"time_s": now[0].copy(), "speed_mps": now[1].copy(), "ambient_c": now[2].copy(),
+                "episode_step": self.episode_step.copy(),
+                "cycle": self._cycle_name_array[self.cycle_index]}
+
+    def reset_envs(self, indices, options=None, segment=None) -> None:
+        self._made = None  # what step() made no longer holds
+        super().reset_envs(indices, options, segment=segment)

@@ -31,7 +31,7 @@ from evgym.envs.core import (
     ACCEL_SCALE_MPS2,
     AMBIENT_SCALE_C,
     SPEED_SCALE_MPS,
-    EpisodeCore,
+    CompiledStepCore,
     _flag,
     _positive,
 )
@@ -179,7 +179,7 @@ class VoltEnvOptions(EnvOptions):
         _check_engine_floor(float(self.mode_engine_min_power_w), self.action_mode)
 
 
-class VoltCore(EpisodeCore):
+class VoltCore(CompiledStepCore):
     """Episode core for a :class:`VoltParams` vehicle.
 
     Vehicle features of the observation: wheel demand power of the coming step /
@@ -238,8 +238,7 @@ class VoltCore(EpisodeCore):
         return self._action_space
 
     def reset_envs(self, indices, options=None, segment=None) -> None:
-        self._made = None  # what step() made no longer holds
-        # initial_state needs each new episode's starting ambient (cold start)
+        # (CompiledStepCore.reset_envs drops what the last step made) initial_state needs each new episode's starting ambient (cold start)
         self._resetting = np.asarray(indices, dtype=np.int64).reshape(-1)
         super().reset_envs(indices, options, segment)
 
@@ -509,43 +508,15 @@ class VoltCore(EpisodeCore):
             self._record_history(info, self.state)
         return fb[r0], bb[vk.B_TERMINATED], bb[vk.B_TRUNCATED], terms, info
 
-    @property
-    def _last_physics(self):
-        """(demand, controls, result) of the last step; built from the compiled step's
-        blocks when first asked for (most steps never are)."""
-        blocks = self.__dict__.get("_physics_blocks")
-        if blocks is not None:
-            fb, ib = blocks
-            result, _ = vk_step.wrap_step_outputs(fb[:vk_step._N_OUT],
-                                                  fb[vk.F_STATE:vk.F_STATE + vk_step._N_STATE],
-                                                  ib[:vk_step._N_INT])
-            d0 = vk.F_DEMAND
-            controls = VoltControls(mode=ib[vk.I_REQUESTED],
-                                    engine_power_w=fb[vk.F_EXTRA + 8],
-                                    regen_fraction=np.ones(fb.shape[1]))
-            self._last_physics = (StepDemand(*fb[d0:d0 + 4], self.dt_s), controls, result)
-        return self.__dict__.get("_last_physics_value")
-
-    @_last_physics.setter
-    def _last_physics(self, value) -> None:
-        self.__dict__["_last_physics_value"] = value
-        self.__dict__["_physics_blocks"] = None
-
-    def _made_by_step(self):
-        """(observation, now block) the last compiled step made, if they still hold."""
-        made = getattr(self, "_made", None)
-        if made is None or made[0] is not self.state or made[1] is not self.k:
-            return None
-        return made[2], made[3]
-
-    def cycle_info(self) -> dict[str, np.ndarray]:
-        made = self._made_by_step()
-        if made is None:
-            return super().cycle_info()
-        now = made[1]
-        return {"time_s": now[0].copy(), "speed_mps": now[1].copy(), "ambient_c": now[2].copy(),
-                "episode_step": self.episode_step.copy(),
-                "cycle": self._cycle_name_array[self.cycle_index]}
+    def physics_from_blocks(self, blocks):
+        fb, ib = blocks
+        result, _ = vk_step.wrap_step_outputs(fb[:vk_step._N_OUT],
+                                              fb[vk.F_STATE:vk.F_STATE + vk_step._N_STATE],
+                                              ib[:vk_step._N_INT])
+        d0 = vk.F_DEMAND
+        controls = VoltControls(mode=ib[vk.I_REQUESTED], engine_power_w=fb[vk.F_EXTRA + 8],
+                                regen_fraction=np.ones(fb.shape[1]))
+        return StepDemand(*fb[d0:d0 + 4], self.dt_s), controls, result
 
     def observe(self) -> np.ndarray:
         """Observation of every env, float32 (num_envs, obs_dim), clipped into bounds."""

@@ -682,6 +682,10 @@ def _parquet_body(pa, pq, header, rows, mutations, folder: Path) -> bytes:
 @given(case=PARQUET_CASES)
 @example(case=((["time_s", "speed_kph"], [["0.0", "1.0"], ["1e-300", "2.0"]], []),
                [("meta", b"offsets_s: {speed_kph: 1e300}")]))
+# found by the fuzzer (2026-12-24): a list-typed column read as a 2-D array
+@example(case=((["time_s", "speed_kph", "altitude_m"], [["0.0", "0.0", "0.0"],
+                                                        ["0.1", "0.0", "0.0"]], []),
+               [("kind", 2, "list"), ("rename_col", 2, "x")]))
 def test_fuzzed_log_parquet_loads_or_raises_log_format_error(case):
     pa = pytest.importorskip("pyarrow")
     pq = pytest.importorskip("pyarrow.parquet")

@@ -721,8 +721,14 @@ def _read_parquet(path: Path, label: str):
                 or pa.types.is_boolean(col.type):
             arr = col.cast(pa.float64()).to_numpy()
             arr = np.where(col.is_null().to_numpy(), np.nan, arr)
+        elif pa.types.is_nested(col.type):
+            # a list / struct / map cell per row is not a signal's value (numpy would make
+            # a list column of equal lengths a 2-D array, one row per list element)
+            raise LogFormatError(f"column {name!r} holds {col.type} values: a log column "
+                                 "holds one number (or text) per row", file=label)
         else:
-            arr = np.array(col.to_pylist(), dtype=object)
+            arr = np.empty(table.num_rows, dtype=object)
+            arr[:] = col.to_pylist()
         columns[name] = arr
     where = _Where(label, np.arange(table.num_rows), "row index")
     _check_header_names(list(columns), where)

@@ -238,7 +238,8 @@ class VoltCore(CompiledStepCore):
         return self._action_space
 
     def reset_envs(self, indices, options=None, segment=None) -> None:
-        # (CompiledStepCore.reset_envs drops what the last step made) initial_state needs each new episode's starting ambient (cold start)
+        # initial_state needs each new episode's starting ambient (cold start);
+        # CompiledStepCore.reset_envs drops what the last step made
         self._resetting = np.asarray(indices, dtype=np.int64).reshape(-1)
         super().reset_envs(indices, options, segment)
 

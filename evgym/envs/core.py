@@ -845,3 +845,10 @@ class CompiledStepCore(EpisodeCore):
     def reset_envs(self, indices, options=None, segment=None) -> None:
         self._made = None  # what step() made no longer holds
         super().reset_envs(indices, options, segment=segment)
+
+    def _route_columns(self, obs: np.ndarray, bounds: np.ndarray, n_route: int) -> None:
+        """Fill the route-preview columns of ``obs`` (clipped into ``bounds``) after a
+        compiled observation, which leaves them to the caller."""
+        if n_route:
+            obs[:, -n_route - 1:] = np.clip(self.route_features(), bounds[0, -n_route - 1:],
+                                            bounds[1, -n_route - 1:])

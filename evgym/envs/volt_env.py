@@ -448,12 +448,6 @@ class VoltCore(CompiledStepCore):
                 int(self.route_steps.size))
         return consts
 
-    def _route_columns(self, obs: np.ndarray, bounds: np.ndarray, n_route: int) -> None:
-        """Fill the route-preview columns of ``obs`` (clipped into ``bounds``)."""
-        if n_route:
-            obs[:, -n_route - 1:] = np.clip(self.route_features(), bounds[0, -n_route - 1:],
-                                            bounds[1, -n_route - 1:])
-
     def step(self, actions: np.ndarray, speeds: tuple[np.ndarray, np.ndarray] | None = None,
              ends: np.ndarray | None = None):
         """:meth:`EpisodeCore.step` in one compiled call (:func:`volt_kernels.volt_env_step_k`).

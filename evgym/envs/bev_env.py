@@ -243,12 +243,6 @@ class BEVCore(CompiledStepCore):
     _STEP_HOOKS = ("make_demand", "controls_from_actions", "physics_step", "reward_terms",
                    "step_info", "soc", "state_info")
 
-    def _hooks_are_fused(self, names) -> bool:
-        """Whether the hooks ``names`` are BEVCore's own (what the compiled step fuses)."""
-        cls = type(self)
-        return not any(n in self.__dict__ or getattr(cls, n) is not _FUSED_HOOKS[n]
-                       for n in names)
-
     def _kernel_consts(self):
         """What the compiled step needs besides the per-step arrays (built once)."""
         consts = getattr(self, "_consts", None)
@@ -284,14 +278,7 @@ class BEVCore(CompiledStepCore):
         observation is made in the same call and kept for :meth:`observe`.
         ``speeds`` / ``ends`` (the platoon's followers) take the hooks' composition.
         """
-        if self.state is None:
-            raise RuntimeError("call reset() before step()")
-        if speeds is not None or ends is not None \
-                or not self._hooks_are_fused(self._STEP_HOOKS):
-            # a hook replaced (on this instance, e.g. agents.harness recording
-            # physics_step; on the class; in a subclass), or the platoon's own speeds
-            # and episode ends: the hooks' composition
-            self._made = None
+        if self._needs_hooks_step(speeds, ends):
             return super().step(actions, speeds=speeds, ends=ends)
         self._ends_outside = None
         rows, tables, ends, cycles, settings, bounds, n_route = self._kernel_consts()
@@ -365,8 +352,7 @@ class BEVCore(CompiledStepCore):
 
 
 # BEVCore's hooks as defined above: the compiled step computes what they compute
-_FUSED_HOOKS = {name: getattr(BEVCore, name) for name in
-                BEVCore._STEP_HOOKS + ("vehicle_features", "make_demand")}
+BEVCore.fuse_hooks(("vehicle_features", "make_demand"))
 
 
 def build_bev_core(env_cls, num_envs: int, options: BEVEnvOptions | None = None,

@@ -810,6 +810,35 @@ class CompiledStepCore(EpisodeCore):
     on first access (:meth:`physics_from_blocks`, most steps are never asked).
     """
 
+    # the hooks the compiled step computes in one call (set by each core's class)
+    _STEP_HOOKS: tuple[str, ...] = ()
+    # those hooks as the core's class defines them (:meth:`fuse_hooks`)
+    _FUSED: dict = {}
+
+    @classmethod
+    def fuse_hooks(cls, extra: tuple[str, ...] = ()) -> None:
+        """Record the class's own ``_STEP_HOOKS`` (and ``extra`` hooks the compiled
+        observation fuses): what the compiled kernels compute in their place."""
+        cls._FUSED = {name: getattr(cls, name) for name in cls._STEP_HOOKS + extra}
+
+    def _hooks_are_fused(self, names) -> bool:
+        """Whether the hooks ``names`` are the core's own (what the compiled step fuses):
+        not replaced on the instance, on the class or in a subclass."""
+        cls = type(self)
+        return not any(n in self.__dict__ or getattr(cls, n) is not self._FUSED[n]
+                       for n in names)
+
+    def _needs_hooks_step(self, speeds, ends) -> bool:
+        """True where ``step`` must take the hooks' composition (:meth:`EpisodeCore.step`)
+        instead of the compiled call: outside speeds or episode ends (the platoon's
+        followers), or a replaced hook (e.g. agents.harness recording physics_step)."""
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        if speeds is not None or ends is not None or not self._hooks_are_fused(self._STEP_HOOKS):
+            self._made = None
+            return True
+        return False
+
     @abstractmethod
     def physics_from_blocks(self, blocks) -> tuple:
         """(demand, controls, result) of the last step from its output blocks."""

@@ -409,12 +409,6 @@ class VoltCore(CompiledStepCore):
                    "physics_step", "reward_terms", "step_info", "soc", "soc_correction_j",
                    "episode_ends", "state_info")
 
-    def _hooks_are_fused(self, names) -> bool:
-        """Whether the hooks ``names`` are VoltCore's own (what the compiled step fuses)."""
-        cls = type(self)
-        return not any(n in self.__dict__ or getattr(cls, n) is not _FUSED_HOOKS[n]
-                       for n in names)
-
     def _kernel_consts(self):
         """What the compiled step needs besides the per-step arrays (built once)."""
         consts = getattr(self, "_consts", None)
@@ -458,11 +452,7 @@ class VoltCore(CompiledStepCore):
         ``speeds`` / ``ends`` (outside speeds and episode ends) and the
         ``mode_engine_rule`` of another supervisor take the hooks' composition.
         """
-        if self.state is None:
-            raise RuntimeError("call reset() before step()")
-        if speeds is not None or ends is not None \
-                or not self._hooks_are_fused(self._STEP_HOOKS):
-            self._made = None
+        if self._needs_hooks_step(speeds, ends):
             return super().step(actions, speeds=speeds, ends=ends)
         self._ends_outside = None
         kp, sup, levels, cycles, settings, bounds, n_route = self._kernel_consts()
@@ -551,8 +541,7 @@ _INFO_ROWS = tuple(
         "hvac_w", "unmet_power_w", "unmet_energy_j", "limit_hit", "soc_correction_j"))
 
 # VoltCore's hooks as defined above: the compiled step computes what they compute
-_FUSED_HOOKS = {name: getattr(VoltCore, name) for name in
-                VoltCore._STEP_HOOKS + ("vehicle_features", "make_demand", "wheel_demand_w")}
+VoltCore.fuse_hooks(("vehicle_features", "make_demand", "wheel_demand_w"))
 
 
 def build_volt_core(num_envs: int, options: VoltEnvOptions | None = None,

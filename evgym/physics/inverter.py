@@ -22,6 +22,31 @@ part), which by itself can fall below it at high speed: for the Bolt machine it
 gives up to ~760 W of AC power per amp at 8810 rpm, where 350 V allows at most
 ~470 W/A. The machine's own loss map keeps its current model (its coefficients
 are set against the published map with it); only the inverter sees the bound.
+
+At zero torque a production controller does not keep a PWM bridge switching
+(:func:`zero_torque_losses_w_k`, shared by the Volt's step and its EV2 split
+search). With the gates off, the six diodes of the bridge form a rectifier that
+conducts only once the machine's peak line-to-line back-EMF, sqrt(6) E (E the
+phase rms), exceeds V_dc. E is the magnet's no-load EMF, k_t w / 3 (from
+3 E I = T w at i_d = 0 with k_t = peak torque / rated current; for a machine that
+makes part of its torque by reluctance this is an upper bound, so the test is
+conservative). Below E = V_dc / sqrt(6) the bridge is gated off: no switching, no
+conduction, no "enabled" loss, no current, and the machine has its open-circuit
+loss only (:func:`~evgym.physics.machine.open_circuit_loss_w_k`). (The six-step
+limit sqrt(2) V_dc / pi is the highest fundamental the *switching* bridge can
+apply, 10 % above the diodes' threshold; an uncontrolled diode bridge starts
+conducting at the line-to-line peak, hence V_dc / sqrt(6).) Above it the bridge
+stays on and holds zero torque with the d-axis current that brings the terminal
+voltage back to the six-step limit, I_d = I_ch (1 - E_max / E), E_max =
+sqrt(2) V_dc / pi, I_ch = ``field_weakening_current_a`` (the characteristic
+current psi_m / L_d, the machine's d-axis current at infinite speed): the
+current of w (psi_m - L_d I_d) = E_max, resistance neglected. For the Volt's MGA
+(k_t 0.393 N*m/A) the gate-off limit is 1260 rad/s at 406 V, above its 1100 rad/s
+top speed (it lies below that only for V_dc < 353 V); for MGB (k_t 0.667) it is
+750 rad/s at 410 V. The open-circuit loss of a gated-off machine is drag on its
+shaft, paid by the drive unit; the vehicle books it at the bus as the loss of an
+enabled machine is (the difference, the efficiency of the path through the other
+machine, is not modelled).
 """
 
 from __future__ import annotations
@@ -31,8 +56,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from evgym.config import param
-from evgym.physics.compiled import broadcast_kernel, fmax, kernel
-from evgym.physics.machine import MachineParams, machine_loss_w, phase_current_a_k
+from evgym.physics.compiled import broadcast_kernel, fmax, inline_kernel, kernel
+from evgym.physics.machine import (
+    MachineParams,
+    machine_loss_w,
+    machine_loss_w_k,
+    open_circuit_loss_w_k,
+    phase_current_a_k,
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -49,6 +80,9 @@ class InverterParams:
 
 SIX_STEP_PHASE_RMS_PER_VDC = np.sqrt(2.0) / np.pi  # highest fundamental phase rms / V_dc
 MEAN_ABS_PER_RMS = 2.0 * np.sqrt(2.0) / np.pi  # mean |i| / rms of a sine, 0.900
+# highest back-EMF phase rms / V_dc at which a gated-off bridge's diodes stay blocked
+# (line-to-line peak sqrt(3) sqrt(2) E = V_dc)
+GATE_OFF_PHASE_RMS_PER_VDC = 1.0 / np.sqrt(6.0)
 
 
 def coefficients_from_datasheet(*, threshold_v: float, resistance_ohm: float,
@@ -118,6 +152,53 @@ def inverter_loss_w_k(constant_loss_w: float, linear_loss_w_per_a: float,
     return constant_loss_w + linear_loss_w_per_a * v_ratio * i + quadratic_loss_w_per_a2 * i * i
 
 
+@kernel
+def zero_torque_operation_k(torque_constant_nm_per_a: float, field_weakening_current_a: float,
+                            speed_radps: float, dc_voltage_v: float):
+    """(gated off, d-axis current A rms) of a machine held at zero torque (module doc)."""
+    e = torque_constant_nm_per_a * np.abs(speed_radps) / 3.0
+    v = fmax(dc_voltage_v, 0.0)
+    gated_off = e <= GATE_OFF_PHASE_RMS_PER_VDC * v
+    e_max = SIX_STEP_PHASE_RMS_PER_VDC * v
+    i_d = 0.0
+    if not gated_off and e > e_max:
+        i_d = field_weakening_current_a * (1.0 - e_max / fmax(e, 1e-12))
+    return gated_off, i_d
+
+
+@inline_kernel
+def zero_torque_losses_w_k(mr, ir, speed_radps: float, dc_voltage_v: float):
+    """(machine loss, inverter loss) W of a machine (MACHINE_ROW ``mr``) and its
+    inverter (INVERTER_ROW ``ir``) spinning at zero torque: open-circuit loss with the
+    bridge gated off, or plus the copper loss of the zero-torque d-axis current and
+    the enabled bridge's loss (module doc). Zero at standstill."""
+    w = np.abs(speed_radps)
+    if not w > 1e-6:
+        return 0.0, 0.0
+    gated_off, i_d = zero_torque_operation_k(mr[0], mr[2], w, dc_voltage_v)
+    loss = (open_circuit_loss_w_k(mr[4], mr[5], mr[6], mr[7], w)
+            + 3.0 * mr[3] * i_d * i_d) * mr[8]
+    if gated_off:
+        return loss, 0.0
+    v_max = 3.0 * SIX_STEP_PHASE_RMS_PER_VDC * fmax(dc_voltage_v, 1e-9)
+    i_ph = fmax(i_d, loss / v_max)
+    return loss, inverter_loss_w_k(ir[0], ir[1], ir[2], ir[3], i_ph, dc_voltage_v, True)
+
+
+@inline_kernel
+def drive_losses_w_k(mr, ir, speed_radps: float, torque_nm: float, dc_voltage_v: float):
+    """(machine loss, inverter loss) W of a machine and its inverter at (speed,
+    torque): the loss map with the bridge enabled under torque, else
+    :func:`zero_torque_losses_w_k`."""
+    if np.abs(torque_nm) > 1e-9:
+        loss = machine_loss_w_k(mr[0], mr[1], mr[2], mr[3], mr[4], mr[5], mr[6], mr[7], mr[8],
+                                speed_radps, torque_nm)
+        i_ph = inverter_phase_current_a_k(mr[0], mr[1], mr[2], speed_radps, torque_nm,
+                                          dc_voltage_v, loss)
+        return loss, inverter_loss_w_k(ir[0], ir[1], ir[2], ir[3], i_ph, dc_voltage_v, True)
+    return zero_torque_losses_w_k(mr, ir, speed_radps, dc_voltage_v)
+
+
 def _inverter_phase_current_a_e(kt, fw_speed, fw_current, speed_radps, torque_nm,
                                 dc_voltage_v, machine_loss_w):
     return inverter_phase_current_a_k(kt, fw_speed, fw_current, speed_radps, torque_nm,
@@ -130,8 +211,18 @@ def _inverter_loss_w_e(constant_loss_w, linear, quadratic, reference_v, phase_cu
                              phase_current_a, dc_voltage_v, enabled != 0.0)
 
 
+def _gated_off_e(kt, fw_current, speed_radps, dc_voltage_v):
+    return 1.0 if zero_torque_operation_k(kt, fw_current, speed_radps, dc_voltage_v)[0] else 0.0
+
+
+def _zero_torque_current_a_e(kt, fw_current, speed_radps, dc_voltage_v):
+    return zero_torque_operation_k(kt, fw_current, speed_radps, dc_voltage_v)[1]
+
+
 _INVERTER_CURRENT = broadcast_kernel(_inverter_phase_current_a_e, 7)
 _INVERTER_LOSS = broadcast_kernel(_inverter_loss_w_e, 7)
+_GATED_OFF = broadcast_kernel(_gated_off_e, 4)
+_ZERO_TORQUE_CURRENT = broadcast_kernel(_zero_torque_current_a_e, 4)
 
 
 def inverter_phase_current_a(machine: MachineParams, speed_radps, torque_nm, dc_voltage_v,
@@ -155,6 +246,38 @@ def inverter_loss_w(p: InverterParams, phase_current_a, dc_voltage_v, enabled):
     """Inverter loss (W >= 0); ``enabled`` False (machine idle) gives zero."""
     return _INVERTER_LOSS(p.constant_loss_w, p.linear_loss_w_per_a, p.quadratic_loss_w_per_a2,
                           p.reference_voltage_v, phase_current_a, dc_voltage_v, enabled)
+
+
+def gated_off(machine: MachineParams, speed_radps, dc_voltage_v) -> np.ndarray:
+    """Whether the bridge can be gated off with ``machine`` at zero torque: its no-load
+    back-EMF k_t w / 3 below the diodes' threshold V_dc / sqrt(6) (module doc)."""
+    return _GATED_OFF(machine.torque_constant_nm_per_a, machine.field_weakening_current_a,
+                      speed_radps, dc_voltage_v) != 0.0
+
+
+def zero_torque_current_a(machine: MachineParams, speed_radps, dc_voltage_v) -> np.ndarray:
+    """d-axis current (A rms) that holds ``machine`` at zero torque where the bridge must
+    stay on: zero up to the six-step voltage, then I_ch (1 - E_max / E) (module doc)."""
+    return _ZERO_TORQUE_CURRENT(machine.torque_constant_nm_per_a,
+                                machine.field_weakening_current_a, speed_radps, dc_voltage_v)
+
+
+def zero_torque_losses_w(machine: MachineParams, inverter: InverterParams, speed_radps,
+                         dc_voltage_v) -> tuple[np.ndarray, np.ndarray]:
+    """(machine loss, inverter loss) W of ``machine`` and ``inverter`` at zero torque
+    (:func:`zero_torque_losses_w_k`); a numpy reference over arrays."""
+    w = np.abs(np.asarray(speed_radps, dtype=float))
+    v = np.asarray(dc_voltage_v, dtype=float)
+    off = gated_off(machine, w, v)
+    i_d = zero_torque_current_a(machine, w, v)
+    spinning = w > 1e-6
+    m = machine
+    loss = np.where(spinning, (m.hysteresis_w_per_radps * w + m.eddy_w_per_radps2 * w ** 2
+                               + m.windage_w_per_radps3 * w ** 3 + m.constant_loss_w
+                               + 3.0 * m.stator_resistance_ohm * i_d ** 2) * m.loss_scale, 0.0)
+    i_ph = np.maximum(i_d, loss / (3.0 * SIX_STEP_PHASE_RMS_PER_VDC * np.maximum(v, 1e-9)))
+    inv = np.where(spinning & ~off, inverter_loss_w(inverter, i_ph, v, True), 0.0)
+    return loss, inv
 
 
 # Device data (typical values at Tj = 150 degC) of Semikron's 600 V trench IGBT3

@@ -24,6 +24,27 @@ which gives the two efficiency formulas of bolt_bev_model_validated eq. 23:
 
 The torque envelope is T_max(w) = min(T_peak, P_peak / w), symmetric for
 generating, and zero beyond the maximum speed.
+
+At zero torque (:func:`open_circuit_loss_w_k`; the inverter decides between
+gate-off and zero-torque current control, :mod:`evgym.physics.inverter`): with no
+stator current the machine loses iron, windage and the constant term only. The
+iron term is load-independent, and it is taken as it stands for the open-circuit
+(magnet-flux) iron loss, for this reason: physically the stator flux under load is
+psi^2 = psi_m^2 + (L_q i_q)^2 below field weakening, so the loaded iron loss rises
+above the open-circuit one with torque and meets it as T -> 0. The map's iron
+term, set against part-load efficiency targets, has no torque dependence, so the
+loaded map at T -> 0+ charges exactly that term; an open-circuit iron loss set to
+a fraction of it would make the loss jump at T = 0 (for the Volt's MGA the
+parameters' own numbers, the loaded voltage limit at ``field_weakening_speed_radps``
+~420 rad/s against the no-load limit ~1260-1390 rad/s, would put
+(L_q I_rated / psi_m)^2 near 8-10 and the fraction near 1/3 at the calibration's
+part load), and that jump would decide the Volt's EV1/EV2 choice (EV2 with a
+small MGA torque would pay ~3x MGA's iron loss of EV1) by an artefact of where the
+loaded map was calibrated. Splitting the iron term into a magnet part and an
+armature-reaction part (a load-dependent iron loss) is a re-fit of the loaded map,
+not done here. The present term therefore stands for the open-circuit iron loss;
+the missing armature-reaction iron loss under load is inside the loaded map's
+calibration.
 """
 
 from __future__ import annotations
@@ -121,6 +142,20 @@ def machine_loss_w_k(torque_constant_nm_per_a: float, field_weakening_speed_radp
     spinning = (w > 1e-6) or (np.abs(torque_nm) > 1e-9)
     const = constant_loss_w if spinning else 0.0
     return (copper + iron + windage + const) * loss_scale
+
+
+@kernel
+def open_circuit_loss_w_k(hysteresis_w_per_radps: float, eddy_w_per_radps2: float,
+                          windage_w_per_radps3: float, constant_loss_w: float,
+                          speed_radps: float) -> float:
+    """Loss of the machine spinning with no stator current (bridge gated off), before
+    ``loss_scale``: iron at the magnet flux, windage and the constant term (module
+    doc, "At zero torque"); zero at standstill."""
+    w = np.abs(speed_radps)
+    if not w > 1e-6:
+        return 0.0
+    return (hysteresis_w_per_radps * w + eddy_w_per_radps2 * w * w
+            + windage_w_per_radps3 * w ** 3.0 + constant_loss_w)
 
 
 def _max_torque_nm_e(peak_torque_nm, peak_power_w, max_speed_radps, speed_radps):

@@ -90,11 +90,7 @@ import numpy as np
 
 from evgym.config import param
 from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
-from evgym.physics.inverter import (
-    InverterParams,
-    inverter_loss_w_k,
-    inverter_phase_current_a_k,
-)
+from evgym.physics.inverter import InverterParams, drive_losses_w_k
 from evgym.physics.machine import MachineParams, machine_loss_w_k
 from evgym.physics.machine import max_torque_nm_k as machine_max_torque_nm_k
 
@@ -438,12 +434,6 @@ def _machine_max_k(mr, w: float) -> float:
 
 
 @inline_kernel
-def _inverter_loss_k(mr, ir, w: float, t: float, v_dc: float, machine_loss: float) -> float:
-    i_ph = inverter_phase_current_a_k(mr[0], mr[1], mr[2], w, t, v_dc, machine_loss)
-    return inverter_loss_w_k(ir[0], ir[1], ir[2], ir[3], i_ph, v_dc, np.abs(t) > 1e-9)
-
-
-@inline_kernel
 def jacobian_k(d, mode: int):
     """Scalar kernel of the mode's speed Jacobian: (e_c, a_c, b_c, e_e, a_e, b_e)."""
     k1, k2 = d[_K1], d[_K2]
@@ -522,13 +512,11 @@ def engine_torque_envelope_nm_k(d, engine_speed_radps: float) -> float:
 def _ev2_loss_k(ma, mb, ia, ib, has_inverters: bool, v_dc: float, w_a: float, w_b: float,
                 s: float, j_ac: float, j_bc: float, t_a: float) -> float:
     t_b = (s - j_ac * t_a) / j_bc
-    loss_a = _machine_loss_k(ma, w_a, t_a)
-    loss_b = _machine_loss_k(mb, w_b, t_b)
-    total = loss_a + loss_b
-    if has_inverters:
-        total = total + _inverter_loss_k(ma, ia, w_a, t_a, v_dc, loss_a)
-        total = total + _inverter_loss_k(mb, ib, w_b, t_b, v_dc, loss_b)
-    return total
+    if has_inverters:  # the vehicle's booking, gate-off at zero torque included
+        loss_a, inv_a = drive_losses_w_k(ma, ia, w_a, t_a, v_dc)
+        loss_b, inv_b = drive_losses_w_k(mb, ib, w_b, t_b, v_dc)
+        return loss_a + inv_a + loss_b + inv_b
+    return _machine_loss_k(ma, w_a, t_a) + _machine_loss_k(mb, w_b, t_b)
 
 
 @kernel

@@ -28,10 +28,13 @@ axle power that comes from the engine slowing down (its rotating energy) when a
 request falls faster than the machines can absorb, e.g. at steps well under 1 s;
 that shows as negative ``unmet_wheel_w`` too.
 
-Machines: their loss maps are booked whenever they spin or carry torque (the
+Machines: their losses are booked whenever they spin or carry torque (the
 road-load coefficients of this vehicle are derived from drag and rolling
 coefficients, not a coast-down with the drive unit turning, so nothing of the
-drive unit's loss is in them).
+drive unit's loss is in them): the loss map under torque; at zero torque (MGA in
+EV1) the open-circuit loss with the inverter gated off where the back-EMF is
+below the diodes' threshold, else with the zero-torque d-axis current and the
+enabled inverter (:mod:`evgym.physics.inverter`).
 
 Rotating energy: the drive unit's inertia torques (``inertia_power_w``) book
 I dw/dt within the step's mode. The change of its rotating kinetic energy over the
@@ -78,13 +81,8 @@ from evgym.physics.engine_thermal import (
     exhaust_gas_k,
     fuel_penalties_k,
 )
-from evgym.physics.inverter import (
-    INVERTER_ROW,
-    InverterParams,
-    inverter_loss_w_k,
-    inverter_phase_current_a_k,
-)
-from evgym.physics.machine import MACHINE_ROW, MachineParams, machine_loss_w_k
+from evgym.physics.inverter import INVERTER_ROW, InverterParams, drive_losses_w_k
+from evgym.physics.machine import MACHINE_ROW, MachineParams
 from evgym.physics.road_load import RoadLoadParams, road_forces_n
 from evgym.vehicles.bev import StepDemand
 
@@ -389,12 +387,11 @@ _N_INT = 5
 
 @inline_kernel
 def _machine_electrical_k(mr, ir, w: float, t: float, v_dc: float):
-    """(electrical power, machine loss, inverter loss) W of a machine and its inverter."""
-    active = (np.abs(w) > 1e-6) or (np.abs(t) > 1e-9)
-    loss = machine_loss_w_k(mr[0], mr[1], mr[2], mr[3], mr[4], mr[5], mr[6], mr[7], mr[8], w,
-                            t) if active else 0.0
-    i_ph = inverter_phase_current_a_k(mr[0], mr[1], mr[2], w, t, v_dc, loss)
-    inv = inverter_loss_w_k(ir[0], ir[1], ir[2], ir[3], i_ph, v_dc, active)
+    """(electrical power, machine loss, inverter loss) W of a machine and its inverter:
+    the loss map under torque; at zero torque the bridge gated off where the back-EMF
+    allows it, else zero-torque current control (:func:`evgym.physics.inverter.
+    drive_losses_w_k`)."""
+    loss, inv = drive_losses_w_k(mr, ir, w, t, v_dc)
     return t * w + loss + inv, loss, inv
 
 

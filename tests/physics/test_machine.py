@@ -15,9 +15,12 @@ import pytest
 from evgym.physics.inverter import (
     SIX_STEP_PHASE_RMS_PER_VDC,
     coefficients_from_datasheet,
+    gated_off,
     inverter_loss_w,
     inverter_phase_current_a,
     sized_igbt_coefficients,
+    zero_torque_current_a,
+    zero_torque_losses_w,
 )
 from evgym.physics.machine import (
     RPM_TO_RADPS,
@@ -318,3 +321,98 @@ def test_volt_tpim_maps_as_the_yaml_states(machine_key, inverter_key, peak, rpm,
     assert eff[k] == pytest.approx(peak, abs=0.001)
     assert ww[k] / RPM_TO_RADPS == pytest.approx(rpm, abs=200.0)
     assert float(np.median(eff[inside])) == pytest.approx(median, abs=0.001)
+
+
+# ------------------------------------------------------------- zero torque (gate-off)
+
+@pytest.mark.parametrize(("machine_key", "v_dc"), [("mga", 406.0), ("mgb", 410.0),
+                                                  ("mga", 330.0)])
+def test_gate_off_limit_is_the_diode_threshold(machine_key, v_dc):
+    """The bridge can be gated off up to the speed where the peak line-to-line no-load
+    EMF sqrt(6) k_t w / 3 reaches V_dc, and not above it."""
+    m = getattr(load_vehicle("volt"), machine_key)
+    w_lim = v_dc / np.sqrt(6.0) / (m.torque_constant_nm_per_a / 3.0)
+    w = np.array([0.0, 0.5, 0.999, 1.001, 1.5]) * w_lim
+    np.testing.assert_array_equal(gated_off(m, w, v_dc), [True, True, True, False, False])
+    np.testing.assert_array_equal(gated_off(m, -w, v_dc), gated_off(m, w, v_dc))
+
+
+def test_volt_mga_gates_off_up_to_its_top_speed_at_the_map_voltage():
+    """The module doc's numbers: MGA's gate-off limit at 406 V lies above its top speed
+    (so in EV1 it never needs zero-torque current there), MGB's at 410 V below its."""
+    p = load_vehicle("volt")
+    assert gated_off(p.mga, p.mga.max_speed_radps, 406.0)
+    assert not gated_off(p.mga, p.mga.max_speed_radps, 340.0)
+    assert not gated_off(p.mgb, 800.0, 410.0) and gated_off(p.mgb, 700.0, 410.0)
+
+
+def test_zero_torque_current_holds_the_six_step_voltage():
+    """Zero up to the six-step voltage; above it I_ch (1 - E_max / E), the current for
+    which w (psi_m - L_d I_d) = E_max with L_d = psi_m / I_ch."""
+    m = load_vehicle("volt").mgb
+    v_dc = 410.0
+    psi = m.torque_constant_nm_per_a / 3.0
+    w_six = SIX_STEP_PHASE_RMS_PER_VDC * v_dc / psi
+    w = np.array([0.5, 0.99, 1.01, 1.4]) * w_six
+    i_d = zero_torque_current_a(m, w, v_dc)
+    assert i_d[0] == 0.0 and i_d[1] == 0.0 and 0.0 < i_d[2] < 0.02 * m.field_weakening_current_a
+    l_d = psi / m.field_weakening_current_a
+    np.testing.assert_allclose(w[2:] * (psi - l_d * i_d[2:]), SIX_STEP_PHASE_RMS_PER_VDC * v_dc,
+                               rtol=1e-12)
+
+
+@pytest.mark.parametrize("machine_key", ["mga", "mgb"])
+def test_zero_torque_losses_gated_off_are_the_open_circuit_loss(machine_key):
+    """Gated off: no inverter loss, the machine's iron + windage + constant loss and no
+    copper loss, below the loss map's zero-torque value wherever the map injects
+    field-weakening current; at standstill nothing."""
+    p = load_vehicle("volt")
+    m = getattr(p, machine_key)
+    inv = p.tpim_a if machine_key == "mga" else p.tpim_b
+    w = np.linspace(0.0, 700.0, 15)
+    loss, inv_loss = zero_torque_losses_w(m, inv, w, 406.0)
+    assert np.all(gated_off(m, w, 406.0))
+    np.testing.assert_array_equal(inv_loss, 0.0)
+    open_circuit = np.where(w > 0, m.hysteresis_w_per_radps * w + m.eddy_w_per_radps2 * w ** 2
+                            + m.windage_w_per_radps3 * w ** 3 + m.constant_loss_w, 0.0)
+    np.testing.assert_allclose(loss, open_circuit, rtol=1e-12)
+    mapped = machine_loss_w(m, w, 0.0)
+    fw = w > m.field_weakening_speed_radps
+    assert np.all(loss[fw] < mapped[fw]) and np.allclose(loss[~fw & (w > 0)],
+                                                         mapped[~fw & (w > 0)], rtol=1e-12)
+
+
+def test_zero_torque_losses_above_the_gate_off_limit_keep_the_bridge_on():
+    p = load_vehicle("volt")
+    m, inv = p.mgb, p.tpim_b
+    w = np.array([800.0, 1000.0, 1200.0])
+    loss, inv_loss = zero_torque_losses_w(m, inv, w, 410.0)
+    i_d = zero_torque_current_a(m, w, 410.0)
+    assert np.all(inv_loss >= inv.constant_loss_w)
+    copper = loss / m.loss_scale - (m.hysteresis_w_per_radps * w + m.eddy_w_per_radps2 * w ** 2
+                                    + m.windage_w_per_radps3 * w ** 3 + m.constant_loss_w)
+    np.testing.assert_allclose(copper, 3.0 * m.stator_resistance_ohm * i_d ** 2, rtol=1e-9,
+                               atol=1e-9)
+
+
+def test_volt_step_books_the_gated_off_mga_in_ev1():
+    """In EV1 MGA spins at zero torque: the step books its open-circuit loss and no
+    TPIM-A loss (the Volt's pack voltage keeps it below the gate-off limit)."""
+    from evgym.vehicles.bev import StepDemand
+    from evgym.vehicles.volt import EV1, VoltControls, volt_step, warm_state
+
+    p = load_vehicle("volt")
+    n = 4
+    v = np.array([5.0, 15.0, 25.0, 40.0])
+    st = warm_state(p, n, soc=0.6)
+    d = StepDemand(v0_mps=v, v1_mps=v + 0.5, grade=np.zeros(n), ambient_c=np.full(n, 22.0),
+                   dt_s=1.0)
+    res, _ = volt_step(p, st, d, VoltControls(mode=np.full(n, EV1), engine_power_w=np.zeros(n),
+                                              regen_fraction=np.ones(n)))
+    assert np.all(res.mga_torque_nm == 0.0) and np.all(res.mga_speed_radps > 0.0)
+    np.testing.assert_array_equal(res.tpim_a_loss_w, 0.0)
+    w = res.mga_speed_radps
+    m = p.mga
+    np.testing.assert_allclose(res.mga_loss_w, m.hysteresis_w_per_radps * w
+                               + m.eddy_w_per_radps2 * w ** 2 + m.windage_w_per_radps3 * w ** 3
+                               + m.constant_loss_w, rtol=1e-12)

@@ -2,6 +2,13 @@
 
 Recorded once with the numpy implementation of the Volt step (commit 1a6693f, before
 the step was compiled); tests/test_volt_compiled.py holds the compiled step to it.
+Re-recorded once when the physics changed: a machine at zero torque gates its
+inverter off or holds zero torque with the d-axis current its back-EMF needs
+(evgym.physics.inverter.zero_torque_losses_w_k). Against the earlier file only rows
+with a machine at zero torque or in EV2 (whose loss-minimising split sees the same
+losses) changed (66-76 of 256 per case), and only in the machine/inverter losses
+and what follows from them (battery power, current, voltage, loss, SOC, temperature,
+refused charge), besides one EV2 row's MGA torque (the split's new optimum).
 Run from the repository root: ``python tests/data/volt_step/make_reference.py``.
 """
 

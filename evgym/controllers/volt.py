@@ -4,8 +4,14 @@ Behaviour reproduced from the thesis's mode analysis (volt_gen2_energy_thesis
 ch. 4.1, its ref. [17]):
 
 - charge depleting while SOC is above the charge-sustaining target (+ band): EV
-  only, EV1 (MGB alone) at light load, EV2 (both machines) when the axle torque or
-  power asked for is more than MGB alone gives comfortably; no fuel;
+  only, no fuel. Between EV1 (MGB alone; MGA spins unloaded, its inverter gated
+  off) and EV2 (both machines, the loss-minimising torque split) the supervisor
+  takes what a production controller takes: the mode that draws less battery
+  power for the same wheel demand, both evaluated with the vehicle's own step
+  (:func:`_ev_mode`; one batched physics call over the two), with a hysteresis
+  margin (``ev_switch_margin_w``) so that it does not chatter; EV2 wherever EV1
+  would leave demand unmet or the axle torque or power asked for is more than
+  MGB alone gives comfortably (the torque/power threshold, now the fallback);
 - charge sustaining at the bottom of the window: the engine starts when the power
   asked for is high or SOC falls below the band, and stops when the power is low
   and SOC is back above target (start/stop hysteresis, with a minimum on time, and
@@ -73,17 +79,57 @@ class VoltSupervisorParams:
     engine_power_rate_w_per_s: float = 3e3  # ASSUMPTION: engine power slew limit
     unmet_tolerance_w: float = 500.0  # leave the preferred ER mode if it misses more than this
     soc_floor_margin: float = 0.01  # start the engine at least this far above soc_min
+    # EV1 <-> EV2 only where the other EV mode draws at least this much less battery
+    # power (W) than the present one. ASSUMPTION: a switch costs the drive unit's
+    # aux-pump spike (~440 J electrical, evgym/physics/aux_pump.py), which the
+    # candidates' own steps already price for the switching step (~290 W at 1 s
+    # steps); the margin adds about the rest of the spike, so that a switch is made
+    # only for a saving that pays for it within a few seconds, and keeps the choice
+    # from flipping on demand noise. Not calibrated against GM's controller.
+    ev_switch_margin_w: float = 150.0
 
 
-def _ev_mode(p: VoltParams, demand: StepDemand, wheel_w, s: VoltSupervisorParams):
+_EV_MODES = np.array([EV1, EV2])
+
+
+def _ev2_heavy(p: VoltParams, demand: StepDemand, wheel_w, s: VoltSupervisorParams):
+    """The torque/power threshold: the axle torque or power asked for is more than
+    MGB alone gives comfortably."""
     r = p.drive_unit.wheel_radius_m
     w_ax = demand.v_mean_mps / r
     w_b = p.drive_unit.mgb_ratio_ev * w_ax
     t_axle = np.where(w_ax > 1e-6, wheel_w / np.maximum(w_ax, 1e-6), 0.0)
     ev1_axle_max = machine.max_torque_nm(p.mgb, w_b) * p.drive_unit.mgb_ratio_ev
-    heavy = (t_axle > s.ev2_torque_fraction * ev1_axle_max) | (
+    return (t_axle > s.ev2_torque_fraction * ev1_axle_max) | (
         wheel_w > s.ev2_power_fraction * p.mgb.peak_power_w)
-    return np.where(heavy, EV2, EV1)
+
+
+def _ev_choice(prev_mode, heavy, batt_w, unmet_w, tol_w, margin_w):
+    """EV1 or EV2 from the candidates' battery power and unmet power (columns EV1,
+    EV2): the one that meets demand where only one does (by more than ``tol_w``);
+    EV2 where the threshold says heavy; else the lower battery power, leaving the
+    present EV mode only for a saving above ``margin_w``. Elementwise over arrays."""
+    p1, p2 = batt_w[..., 0], batt_w[..., 1]
+    u1, u2 = unmet_w[..., 0], unmet_w[..., 1]
+    by_power = np.where(prev_mode == EV2, np.where(p1 < p2 - margin_w, EV1, EV2),
+                        np.where(prev_mode == EV1, np.where(p2 < p1 - margin_w, EV2, EV1),
+                                 np.where(p2 < p1, EV2, EV1)))
+    return np.where(u1 > u2 + tol_w, EV2,
+                    np.where(u2 > u1 + tol_w, EV1, np.where(heavy, EV2, by_power)))
+
+
+def _ev_mode(p: VoltParams, state: VoltState, demand: StepDemand, wheel_w,
+             s: VoltSupervisorParams):
+    """EV1 or EV2 for every vehicle (module doc): both evaluated for the same demand
+    with the vehicle's step, in one batched physics call, then :func:`_ev_choice`."""
+    n, k = wheel_w.shape[0], len(_EV_MODES)
+    controls = VoltControls(mode=np.tile(_EV_MODES, n), engine_power_w=np.zeros(n * k),
+                            regen_fraction=np.ones(n * k))
+    res, _ = volt_step(map_param_leaves(p, lambda a: np.repeat(a, k, axis=0)),
+                       repeat_rows(state, k), repeat_rows(demand, k), controls)
+    return _ev_choice(state.mode, _ev2_heavy(p, demand, wheel_w, s),
+                      res.batt_power_w.reshape(n, k), res.unmet_power_w.reshape(n, k),
+                      s.unmet_tolerance_w, s.ev_switch_margin_w)
 
 
 def _wheel_power_w(p: VoltParams, demand: StepDemand):
@@ -157,7 +203,7 @@ def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
 
     n = soc.shape[0]
     er_mode = er_mode_by_speed(p, state, demand, p_e, engine_on, s)
-    mode = np.where(engine_on, er_mode, _ev_mode(p, demand, wheel, s))
+    mode = np.where(engine_on, er_mode, _ev_mode(p, state, demand, wheel, s))
     return VoltControls(mode=mode.astype(np.int64), engine_power_w=np.where(engine_on, p_e, 0.0),
                         regen_fraction=np.ones(n))
 
@@ -216,7 +262,7 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
 
 SUPERVISOR_ROW = tuple(f.name for f in dataclasses.fields(VoltSupervisorParams))
 (_EV2_T, _EV2_P, _ON_P, _OFF_P, _MIN_ON, _SOC_GAIN, _E_MIN, _LER_V, _HER_V, _FER_P, _PT_EFF,
- _RATE, _UNMET_TOL, _FLOOR) = range(len(SUPERVISOR_ROW))
+ _RATE, _UNMET_TOL, _FLOOR, _EV_MARGIN) = range(len(SUPERVISOR_ROW))
 
 
 def supervisor_row(s: VoltSupervisorParams | None = None) -> np.ndarray:
@@ -303,7 +349,40 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
     ev1_axle_max = machine_max_torque_nm_k(mb[9], mb[10], mb[11], w_b) * (
         (1.0 + d[du._K2]) * d[du._FD])
     heavy = (t_axle > sup[_EV2_T] * ev1_axle_max) or (wheel > sup[_EV2_P] * mb[10])
-    return (EV2 if heavy else EV1), 0.0, wheel, loads
+    p1, p2, u1, u2 = 0.0, 0.0, 0.0, 0.0
+    for j in range(2):
+        m = EV1 + j
+        vk.volt_step_row(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
+                         pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor,
+                         v0_mps, v1_mps, grade, ambient_c, dt, soc, rc1_v, rc2_v, temp_c,
+                         prev_mode, engine_on, engine_speed, engine_torque, coolant_c,
+                         catalyst_c, time_since_switch_s, m, 0.0, 1.0, True, scratch,
+                         scratch_state, scratch_int, 0)
+        pw = scratch[vk._O_BP, 0]
+        unmet = scratch[vk._O_UW, 0] + fmax(scratch[vk._O_UB, 0], 0.0)
+        if j == 0:
+            p1, u1 = pw, unmet
+        else:
+            p2, u2 = pw, unmet
+    return _ev_choice_k(prev_mode, heavy, p1, p2, u1, u2, sup[_UNMET_TOL],
+                        sup[_EV_MARGIN]), 0.0, wheel, loads
+
+
+@kernel
+def _ev_choice_k(prev_mode: int, heavy: bool, p1: float, p2: float, u1: float, u2: float,
+                 tol_w: float, margin_w: float) -> int:
+    """Scalar kernel of :func:`_ev_choice`."""
+    if u1 > u2 + tol_w:
+        return EV2
+    if u2 > u1 + tol_w:
+        return EV1
+    if heavy:
+        return EV2
+    if prev_mode == EV2:
+        return EV1 if p1 < p2 - margin_w else EV2
+    if prev_mode == EV1:
+        return EV2 if p2 < p1 - margin_w else EV1
+    return EV2 if p2 < p1 else EV1
 
 
 @kernel

@@ -77,9 +77,16 @@ mga:
   eddy_w_per_radps2: 0.0013      # iron, eddy: 0.23 kW at 4000 rpm, 1.57 kW at 10,500 rpm
   windage_w_per_radps3: 2.0e-7   # windage: 0.27 kW at 10,500 rpm
   constant_loss_w: 30.0          # ASSUMPTION: resolver, bearing seals
-  field_weakening_speed_radps: 420.0   # ASSUMPTION: ~4000 rpm, just above base speed (3885 rpm)
-  field_weakening_current_a: 150.0     # ASSUMPTION: d-axis current towards infinite speed
+  field_weakening_speed_radps: 420.0   # ASSUMPTION: ~4000 rpm, just above base speed (3885 rpm); the loaded map's field-weakening onset (at zero torque the inverter model uses the no-load EMF instead)
+  field_weakening_current_a: 150.0     # ASSUMPTION: d-axis current towards infinite speed (the characteristic current psi_m / L_d; also sets the zero-torque d-axis current above the six-step voltage)
   rotor_inertia_kgm2: 0.025      # ASSUMPTION: rotor + PG1 sun (~10 kg, ~0.07 m radius)
+  # At zero torque (EV1, where MGA spins with the PG1 sun): no-load EMF k_t w / 3
+  # (0.131 V per rad/s, phase rms) stays below the gate-off limit V_dc / sqrt(6) up to
+  # 1260 rad/s at 406 V, above max_speed_radps (it falls below only for V_dc < 353 V):
+  # TPIM-A is gated off and MGA has its open-circuit loss, the iron, windage and
+  # constant terms above (no copper). The iron terms stand for the magnet-flux iron
+  # loss as they are: evgym/physics/machine.py says why, evgym/physics/inverter.py
+  # gives the gate-off physics.
 
 mgb:
   # Motor-generator B: NdFeB magnets, distributed bar-wound stator ([Thesis] Table 3.9).
@@ -99,6 +106,10 @@ mgb:
   field_weakening_speed_radps: 330.0   # ASSUMPTION: ~3150 rpm, just above base speed (2967 rpm)
   field_weakening_current_a: 200.0     # ASSUMPTION
   rotor_inertia_kgm2: 0.03       # ASSUMPTION: rotor + PG2 sun (~11 kg, ~0.075 m radius)
+  # At zero torque (rare: MGB carries the traction torque in EV1/EV2 and works in
+  # every ER mode): gated off below its no-load gate-off limit, 750 rad/s
+  # (7200 rpm) at 410 V (k_t w / 3 = V_dc / sqrt(6)); above it TPIM-B stays on with
+  # the d-axis current that holds the six-step voltage (0 up to 830 rad/s).
 
 tpim_a:
   # TPIM-A (inverter of MGA). GM's map ([Thesis] Fig. 3.16, from its ref. [33]) is not
@@ -109,7 +120,7 @@ tpim_a:
   # MGA's 300 A. Linear 2.30 + 4.41 x 406/350 = 7.4 W/A at 406 V, quadratic
   # 3 x 1.3 mOhm x 600/675 = 0.0035 W/A^2. With MGA's loss model: peak 97.8 % (10,500
   # rpm / 44 N*m, 406 V), median 94.8 % over the motoring envelope.
-  constant_loss_w: 25.0          # ASSUMPTION: gate drive, control (smaller bridge than the Bolt's 60 W)
+  constant_loss_w: 25.0          # ASSUMPTION: gate drive, control (smaller bridge than the Bolt's 60 W); while enabled: zero with MGA at zero torque and the bridge gated off (EV1)
   linear_loss_w_per_a: 7.4
   quadratic_loss_w_per_a2: 0.0035
   reference_voltage_v: 406.0     # [Thesis] Fig. 3.16: TPIM-A map given at 406 V

@@ -12,8 +12,10 @@ import pytest
 
 from evgym.controllers.volt import (
     VoltSupervisorParams,
+    _ev2_heavy,
     _ev_choice,
     _ev_choice_k,
+    _wheel_power_w,
     supervisor_row,
     volt_supervisor,
     volt_supervisor_k,
@@ -136,14 +138,21 @@ def test_compiled_supervisor_mode_equals_numpy(sup):
     scratch_state = np.empty((vk._N_STATE, 1))
     scratch_int = np.empty((vk._N_INT, 1), dtype=np.int64)
     b = st.battery
-    got = [volt_supervisor_k(kp.rows[0], kp.ev2_grid, kp.wot_speed, kp.wot_torque, kp.ool_power,
-                             kp.ool_speed, kp.pen_dt, kp.pen_dw, kp.pen_table, kp.ocv_soc,
-                             kp.ocv_cell_v, kp.rc_soc, kp.r_soc_factor, kp.c_soc_factor, row,
-                             cs.target_soc, cs.band_soc, v0[i], v1[i], 0.0, 22.0, 1.0,
-                             b.soc[i], b.v1_v[i], b.v2_v[i], b.temp_c[i], int(st.mode[i]),
-                             bool(st.engine_on[i]), st.engine_speed_radps[i],
-                             st.engine_torque_nm[i], st.coolant_c[i], st.catalyst_c[i],
-                             st.time_since_switch_s[i], scratch, scratch_state,
-                             scratch_int)[0] for i in range(n)]
-    np.testing.assert_array_equal(got, want)
+
+    def kernel_mode(i, *ev_choice):
+        return volt_supervisor_k(
+            kp.rows[0], kp.ev2_grid, kp.wot_speed, kp.wot_torque, kp.ool_power, kp.ool_speed,
+            kp.pen_dt, kp.pen_dw, kp.pen_table, kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc,
+            kp.r_soc_factor, kp.c_soc_factor, row, cs.target_soc, cs.band_soc, v0[i], v1[i],
+            0.0, 22.0, 1.0, b.soc[i], b.v1_v[i], b.v2_v[i], b.temp_c[i], int(st.mode[i]),
+            bool(st.engine_on[i]), st.engine_speed_radps[i], st.engine_torque_nm[i],
+            st.coolant_c[i], st.catalyst_c[i], st.time_since_switch_s[i], scratch,
+            scratch_state, scratch_int, *ev_choice)[0]
+
+    np.testing.assert_array_equal([kernel_mode(i) for i in range(n)], want)
     assert {EV1, EV2} <= set(want)
+    # without the EV choice (the env's "mode" action, which uses only the power): the
+    # threshold rule alone
+    heavy = _ev2_heavy(VOLT, d, _wheel_power_w(VOLT, d), sup)
+    np.testing.assert_array_equal([kernel_mode(i, False) for i in range(n)],
+                                  np.where(heavy, EV2, EV1))

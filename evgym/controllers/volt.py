@@ -279,11 +279,13 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
                       rc2_v: float, temp_c: float, prev_mode: int, engine_on: bool,
                       engine_speed: float, engine_torque: float, coolant_c: float,
                       catalyst_c: float, time_since_switch_s: float, scratch, scratch_state,
-                      scratch_int):
+                      scratch_int, ev_choice: bool = True):
     """Scalar kernel of :func:`volt_supervisor`: (mode, engine power W, wheel power W,
     bus loads W) of one vehicle (parameter row ``q`` and tables as
     :func:`evgym.vehicles.volt.volt_step_row` takes them); ``scratch*``: one-column
-    arrays for the ER-mode candidates' steps."""
+    arrays for the ER-mode candidates' steps. ``ev_choice`` False: with the engine
+    off, the EV mode by the torque/power threshold alone, without stepping the two
+    EV candidates (for callers that use only the power, which is zero then)."""
     d = q[vk._DU:vk._DU + vk._DU_N]
     mb = q[vk._MB:vk._MB + vk._M_N]
     er = q[vk._EN:vk._EN + vk._EN_N]
@@ -349,6 +351,8 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
     ev1_axle_max = machine_max_torque_nm_k(mb[9], mb[10], mb[11], w_b) * (
         (1.0 + d[du._K2]) * d[du._FD])
     heavy = (t_axle > sup[_EV2_T] * ev1_axle_max) or (wheel > sup[_EV2_P] * mb[10])
+    if not ev_choice:
+        return (EV2 if heavy else EV1), 0.0, wheel, loads
     p1, p2, u1, u2 = 0.0, 0.0, 0.0, 0.0
     for j in range(2):
         m = EV1 + j

@@ -143,7 +143,7 @@ def volt_env_step_k(rows, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt
                 settings[C_TARGET_SOC], settings[C_BAND_SOC], v0, v1, g, a, dt, soc[i],
                 rc1_v[i], rc2_v[i], temp_c[i], prev_mode[i], engine_on[i], engine_speed[i],
                 engine_torque[i], coolant_c[i], catalyst_c[i], time_since_switch_s[i], scratch,
-                scratch_state, scratch_int)
+                scratch_state, scratch_int, False)
             power = mode_engine_power_w_k(sup, settings[C_TARGET_SOC], settings[C_ENGINE_MAX_W],
                                           soc[i], rule_w, wheel_w, loads_w,
                                           settings[C_MIN_POWER_W])

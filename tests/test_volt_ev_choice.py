@@ -114,7 +114,7 @@ def test_hysteresis_margin_keeps_the_present_ev_mode():
     st = _state(EV2, 1)
     (p1, _), (p2, _) = _both(st, d)  # p1 includes the switch's pump spike
     saving = p2[0] - p1[0]
-    assert 150.0 < saving < 2e3
+    assert VoltSupervisorParams().ev_switch_margin_w < saving < 2e3
     assert volt_supervisor(VOLT, st, d).mode[0] == EV1
     keep = dataclasses.replace(VoltSupervisorParams(), ev_switch_margin_w=saving + 1.0)
     assert volt_supervisor(VOLT, st, d, keep).mode[0] == EV2

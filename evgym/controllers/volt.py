@@ -81,12 +81,13 @@ class VoltSupervisorParams:
     soc_floor_margin: float = 0.01  # start the engine at least this far above soc_min
     # EV1 <-> EV2 only where the other EV mode draws at least this much less battery
     # power (W) than the present one. ASSUMPTION: a switch costs the drive unit's
-    # aux-pump spike (~440 J electrical, evgym/physics/aux_pump.py), which the
-    # candidates' own steps already price for the switching step (~290 W at 1 s
-    # steps); the margin adds about the rest of the spike, so that a switch is made
-    # only for a saving that pays for it within a few seconds, and keeps the choice
-    # from flipping on demand noise. Not calibrated against GM's controller.
-    ev_switch_margin_w: float = 150.0
+    # aux-pump spike (~440 J electrical, evgym/physics/aux_pump.py), of which the
+    # candidates' own steps already price the switching step's share (~290 J at 1 s
+    # steps); the margin spreads the rest (~150 J, in the 2 s after) over a dwell of
+    # ~3 s, so that a switch is made only for a saving that pays for the whole spike,
+    # and keeps the choice from flipping on demand noise. Not calibrated against
+    # GM's controller.
+    ev_switch_margin_w: float = 50.0
 
 
 _EV_MODES = np.array([EV1, EV2])

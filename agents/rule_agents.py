@@ -119,7 +119,7 @@ def power_follower(params: VoltParams, state: VoltState, demand: StepDemand,
                    pf: PowerFollowerParams | None = None) -> VoltControls:
     """Thermostat / power-follower supervisor of the Volt, batched.
 
-    - charge depleting (SOC >= target + band): EV only (EV1/EV2 by load, as the
+    - charge depleting (SOC >= target + band): EV only (EV1/EV2 by battery power, as the
       rule-based supervisor);
     - thermostat: the engine starts when SOC falls below ``target - band`` (but at
       least ``soc_floor_margin`` above ``soc_min``) or the wheel power exceeds
@@ -152,7 +152,7 @@ def power_follower(params: VoltParams, state: VoltState, demand: StepDemand,
            + s.soc_gain_w * (cs.target_soc - soc))
     p_e = np.clip(p_e, s.engine_min_power_w, p.drive_unit.engine_max_power_w)
     er = er_mode_by_speed(p, state, demand, p_e, engine_on, s.modes)
-    mode = np.where(engine_on, er, _ev_mode(p, demand, wheel, s.modes))
+    mode = np.where(engine_on, er, _ev_mode(p, state, demand, wheel, s.modes))
     n = soc.shape[0]
     return VoltControls(mode=mode.astype(np.int64), engine_power_w=np.where(engine_on, p_e, 0.0),
                         regen_fraction=np.ones(n))

@@ -180,6 +180,47 @@ def test_cs_ends_near_target(name):
     assert s["fuel_g"] > 0.0 and s["engine_starts"] >= 1
 
 
+@pytest.mark.parametrize("cold", [True, False], ids=["cold", "warm"])
+@pytest.mark.parametrize("name", CYCLES)
+def test_cs_ends_within_the_j1711_window(name, cold):
+    """Issue 24: the supervisor sustains charge on every bundled cycle, warm and cold:
+    |net battery energy change| / fuel energy within SAE J1711's 1 %."""
+    s = run(name, "cs", cold=cold).summary()
+    corr = s["soc_correction"]
+    assert abs(corr["net_energy_change_ratio"]) <= 0.01, corr
+    assert corr["within_j1711_tolerance"]
+
+
+def test_catalyst_heating_after_a_cold_start():
+    """Issue 24: from the first start to light-off the engine runs at the ECU's
+    catalyst-heating speed floor (in the speed-free modes) and at the supervisor's
+    low catalyst-heating load; without the floor it runs slower at that load."""
+    from evgym.controllers.volt import VoltSupervisorParams
+
+    p, s = volt(), VoltSupervisorParams()
+    t = run("udds", "cs", cold=True).trace
+    k0 = int(np.argmax(t["engine_started"][:, 0]))
+    k_lit = int(np.argmax(t["catalyst_c"][:, 0] >= p.penalties.catalyst_light_off_c))
+    assert k_lit > k0 + 5
+    heat = slice(k0, k_lit)
+    on = t["engine_on"][heat, 0].astype(bool)
+    free = on & np.isin(t["mode"][heat, 0], (LER, HER))
+    assert free.sum() >= 5
+    floor = p.penalties.catalyst_heating_speed_radps
+    assert np.all(t["engine_speed_radps"][heat, 0][free] >= floor - 1e-6)
+    assert np.all(t["engine_power_w"][heat, 0][on] <= s.catalyst_heating_power_w + 1e-6)
+    # the same requests without the floor: the optimal line is slower at these loads
+    from evgym.vehicles.volt import engine_request
+
+    w_ax = np.full(free.sum(), 5.0)
+    power = t["engine_power_w"][heat, 0][free]
+    w_cold, t_cold = engine_request(p, np.full(free.sum(), LER), w_ax, power,
+                                    catalyst_c=np.full(free.sum(), 50.0))
+    w_lit, _ = engine_request(p, np.full(free.sum(), LER), w_ax, power)
+    assert np.all(w_cold >= floor - 1e-6) and np.all(w_lit < floor)
+    np.testing.assert_allclose(w_cold * t_cold, power, rtol=1e-9)
+
+
 @pytest.mark.parametrize("ambient_c", [-7.0, 35.0])
 def test_cs_sustains_with_the_hvac_load(ambient_c):
     """The supervisor's engine request covers the heater / AC load too. At -7 degC

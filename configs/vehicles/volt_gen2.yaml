@@ -296,6 +296,7 @@ penalties:                          # [Thesis] Fig. 3.4 flow chart; each term se
   cranking_min_coolant_c: -40.0
   cranking_ref_speed_radps: 125.663706   # 1200 rpm
   cranking_speed_sensitivity: 0.5   # ASSUMPTION: +50 % fuel per +100 % start speed (higher start speed: more, Fig. 4.16)
+  catalyst_heating_speed_radps: 146.608  # ASSUMPTION: 1400 rpm floor while the TWC is below light-off ([Thesis] 3.2.1.8: "engine initially runs at higher speed to heat up TWC")
 
 regen:
   cutoff_speed_mps: 1.389     # generic_ev_energy_model: 5 km/h

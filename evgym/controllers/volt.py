@@ -6,13 +6,27 @@ ch. 4.1, its ref. [17]):
 - charge depleting while SOC is above the charge-sustaining target (+ band): EV
   only, EV1 (MGB alone) at light load, EV2 (both machines) when the axle torque or
   power asked for is more than MGB alone gives comfortably; no fuel;
-- charge sustaining at the bottom of the window: the engine starts when the power
-  asked for is high or SOC falls below the band, and stops when the power is low
-  and SOC is back above target (start/stop hysteresis, with a minimum on time, and
+- charge sustaining at the bottom of the window, as a production CS strategy holds
+  the battery in a band (issue 24): the rules regulate the SOC plus the kinetic
+  energy that regeneration returns when the car stops (``regen_recovery``, a
+  speed-dependent target), so a cycle ends at the target and not above it by its
+  last stop. The engine starts when the wheel power is high (a threshold that
+  rises as the SOC is above target: the battery covers more of the peaks) or the
+  SOC falls ``start_soc_margin`` below target, and stops when the power is low and
+  the SOC is back at target (start/stop hysteresis, with a minimum on time, and
   never before the catalyst has lit off);
-  while it runs it sits on its optimal operating line at the power the vehicle
-  needs (wheels, 12 V accessories and HVAC) plus a charging term proportional to
-  the SOC error;
+  while it runs it delivers the power the vehicle needs (wheels / an efficiency
+  estimate, 12 V accessories and HVAC) plus a charging term proportional to the SOC
+  error, corrected once by the physics of the chosen mode, so that the battery
+  gives only the charging term (no SOC offset from a wrong efficiency estimate);
+  its power rises at most ``engine_power_rate_w_per_s`` and falls at most
+  ``engine_power_fall_rate_w_per_s`` (a torque decrease needs no air-path lead),
+  and it idles instead of charging while the car brakes with the SOC at target;
+- catalyst heating after a cold start: until light-off the engine's load is capped
+  at ``catalyst_heating_power_w`` (low engine-out emissions while the catalyst
+  does not convert) and the ECU holds its speed up
+  (``penalties.catalyst_heating_speed_radps`` in the engine request, thesis
+  3.2.1.8); the battery covers the rest of the demand;
 - extended-range mode by speed and load: LER (input split) at low to mid speed,
   FER (fixed ratio) at mid speed for moderate loads where its fixed engine speed is
   in range, HER (compound split) at high cruising speed; where that mode would
@@ -20,8 +34,14 @@ ch. 4.1, its ref. [17]):
   meets it best, found with one batched physics call over the three ER modes.
 
 Every threshold below is an ASSUMPTION (the supervisory calibration is GM's and not
-published); they are set from the speed bands the thesis's mode timelines show,
-not fitted to any fuel result.
+published); the mode bands are set from the speed bands the thesis's mode
+timelines show, not fitted to any fuel result. The charge-sustaining gains
+(``soc_gain_w``, ``start_soc_margin``, the power rate limits) are a supervisory
+calibration, chosen from a small grid so that the supervisor ends UDDS, HWFET,
+US06 and WLTC 3b, warm and cold, within SAE J1711's 1 % net-energy-change window
+(what a production calibration must meet), not fitted to any fuel result;
+``regen_recovery`` is a physical estimate (wheel-to-pack regeneration ~0.7-0.8
+times the share of kinetic energy not spent on road load in a stop).
 """
 
 from __future__ import annotations
@@ -64,7 +84,7 @@ class VoltSupervisorParams:
     engine_on_power_w: float = 20e3  # CS: start the engine above this wheel power
     engine_off_power_w: float = 6e3  # CS: allow a stop below this wheel power
     min_on_time_s: float = 10.0  # CS: minimum engine run time once started
-    soc_gain_w: float = 400e3  # CS: charging power per unit SOC below target (4 kW per %)
+    soc_gain_w: float = 1e6  # CS: charging power per unit SOC below target (10 kW per %)
     engine_min_power_w: float = 4e3  # CS: lowest power asked of a running engine
     ler_max_speed_mps: float = 11.1  # LER below 40 km/h
     her_min_speed_mps: float = 19.4  # HER above 70 km/h
@@ -73,6 +93,11 @@ class VoltSupervisorParams:
     engine_power_rate_w_per_s: float = 3e3  # ASSUMPTION: engine power slew limit
     unmet_tolerance_w: float = 500.0  # leave the preferred ER mode if it misses more than this
     soc_floor_margin: float = 0.01  # start the engine at least this far above soc_min
+    engine_power_fall_rate_w_per_s: float = 15e3  # ASSUMPTION: engine power fall limit
+    engine_on_power_per_soc_w: float = 1e6  # CS: start threshold +10 kW per % SOC above target
+    catalyst_heating_power_w: float = 8e3  # ASSUMPTION: engine power cap until light-off
+    regen_recovery: float = 0.6  # ASSUMPTION: share of kinetic energy regen returns to the pack
+    start_soc_margin: float = 0.003  # CS: start the engine this far below the target SOC
 
 
 def _ev_mode(p: VoltParams, demand: StepDemand, wheel_w, s: VoltSupervisorParams):
@@ -132,34 +157,65 @@ def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
     cs = p.charge_sustaining
     in_cs = soc < cs.target_soc + cs.band_soc
     on_time = np.where(state.engine_on, state.time_since_switch_s, 0.0)
+    # the SOC the rules regulate: the stored charge plus the kinetic energy that
+    # regeneration returns when the car stops (a production CS strategy's
+    # speed-dependent target), so a cycle ends at the target, not above it by its
+    # last stop
+    soc_reg = soc + (s.regen_recovery * 0.5 * p.road.equivalent_mass_kg * demand.v1_mps ** 2
+                     / (3600.0 * p.battery.nominal_energy_wh))
     # start before the battery reaches the bottom of its window, where it can no
-    # longer discharge
-    soc_start = np.maximum(cs.target_soc - cs.band_soc, p.battery.soc_min + s.soc_floor_margin)
-    want_on = (wheel > s.engine_on_power_w) | (soc < soc_start)
+    # longer discharge; above the target the battery covers more of the peaks
+    soc_start = np.maximum(cs.target_soc - np.minimum(cs.band_soc, s.start_soc_margin),
+                           p.battery.soc_min + s.soc_floor_margin)
+    on_power = s.engine_on_power_w + s.engine_on_power_per_soc_w * np.maximum(
+        soc_reg - cs.target_soc, 0.0)
+    want_on = (wheel > on_power) | (soc_reg < soc_start)
     # a started engine is not stopped before its catalyst has lit off (emissions: the
     # ECU's catalyst warm-up, volt_gen2_energy_thesis 3.2.1.6)
     lit = state.catalyst_c >= p.penalties.catalyst_light_off_c
-    may_stop = (wheel < s.engine_off_power_w) & (soc >= cs.target_soc) & (
+    may_stop = (wheel < s.engine_off_power_w) & (soc_reg >= cs.target_soc) & (
         on_time >= s.min_on_time_s) & lit
     engine_on = in_cs & np.where(state.engine_on, ~may_stop, want_on)
 
     loads = bus_loads_w(p, demand.ambient_c)
-    p_e = (np.maximum(wheel, 0.0) / s.powertrain_efficiency + loads
-           + s.soc_gain_w * (cs.target_soc - soc))
-    p_e = np.clip(p_e, s.engine_min_power_w, p.drive_unit.engine_max_power_w)
+    charge_w = s.soc_gain_w * (cs.target_soc - soc_reg)
+    # lowest power of a running engine; while the car brakes and the battery needs no
+    # charge it idles instead (regeneration charges the battery)
+    e_min = np.where((wheel < 0.0) & (charge_w <= 0.0), 0.0, s.engine_min_power_w)
+    p_e = np.maximum(wheel, 0.0) / s.powertrain_efficiency + loads + charge_w
+    p_e = np.clip(p_e, e_min, p.drive_unit.engine_max_power_w)
+    er_mode, bus_w = _er_mode_and_bus_w(p, state, demand, p_e, engine_on, s)
+    # the estimate above leaves the bus with what the drive unit's losses make of it;
+    # one correction from the physics of the chosen mode (slope -1: a watt more at the
+    # engine is about a watt less from the battery) aims the battery at the charging
+    # power, so the SOC settles at the target instead of an offset from it
+    p_e = p_e + np.where(engine_on, bus_w + charge_w, 0.0)
+    p_e = np.clip(p_e, e_min, p.drive_unit.engine_max_power_w)
+    # catalyst heating after a cold start: a low load until light-off (the ECU holds
+    # the speed up, evgym.vehicles.volt.engine_request); the battery covers the rest
+    p_e = np.where(lit, p_e, np.minimum(p_e, s.catalyst_heating_power_w))
     # a running engine's power is rate limited (smooth operation: fewer and smaller
-    # transients, the battery buffers the rest); the limit lifts when demand would go
-    # unmet by more than the battery can cover
+    # transients, the battery buffers the rest); it may fall faster than it rises
     p_prev = state.engine_speed_radps * state.engine_torque_nm
-    step = s.engine_power_rate_w_per_s * demand.dt_s
-    p_lim = np.clip(p_e, p_prev - step, p_prev + step)
-    p_e = np.where(state.engine_on, np.maximum(p_lim, s.engine_min_power_w), p_e)
+    p_lim = np.clip(p_e, p_prev - s.engine_power_fall_rate_w_per_s * demand.dt_s,
+                    p_prev + s.engine_power_rate_w_per_s * demand.dt_s)
+    p_e = np.where(state.engine_on, np.maximum(p_lim, e_min), p_e)
 
     n = soc.shape[0]
-    er_mode = er_mode_by_speed(p, state, demand, p_e, engine_on, s)
     mode = np.where(engine_on, er_mode, _ev_mode(p, demand, wheel, s))
     return VoltControls(mode=mode.astype(np.int64), engine_power_w=np.where(engine_on, p_e, 0.0),
                         regen_fraction=np.ones(n))
+
+
+def _preferred_er_mode(p: VoltParams, demand: StepDemand, p_e, s: VoltSupervisorParams):
+    v = demand.v_mean_mps
+    w_ax = v / p.drive_unit.wheel_radius_m
+    w_fer = p.drive_unit.fer_engine_ratio * w_ax
+    fer_ok = ((w_fer >= p.drive_unit.engine_min_speed_radps)
+              & (p_e <= np.minimum(s.fer_max_power_w,
+                                   0.9 * eng.max_torque_nm(p.engine, w_fer) * w_fer)))
+    return np.where(v < s.ler_max_speed_mps, LER,
+                    np.where(v > s.her_min_speed_mps, HER, np.where(fer_ok, FER, LER)))
 
 
 def er_mode_by_speed(p: VoltParams, state: VoltState, demand: StepDemand, p_e, engine_on,
@@ -170,15 +226,14 @@ def er_mode_by_speed(p: VoltParams, state: VoltState, demand: StepDemand, p_e, e
     ``fer_max_power_w`` and 90 % of the engine's torque there), else LER; then
     :func:`_feasible_er_mode` (one batched physics call over LER/FER/HER) where the
     engine runs. Used by :func:`volt_supervisor` and the agents' power follower."""
-    v = demand.v_mean_mps
-    w_ax = v / p.drive_unit.wheel_radius_m
-    w_fer = p.drive_unit.fer_engine_ratio * w_ax
-    fer_ok = ((w_fer >= p.drive_unit.engine_min_speed_radps)
-              & (p_e <= np.minimum(s.fer_max_power_w,
-                                   0.9 * eng.max_torque_nm(p.engine, w_fer) * w_fer)))
-    er_mode = np.where(v < s.ler_max_speed_mps, LER,
-                       np.where(v > s.her_min_speed_mps, HER, np.where(fer_ok, FER, LER)))
-    return _feasible_er_mode(p, state, demand, er_mode, p_e, engine_on, s)
+    return _er_mode_and_bus_w(p, state, demand, p_e, engine_on, s)[0]
+
+
+def _er_mode_and_bus_w(p, state, demand, p_e, engine_on, s):
+    """(:func:`er_mode_by_speed`, the bus power W that mode asks of the battery at
+    ``p_e``; 0 where the engine is off)."""
+    return _feasible_er_mode(p, state, demand, _preferred_er_mode(p, demand, p_e, s), p_e,
+                             engine_on, s)
 
 
 _ER_MODES = np.array([LER, FER, HER])
@@ -188,9 +243,10 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
     """Keep the preferred ER mode unless it leaves demand unmet (a machine or the
     engine at a limit, e.g. MGB at its top speed in HER at high engine speed); then
     take the ER mode with the least unmet power, evaluated for the whole batch in one
-    physics call."""
+    physics call. Returns (mode, the bus power that mode asks of the battery: what
+    it draws plus what it could not, 0 where the engine is off)."""
     if not np.any(engine_on):
-        return preferred
+        return preferred, np.zeros(preferred.shape[0])
     n, k = preferred.shape[0], len(_ER_MODES)
     tiled = repeat_rows(state, k)
     d = repeat_rows(demand, k)
@@ -202,9 +258,11 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
     unmet = res.unmet_power_w.reshape(n, k)
     pref_idx = np.argmax(_ER_MODES[None, :] == preferred[:, None], axis=1)
     pref_unmet = unmet[np.arange(n), pref_idx]
-    best = _ER_MODES[np.argmin(unmet, axis=1)]
-    switch = pref_unmet > s.unmet_tolerance_w + unmet.min(axis=1)
-    return np.where(engine_on & switch, best, preferred)
+    best_idx = np.argmin(unmet, axis=1)
+    switch = engine_on & (pref_unmet > s.unmet_tolerance_w + unmet.min(axis=1))
+    idx = np.where(switch, best_idx, pref_idx)
+    bus = (res.batt_power_w + res.unmet_batt_w).reshape(n, k)[np.arange(n), idx]
+    return np.where(switch, _ER_MODES[best_idx], preferred), np.where(engine_on, bus, 0.0)
 
 
 # ----------------------------------------------------------------- compiled kernels
@@ -216,7 +274,8 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
 
 SUPERVISOR_ROW = tuple(f.name for f in dataclasses.fields(VoltSupervisorParams))
 (_EV2_T, _EV2_P, _ON_P, _OFF_P, _MIN_ON, _SOC_GAIN, _E_MIN, _LER_V, _HER_V, _FER_P, _PT_EFF,
- _RATE, _UNMET_TOL, _FLOOR) = range(len(SUPERVISOR_ROW))
+ _RATE, _UNMET_TOL, _FLOOR, _FALL, _ON_PER_SOC, _CAT_HEAT_P, _REGEN_REC,
+ _START_MARGIN) = range(len(SUPERVISOR_ROW))
 
 
 def supervisor_row(s: VoltSupervisorParams | None = None) -> np.ndarray:
@@ -228,16 +287,18 @@ def supervisor_row(s: VoltSupervisorParams | None = None) -> np.ndarray:
 @kernel
 def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
                       pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, sup,
-                      target_soc: float, band_soc: float, v0_mps: float, v1_mps: float,
-                      grade: float, ambient_c: float, dt: float, soc: float, rc1_v: float,
+                      target_soc: float, band_soc: float, batt_energy_j: float, v0_mps: float,
+                      v1_mps: float, grade: float, ambient_c: float, dt: float, soc: float,
+                      rc1_v: float,
                       rc2_v: float, temp_c: float, prev_mode: int, engine_on: bool,
                       engine_speed: float, engine_torque: float, coolant_c: float,
                       catalyst_c: float, time_since_switch_s: float, scratch, scratch_state,
                       scratch_int):
     """Scalar kernel of :func:`volt_supervisor`: (mode, engine power W, wheel power W,
     bus loads W) of one vehicle (parameter row ``q`` and tables as
-    :func:`evgym.vehicles.volt.volt_step_row` takes them); ``scratch*``: one-column
-    arrays for the ER-mode candidates' steps."""
+    :func:`evgym.vehicles.volt.volt_step_row` takes them); ``batt_energy_j``: the
+    pack's nominal energy; ``scratch*``: one-column arrays for the ER-mode
+    candidates' steps."""
     d = q[vk._DU:vk._DU + vk._DU_N]
     mb = q[vk._MB:vk._MB + vk._M_N]
     er = q[vk._EN:vk._EN + vk._EN_N]
@@ -248,27 +309,27 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
     wheel = (f[0] + f[1] + f[2] + f[3]) * v
     in_cs = soc < target_soc + band_soc
     on_time = time_since_switch_s if engine_on else 0.0
-    soc_start = fmax(target_soc - band_soc, q[vk._BT + batt._SOC_MIN] + sup[_FLOOR])
-    want_on = wheel > sup[_ON_P] or soc < soc_start
+    soc_reg = soc + sup[_REGEN_REC] * 0.5 * q[4] * (1.0 + q[5]) * v1_mps * v1_mps / batt_energy_j
+    soc_start = fmax(target_soc - fmin(band_soc, sup[_START_MARGIN]),
+                     q[vk._BT + batt._SOC_MIN] + sup[_FLOOR])
+    on_power = sup[_ON_P] + sup[_ON_PER_SOC] * fmax(soc_reg - target_soc, 0.0)
+    want_on = wheel > on_power or soc_reg < soc_start
     lit = catalyst_c >= q[vk._PN + PEN_LIGHT_OFF]
-    may_stop = (wheel < sup[_OFF_P]) and (soc >= target_soc) and (
+    may_stop = (wheel < sup[_OFF_P]) and (soc_reg >= target_soc) and (
         on_time >= sup[_MIN_ON]) and lit
     run = in_cs and ((not may_stop) if engine_on else want_on)
     a = vk._AX
     loads = q[a] + hvac_power_w_k(q[a + 1], q[a + 2], q[a + 3], q[a + 4], q[a + 5], q[a + 6],
                                   q[a + 7], ambient_c)
     e_max = d[du._EPMAX]
-    p_e = fmax(wheel, 0.0) / sup[_PT_EFF] + loads + sup[_SOC_GAIN] * (target_soc - soc)
-    p_e = clip(p_e, sup[_E_MIN], e_max)
-    p_prev = engine_speed * engine_torque
-    step = sup[_RATE] * dt
-    p_lim = clip(p_e, p_prev - step, p_prev + step)
-    if engine_on:
-        p_e = fmax(p_lim, sup[_E_MIN])
+    charge_w = sup[_SOC_GAIN] * (target_soc - soc_reg)
+    e_min = 0.0 if (wheel < 0.0 and charge_w <= 0.0) else sup[_E_MIN]
+    p_e = fmax(wheel, 0.0) / sup[_PT_EFF] + loads + charge_w
+    p_e = clip(p_e, e_min, e_max)
     r = d[du._RADIUS]
     w_ax = v / r
     if run:
-        # er_mode_by_speed
+        # er_mode_by_speed at the estimate
         w_fer = d[du._FER] * w_ax
         fer_ok = (w_fer >= d[du._EWMIN]) and (p_e <= fmin(
             sup[_FER_P], 0.9 * eng.max_torque_nm_k(er, wot_speed, wot_torque, w_fer) * w_fer))
@@ -279,8 +340,9 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
         else:
             mode = FER if fer_ok else LER
         # _feasible_er_mode: the ER mode with the least unmet power if the preferred
-        # one misses more than the tolerance
+        # one misses more than the tolerance; the bus power of each candidate
         pref_unmet, best_unmet, best = 0.0, 0.0, LER
+        pref_bus, best_bus = 0.0, 0.0
         for j in range(3):
             m = LER + j
             vk.volt_step_row(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
@@ -290,12 +352,22 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
                              coolant_c, catalyst_c, time_since_switch_s, m, p_e, 1.0, True,
                              scratch, scratch_state, scratch_int, 0)
             unmet = scratch[vk._O_UW, 0] + fmax(scratch[vk._O_UB, 0], 0.0)
+            bus = scratch[vk._O_BP, 0] + scratch[vk._O_UB, 0]
             if j == 0 or unmet < best_unmet:
-                best_unmet, best = unmet, m
+                best_unmet, best, best_bus = unmet, m, bus
             if m == mode:
-                pref_unmet = unmet
+                pref_unmet, pref_bus = unmet, bus
+        bus_w = pref_bus
         if pref_unmet > sup[_UNMET_TOL] + best_unmet:
-            mode = best
+            mode, bus_w = best, best_bus
+        # volt_supervisor: the correction from the chosen mode's physics, the catalyst
+        # heating cap, the rate limits
+        p_e = clip(p_e + bus_w + charge_w, e_min, e_max)
+        if not lit:
+            p_e = fmin(p_e, sup[_CAT_HEAT_P])
+        if engine_on:
+            p_prev = engine_speed * engine_torque
+            p_e = fmax(clip(p_e, p_prev - sup[_FALL] * dt, p_prev + sup[_RATE] * dt), e_min)
         return mode, p_e, wheel, loads
     # _ev_mode
     w_b = (1.0 + d[du._K2]) * d[du._FD] * w_ax

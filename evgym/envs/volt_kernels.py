@@ -140,7 +140,8 @@ def volt_env_step_k(rows, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt
             _, rule_w, wheel_w, loads_w = volt_supervisor_k(
                 q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw, pen_table,
                 ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, sup,
-                settings[C_TARGET_SOC], settings[C_BAND_SOC], v0, v1, g, a, dt, soc[i],
+                settings[C_TARGET_SOC], settings[C_BAND_SOC], settings[C_BATT_ENERGY_J], v0, v1,
+                g, a, dt, soc[i],
                 rc1_v[i], rc2_v[i], temp_c[i], prev_mode[i], engine_on[i], engine_speed[i],
                 engine_torque[i], coolant_c[i], catalyst_c[i], time_since_switch_s[i], scratch,
                 scratch_state, scratch_int)

@@ -286,6 +286,13 @@ class FuelPenaltyParams:
         0.5, unit="-", lo=0.0, hi=5.0,
         doc="relative increase per relative increase of start speed (Fig. 4.16 "
             "trend: higher start speed, more fuel); ASSUMPTION")
+    catalyst_heating_speed_radps: float = param(
+        1400.0 * RPM_TO_RADPS, unit="rad/s", lo=0.0, hi=1000.0,
+        doc="lowest engine speed while the catalyst is below light-off (the ECU's "
+            "catalyst heating: the engine 'initially runs at higher speed to heat up "
+            "TWC', thesis 3.2.1.8); at a given power a higher speed means lower BMEP, "
+            "lower efficiency and more exhaust enthalpy and mass flow. 0: no such rule. "
+            "ASSUMPTION: 1400 rpm, a usual cold fast-idle speed of a 1.5 L engine")
 
     # Magnitude scales of each penalty (1 = as parametrised above, 0 = none); the
     # discrepancy workflow fits them when a model lacks a penalty.
@@ -316,7 +323,9 @@ class FuelPenalties(NamedTuple):
 
 
 def _penalty_args(p: FuelPenaltyParams):
-    return tuple(getattr(p, n) for n in PENALTY_ROW)
+    # the penalty kernels read the row up to the transient scale; the catalyst-heating
+    # speed after it is the engine request's (evgym.vehicles.volt.engine_request_k)
+    return tuple(getattr(p, n) for n in PENALTY_ROW[:_CAT_SPEED])
 
 
 def cold_start_extra(p: FuelPenaltyParams, coolant_c) -> np.ndarray:
@@ -376,10 +385,11 @@ PENALTY_ROW = ("catalyst_heating_enabled", "cold_start_enabled", "cranking_enabl
                "cold_start_extra_max", "cranking_warm_g", "cranking_warm_ref_c",
                "cranking_per_k", "cranking_min_coolant_c", "cranking_ref_speed_radps",
                "cranking_speed_sensitivity", "catalyst_heating_scale", "cold_start_scale",
-               "cranking_scale", "transient_scale")
+               "cranking_scale", "transient_scale", "catalyst_heating_speed_radps")
 (_CAT_ON, _COLD_ON, _CRANK_ON, _TRANS_ON, _LIGHT_OFF, _CAT_EXTRA, _COLD_THR, _COLD_REF_EXTRA,
  _COLD_REF_T, _COLD_MAX, _CRANK_G, _CRANK_REF_T, _CRANK_PER_K, _CRANK_MIN_T, _CRANK_REF_W,
- _CRANK_SENS, _CAT_SCALE, _COLD_SCALE, _CRANK_SCALE, _TRANS_SCALE) = range(len(PENALTY_ROW))
+ _CRANK_SENS, _CAT_SCALE, _COLD_SCALE, _CRANK_SCALE, _TRANS_SCALE,
+ _CAT_SPEED) = range(len(PENALTY_ROW))
 
 
 def param_row(p, names) -> list:

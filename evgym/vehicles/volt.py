@@ -66,6 +66,9 @@ from evgym.physics.batching import parameter_rows, per_object_cache
 from evgym.physics.brakes import RegenParams, split_braking_w_k
 from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
 from evgym.physics.engine_thermal import (
+    _CAT_ON,
+    _CAT_SPEED,
+    _LIGHT_OFF,
     _TRANS_ON,
     CATALYST_ROW,
     COOLANT_ROW,
@@ -253,11 +256,16 @@ def warm_state(p: VoltParams, batch: int, soc, temp_c=22.0) -> VoltState:
                          catalyst_c=max(2.0 * p.penalties.catalyst_light_off_c, 500.0))
 
 
-def engine_request(p: VoltParams, mode, axle_speed_radps, power_w):
+def engine_request(p: VoltParams, mode, axle_speed_radps, power_w, catalyst_c=None):
     """(speed, torque) the engine is asked for: optimal line in LER/HER, FER speed
-    (broadcast over the inputs and batched parameters; :func:`engine_request_k`)."""
+    (broadcast over the inputs and batched parameters; :func:`engine_request_k`).
+    catalyst_c: catalyst temperature (degC); below light-off the ECU's catalyst
+    heating raises the speed (``penalties.catalyst_heating_speed_radps``). ``None``:
+    lit off."""
     kp = kernel_params(p)
-    shapes = [np.shape(mode), np.shape(axle_speed_radps), np.shape(power_w)]
+    cold = (np.zeros(np.shape(power_w), dtype=bool) if catalyst_c is None
+            else catalyst_heating(p, catalyst_c))
+    shapes = [np.shape(mode), np.shape(axle_speed_radps), np.shape(power_w), np.shape(cold)]
     if kp.rows.shape[0] > 1:
         shapes.append(kp.rows.shape[:1])
     shape = np.broadcast_shapes(*shapes)
@@ -265,8 +273,16 @@ def engine_request(p: VoltParams, mode, axle_speed_radps, power_w):
     w, t = np.empty(n), np.empty(n)
     _engine_request_batch(kp.rows, kp.wot_speed, kp.wot_torque, kp.ool_power, kp.ool_speed,
                           _row_index(kp, shape), _flat(mode, shape, np.int64),
-                          _flat(axle_speed_radps, shape), _flat(power_w, shape), w, t)
+                          _flat(axle_speed_radps, shape), _flat(power_w, shape),
+                          _flat(cold, shape, np.bool_), w, t)
     return w.reshape(shape), t.reshape(shape)
+
+
+def catalyst_heating(p: VoltParams, catalyst_c) -> np.ndarray:
+    """Where the ECU heats the catalyst (catalyst below light-off, heating penalty on)."""
+    pen = p.penalties
+    return (np.asarray(catalyst_c) < pen.catalyst_light_off_c) & bool(
+        pen.catalyst_heating_enabled)
 
 
 # Engine-surplus limiter (module doc): re-solves at most this many times, and leaves a
@@ -400,10 +416,14 @@ def _machine_electrical_k(mr, ir, w: float, t: float, v_dc: float):
 
 @kernel
 def engine_request_k(d, ma, mb, er, wot_speed, wot_torque, ool_power, ool_speed, mode: int,
-                     axle_speed_radps: float, power_w: float):
-    """Scalar kernel of :func:`engine_request`: (speed, torque)."""
+                     axle_speed_radps: float, power_w: float, min_speed_radps: float):
+    """Scalar kernel of :func:`engine_request`: (speed, torque). ``min_speed_radps``:
+    the catalyst-heating speed floor in the speed-free modes (0 where none)."""
     pw = clip(power_w, 0.0, d[du._EPMAX])
     w_ool, t_ool = eng.ool_point_k(er, wot_speed, wot_torque, ool_power, ool_speed, pw)
+    if w_ool < min_speed_radps:
+        w_ool = min_speed_radps
+        t_ool = pw / min_speed_radps
     w_fer = d[du._FER] * axle_speed_radps
     fer = mode == FER
     w_req = w_fer if fer else w_ool
@@ -467,8 +487,10 @@ def _volt_once_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_
     t_axle_req = axle_req_w / w_ax_safe if w_ax > 1e-6 else 0.0
 
     # engine operating request and its speed change (spin-up on a start)
+    cat_heat = catalyst_c < pr[_LIGHT_OFF] and pr[_CAT_ON] != 0.0
     w_e_req, t_e_req = engine_request_k(d, ma, mb, er, wot_speed, wot_torque, ool_power,
-                                        ool_speed, mode, w_ax, engine_power_w)
+                                        ool_speed, mode, w_ax, engine_power_w,
+                                        pr[_CAT_SPEED] if cat_heat else 0.0)
     acc_e = (w_e_req - engine_speed) / dt
     ext = eng.max_torque_nm_k(er, wot_speed, wot_torque, w_e_req)
     res = du.solve_torques_k(d, ma, mb, ia, ib, u, 0, True, True, mode, w_ax, t_axle_req,
@@ -653,13 +675,14 @@ def volt_step_batch(rows, row, u, wot_speed, wot_torque, ool_power, ool_speed, p
 
 @kernel
 def _engine_request_batch(rows, wot_speed, wot_torque, ool_power, ool_speed, row, mode,
-                          axle_speed_radps, power_w, w_out, t_out):
+                          axle_speed_radps, power_w, cold, w_out, t_out):
     for i in range(mode.shape[0]):
         q = rows[row[i]]
+        w_min = q[_PN + _CAT_SPEED] if cold[i] else 0.0
         w_out[i], t_out[i] = engine_request_k(
             q[_DU:_DU + _DU_N], q[_MA:_MA + _M_N], q[_MB:_MB + _M_N], q[_EN:_EN + _EN_N],
             wot_speed, wot_torque, ool_power, ool_speed, mode[i], axle_speed_radps[i],
-            power_w[i])
+            power_w[i], w_min)
 
 
 # ----------------------------------------------------------------- numpy-facing API

@@ -36,7 +36,7 @@ LAYERS = (
     ("evgym.sb3_vec",),
     ("evgym.multiagent",),
     ("evgym.report", "evgym.tables", "evgym.testing", "evgym.discrepancy",
-     "evgym.distributed"),
+     "evgym.distributed", "evgym.calibration"),
     ("evgym.agents",),
     CLI_LAYER,
     # the docs generator describes the envs, the platoon and the CLI's parsers

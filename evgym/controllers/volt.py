@@ -184,11 +184,13 @@ def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
     e_min = np.where((wheel < 0.0) & (charge_w <= 0.0), 0.0, s.engine_min_power_w)
     p_e = np.maximum(wheel, 0.0) / s.powertrain_efficiency + loads + charge_w
     p_e = np.clip(p_e, e_min, p.drive_unit.engine_max_power_w)
-    er_mode, bus_w = _er_mode_and_bus_w(p, state, demand, p_e, engine_on, s)
     # the estimate above leaves the bus with what the drive unit's losses make of it;
-    # one correction from the physics of the chosen mode (slope -1: a watt more at the
-    # engine is about a watt less from the battery) aims the battery at the charging
-    # power, so the SOC settles at the target instead of an offset from it
+    # one correction from the physics of the preferred mode at the estimate (slope -1:
+    # a watt more at the engine is about a watt less from the battery) aims the
+    # battery at the charging power, so the SOC settles at the target instead of an
+    # offset from it
+    bus_w = _bus_power_w(p, state, demand, _preferred_er_mode(p, demand, p_e, s), p_e,
+                         engine_on)
     p_e = p_e + np.where(engine_on, bus_w + charge_w, 0.0)
     p_e = np.clip(p_e, e_min, p.drive_unit.engine_max_power_w)
     # catalyst heating after a cold start: a low load until light-off (the ECU holds
@@ -202,6 +204,7 @@ def volt_supervisor(params: VoltParams, state: VoltState, demand: StepDemand,
     p_e = np.where(state.engine_on, np.maximum(p_lim, e_min), p_e)
 
     n = soc.shape[0]
+    er_mode = er_mode_by_speed(p, state, demand, p_e, engine_on, s)
     mode = np.where(engine_on, er_mode, _ev_mode(p, demand, wheel, s))
     return VoltControls(mode=mode.astype(np.int64), engine_power_w=np.where(engine_on, p_e, 0.0),
                         regen_fraction=np.ones(n))
@@ -226,14 +229,19 @@ def er_mode_by_speed(p: VoltParams, state: VoltState, demand: StepDemand, p_e, e
     ``fer_max_power_w`` and 90 % of the engine's torque there), else LER; then
     :func:`_feasible_er_mode` (one batched physics call over LER/FER/HER) where the
     engine runs. Used by :func:`volt_supervisor` and the agents' power follower."""
-    return _er_mode_and_bus_w(p, state, demand, p_e, engine_on, s)[0]
-
-
-def _er_mode_and_bus_w(p, state, demand, p_e, engine_on, s):
-    """(:func:`er_mode_by_speed`, the bus power W that mode asks of the battery at
-    ``p_e``; 0 where the engine is off)."""
     return _feasible_er_mode(p, state, demand, _preferred_er_mode(p, demand, p_e, s), p_e,
                              engine_on, s)
+
+
+def _bus_power_w(p, state, demand, mode, p_e, engine_on):
+    """The bus power (W, what the battery gives plus what it could not) of a step in
+    ``mode`` at engine power ``p_e``, one physics call; 0 where the engine is off."""
+    if not np.any(engine_on):
+        return np.zeros(np.shape(p_e))
+    n = np.shape(p_e)[0]
+    res, _ = volt_step(p, state, demand, VoltControls(
+        mode=np.asarray(mode, dtype=np.int64), engine_power_w=p_e, regen_fraction=np.ones(n)))
+    return np.where(engine_on, res.batt_power_w + res.unmet_batt_w, 0.0)
 
 
 _ER_MODES = np.array([LER, FER, HER])
@@ -243,10 +251,9 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
     """Keep the preferred ER mode unless it leaves demand unmet (a machine or the
     engine at a limit, e.g. MGB at its top speed in HER at high engine speed); then
     take the ER mode with the least unmet power, evaluated for the whole batch in one
-    physics call. Returns (mode, the bus power that mode asks of the battery: what
-    it draws plus what it could not, 0 where the engine is off)."""
+    physics call."""
     if not np.any(engine_on):
-        return preferred, np.zeros(preferred.shape[0])
+        return preferred
     n, k = preferred.shape[0], len(_ER_MODES)
     tiled = repeat_rows(state, k)
     d = repeat_rows(demand, k)
@@ -258,11 +265,9 @@ def _feasible_er_mode(p, state, demand, preferred, p_e, engine_on, s):
     unmet = res.unmet_power_w.reshape(n, k)
     pref_idx = np.argmax(_ER_MODES[None, :] == preferred[:, None], axis=1)
     pref_unmet = unmet[np.arange(n), pref_idx]
-    best_idx = np.argmin(unmet, axis=1)
-    switch = engine_on & (pref_unmet > s.unmet_tolerance_w + unmet.min(axis=1))
-    idx = np.where(switch, best_idx, pref_idx)
-    bus = (res.batt_power_w + res.unmet_batt_w).reshape(n, k)[np.arange(n), idx]
-    return np.where(switch, _ER_MODES[best_idx], preferred), np.where(engine_on, bus, 0.0)
+    best = _ER_MODES[np.argmin(unmet, axis=1)]
+    switch = pref_unmet > s.unmet_tolerance_w + unmet.min(axis=1)
+    return np.where(engine_on & switch, best, preferred)
 
 
 # ----------------------------------------------------------------- compiled kernels
@@ -282,6 +287,17 @@ def supervisor_row(s: VoltSupervisorParams | None = None) -> np.ndarray:
     """The values of :data:`SUPERVISOR_ROW` as float64."""
     s = s or VoltSupervisorParams()
     return np.array([float(getattr(s, n)) for n in SUPERVISOR_ROW])
+
+
+@kernel
+def _preferred_er_mode_k(v: float, p_e: float, fer_speed_ok: bool, fer_max_w: float,
+                         sup) -> int:
+    """Scalar kernel of :func:`_preferred_er_mode`."""
+    if v < sup[_LER_V]:
+        return LER
+    if v > sup[_HER_V]:
+        return HER
+    return FER if (fer_speed_ok and p_e <= fer_max_w) else LER
 
 
 @kernel
@@ -329,20 +345,28 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
     r = d[du._RADIUS]
     w_ax = v / r
     if run:
-        # er_mode_by_speed at the estimate
         w_fer = d[du._FER] * w_ax
-        fer_ok = (w_fer >= d[du._EWMIN]) and (p_e <= fmin(
-            sup[_FER_P], 0.9 * eng.max_torque_nm_k(er, wot_speed, wot_torque, w_fer) * w_fer))
-        if v < sup[_LER_V]:
-            mode = LER
-        elif v > sup[_HER_V]:
-            mode = HER
-        else:
-            mode = FER if fer_ok else LER
-        # _feasible_er_mode: the ER mode with the least unmet power if the preferred
-        # one misses more than the tolerance; the bus power of each candidate
+        fer_max = fmin(sup[_FER_P],
+                       0.9 * eng.max_torque_nm_k(er, wot_speed, wot_torque, w_fer) * w_fer)
+        fer_speed_ok = w_fer >= d[du._EWMIN]
+        # the preferred ER mode at the estimate, and its bus power: the correction
+        mode = _preferred_er_mode_k(v, p_e, fer_speed_ok, fer_max, sup)
+        vk.volt_step_row(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
+                         pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor,
+                         v0_mps, v1_mps, grade, ambient_c, dt, soc, rc1_v, rc2_v, temp_c,
+                         prev_mode, engine_on, engine_speed, engine_torque, coolant_c,
+                         catalyst_c, time_since_switch_s, mode, p_e, 1.0, True, scratch,
+                         scratch_state, scratch_int, 0)
+        p_e = clip(p_e + scratch[vk._O_BP, 0] + scratch[vk._O_UB, 0] + charge_w, e_min, e_max)
+        if not lit:
+            p_e = fmin(p_e, sup[_CAT_HEAT_P])
+        if engine_on:
+            p_prev = engine_speed * engine_torque
+            p_e = fmax(clip(p_e, p_prev - sup[_FALL] * dt, p_prev + sup[_RATE] * dt), e_min)
+        # er_mode_by_speed at the final power, then _feasible_er_mode: the ER mode with
+        # the least unmet power if the preferred one misses more than the tolerance
+        mode = _preferred_er_mode_k(v, p_e, fer_speed_ok, fer_max, sup)
         pref_unmet, best_unmet, best = 0.0, 0.0, LER
-        pref_bus, best_bus = 0.0, 0.0
         for j in range(3):
             m = LER + j
             vk.volt_step_row(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
@@ -352,22 +376,12 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
                              coolant_c, catalyst_c, time_since_switch_s, m, p_e, 1.0, True,
                              scratch, scratch_state, scratch_int, 0)
             unmet = scratch[vk._O_UW, 0] + fmax(scratch[vk._O_UB, 0], 0.0)
-            bus = scratch[vk._O_BP, 0] + scratch[vk._O_UB, 0]
             if j == 0 or unmet < best_unmet:
-                best_unmet, best, best_bus = unmet, m, bus
+                best_unmet, best = unmet, m
             if m == mode:
-                pref_unmet, pref_bus = unmet, bus
-        bus_w = pref_bus
+                pref_unmet = unmet
         if pref_unmet > sup[_UNMET_TOL] + best_unmet:
-            mode, bus_w = best, best_bus
-        # volt_supervisor: the correction from the chosen mode's physics, the catalyst
-        # heating cap, the rate limits
-        p_e = clip(p_e + bus_w + charge_w, e_min, e_max)
-        if not lit:
-            p_e = fmin(p_e, sup[_CAT_HEAT_P])
-        if engine_on:
-            p_prev = engine_speed * engine_torque
-            p_e = fmax(clip(p_e, p_prev - sup[_FALL] * dt, p_prev + sup[_RATE] * dt), e_min)
+            mode = best
         return mode, p_e, wheel, loads
     # _ev_mode
     w_b = (1.0 + d[du._K2]) * d[du._FD] * w_ax

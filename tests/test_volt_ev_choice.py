@@ -143,7 +143,8 @@ def test_compiled_supervisor_mode_equals_numpy(sup):
         return volt_supervisor_k(
             kp.rows[0], kp.ev2_grid, kp.wot_speed, kp.wot_torque, kp.ool_power, kp.ool_speed,
             kp.pen_dt, kp.pen_dw, kp.pen_table, kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc,
-            kp.r_soc_factor, kp.c_soc_factor, row, cs.target_soc, cs.band_soc, v0[i], v1[i],
+            kp.r_soc_factor, kp.c_soc_factor, row, cs.target_soc, cs.band_soc,
+            VOLT.battery.nominal_energy_wh * 3600.0, v0[i], v1[i],
             0.0, 22.0, 1.0, b.soc[i], b.v1_v[i], b.v2_v[i], b.temp_c[i], int(st.mode[i]),
             bool(st.engine_on[i]), st.engine_speed_radps[i], st.engine_torque_nm[i],
             st.coolant_c[i], st.catalyst_c[i], st.time_since_switch_s[i], scratch,

@@ -242,18 +242,24 @@ engine:
     # 0.037 g ([Thesis] 4.2 reports 0.054 g); with r = 0 the air-path-only MVEM gives 0.007 g.
     torque_reserve_per_nm: 0.5
     torque_reserve_time_constant_s: 1.0
+    # Only the part of a request change faster than this rate builds the reserve: the air
+    # path follows a ramp of rate a with a lag of a x tau_man (manifold filling 0.06-0.18 s
+    # at 3000-1000 rpm + 0.03 s throttle), so at 20 N*m/s it trails by <= ~4 N*m, which the
+    # Volt's motors cover. ASSUMPTION; a step (the thesis's test) keeps its reserve.
+    torque_reserve_rate_threshold_nm_per_s: 20.0
     spark_efficiency_min: 0.7       # ASSUMPTION: combustion stability limits retard to ~30 % torque cut
     speed_time_constant_s: 0.3      # ASSUMPTION: drive-unit (MGA) speed control of the engine
     sim_step_s: 0.002
-    sim_duration_s: 3.0
+    sim_duration_s: 3.0                 # simulated after each map change (settled by then)
+    map_ramp_time_s: 1.0                # ASSUMPTION = the 1 Hz step: a map change is a linear ramp over one step, not a step
     map_d_torque_nm: [0.0, 5.0, 10.0, 20.0, 40.0, 70.0, 100.0]   # |dT| breakpoints, mirrored for decreases
     #                  0 rpm  250          500          1000         2000         3000         4000
     map_d_speed_radps: [0.0, 26.179939, 52.359878, 104.719755, 209.439510, 314.159265, 418.879020]
-    map_min_speed_radps: 104.719755     # 1000 rpm: lowest speed of a mapped step
-    map_max_low_speed_radps: 314.159265 # ASSUMPTION: average over lower speeds 1000-3000 rpm (the optimal line up to ~45 kW)
+    #                1000 rpm    1500         2000         3000         4500
+    map_speed_radps: [104.719755, 157.079633, 209.439510, 314.159265, 471.238898]   # lower speed of a change: the map's third axis (penalty grows with speed)
     map_min_torque_nm: 10.0
     map_wot_fraction: 0.9
-    map_starts_per_axis: 3              # 3 speeds x 3 torques averaged per cell ("average fuel penalty map", [Thesis] Fig. 4.12)
+    map_starts_per_axis: 3              # 3 start torques averaged per cell ("average fuel penalty map", [Thesis] Fig. 4.12)
 
 coolant:                            # [Thesis] eq. 3.9; the thesis tunes M, c, h, A to ANL data without printing them
   heat_fraction: 0.25               # ASSUMPTION: alpha, [Heywood] sec. 12.1: 17-26 % of fuel energy to coolant at rated power, more at part load

@@ -182,6 +182,13 @@ class EngineDynamicsParams:
     torque_reserve_time_constant_s: float = param(
         1.0, unit="s", lo=0.01, hi=10.0,
         doc="decay time constant of the transient torque reserve; ASSUMPTION")
+    torque_reserve_rate_threshold_nm_per_s: float = param(
+        20.0, unit="N*m/s", lo=0.0, hi=1e4,
+        doc="request rise rate up to which no reserve is built: only the part of a "
+            "request change faster than this rate adds to the reserve; ASSUMPTION: the "
+            "air path follows a ramp of rate a with a lag of a tau_man (manifold filling "
+            "0.06-0.18 s at 3000-1000 rpm + 0.03 s throttle), so at 20 N*m/s it trails by "
+            "<= ~4 N*m, which the Volt's motors cover; faster rises get the reserve")
     spark_efficiency_min: float = param(
         0.7, unit="-", lo=0.1, hi=1.0,
         doc="lowest torque ratio reachable by spark retard; ASSUMPTION (combustion "
@@ -194,6 +201,11 @@ class EngineDynamicsParams:
                               doc="MVEM integration step")
     sim_duration_s: float = param(3.0, unit="s", lo=0.5, hi=20.0,
                                   doc="simulated time after each step (settled by then)")
+    map_ramp_time_s: float = param(
+        1.0, unit="s", lo=0.0, hi=10.0,
+        doc="each map entry moves the operating point as a linear ramp over this time "
+            "(0: a step); ASSUMPTION = the 1 Hz simulation step: its operating points "
+            "are samples of a continuous path, not steps")
     map_d_torque_nm: tuple[float, ...] = param(
         (0.0, 5.0, 10.0, 20.0, 40.0, 70.0, 100.0), unit="N*m", lo=0.0, hi=500.0,
         doc="|delta torque| breakpoints of the penalty map (mirrored for decreases)")
@@ -201,26 +213,31 @@ class EngineDynamicsParams:
         tuple(_rpm(x) for x in (0.0, 250.0, 500.0, 1000.0, 2000.0, 3000.0, 4000.0)),
         unit="rad/s", lo=0.0, hi=1000.0,
         doc="|delta speed| breakpoints of the penalty map (mirrored for decreases)")
-    map_min_speed_radps: float = param(_rpm(1000.0), unit="rad/s", lo=0.0, hi=1000.0,
-                                       doc="lowest start/end speed of the map's steps")
-    map_max_low_speed_radps: float = param(
-        _rpm(3000.0), unit="rad/s", lo=0.0, hi=2000.0,
-        doc="highest value of the lower speed of a step: the map averages over the "
-            "Volt's usual engine speeds (optimal line up to ~45 kW); ASSUMPTION")
+    map_speed_radps: tuple[float, ...] = param(
+        tuple(_rpm(x) for x in (1000.0, 1500.0, 2000.0, 3000.0, 4500.0)),
+        unit="rad/s", lo=0.0, hi=2000.0,
+        doc="breakpoints of the map's third axis, the lower speed of a change: the "
+            "fuel of a torque surplus burnt at retarded spark grows with speed (the "
+            "+25 N*m ramp costs 2.2x more at 3000 rpm than at 1000 rpm)")
     map_min_torque_nm: float = param(10.0, unit="N*m", lo=0.0, hi=500.0,
                                      doc="lowest start/end torque of the map's steps")
     map_wot_fraction: float = param(0.9, unit="-", lo=0.1, hi=1.0,
                                     doc="highest start/end torque as a fraction of WOT")
     map_starts_per_axis: int = param(3, unit="-", lo=1, hi=10,
-                                     doc="start speeds x start torques averaged per cell")
+                                     doc="start torques averaged per cell")
 
     def __post_init__(self):
-        for name in ("map_d_torque_nm", "map_d_speed_radps"):
+        for name in ("map_d_torque_nm", "map_d_speed_radps", "map_speed_radps"):
             # tuples keep the params hashable (the penalty map is cached per params)
             object.__setattr__(self, name, tuple(float(x) for x in getattr(self, name)))
+        for name in ("map_d_torque_nm", "map_d_speed_radps"):
             g = np.asarray(getattr(self, name))
             if g.size < 2 or g[0] != 0.0 or np.any(np.diff(g) <= 0):
                 raise ValueError(f"{name} must start at 0 and increase strictly (>= 2 values)")
+        g = np.asarray(self.map_speed_radps)
+        if g.size < 2 or g[0] <= 0.0 or np.any(np.diff(g) <= 0):
+            raise ValueError("map_speed_radps must be positive and increase strictly "
+                             "(>= 2 values)")
 
     @property
     def manifold_temp_k(self) -> float:
@@ -336,13 +353,21 @@ class OperatingLine(NamedTuple):
 class TransientPenaltyMap(NamedTuple):
     d_torque_nm: np.ndarray  # signed breakpoints
     d_speed_radps: np.ndarray  # signed breakpoints
-    penalty_g: np.ndarray  # [len(d_torque), len(d_speed)], grams per step
+    speed_radps: np.ndarray  # breakpoints of the lower speed of the change
+    penalty_g: np.ndarray  # [len(speed), len(d_torque), len(d_speed)], grams per change
 
 
 class TransientResult(NamedTuple):
     penalty_g: np.ndarray  # extra fuel vs steady state for the delivered torque
     fuel_g: np.ndarray  # fuel burnt over the simulated window
     torque_error_nm_s: np.ndarray  # integral of |T_req - T_delivered|
+
+
+class TrajectoryResult(NamedTuple):
+    excess_g: np.ndarray  # extra fuel vs steady state for the delivered torque
+    fuel_g: np.ndarray  # fuel burnt along the trajectory (and its settle tail)
+    torque_error_nm_s: np.ndarray  # integral of |T_req - T_delivered|
+    interval_excess_g: np.ndarray  # excess per sample interval, same shape as the input
 
 
 # --------------------------------------------------------------------------- envelope
@@ -583,35 +608,57 @@ def _feedforward_throttle(p: EngineParams, speed_radps, torque_nm):
     return np.where(pm >= 0.999 * d.ambient_pressure_pa, 1.0, np.clip(u, 0.0, 1.0))
 
 
-def simulate_transient(p: EngineParams, speed0_radps, torque0_nm, speed1_radps,
-                       torque1_nm) -> TransientResult:
-    """Simulate the MVEM from steady state at (speed0, torque0) after a step of the
-    torque request to ``torque1_nm`` and of the speed target to ``speed1_radps``.
+class _Run(NamedTuple):
+    penalty_g: np.ndarray
+    fuel_g: np.ndarray
+    torque_error_nm_s: np.ndarray
+    interval_penalty_g: np.ndarray | None
 
-    Batched over the broadcast shape of the inputs. Returns the transient fuel
-    penalty (g, >= 0), the fuel burnt (g) and the integrated torque error (N*m*s).
+
+def _mvem_integrate(p: EngineParams, w_start, t_start, target, n_steps: int, h: float,
+                    interval_steps: int = 0) -> _Run:
+    """The MVEM (module doc) from steady state at (``w_start``, ``t_start``).
+
+    ``target(k)`` gives the (speed target, torque request) at the midpoint of
+    integration step k, (k + 1/2) h. The speed follows its target as a first-order
+    lag; the torque reserve grows by r max(|dT_req| - a_thr h, 0) per step and decays
+    with tau_r. With ``interval_steps`` > 0 the excess fuel is also summed per block of
+    that many steps (last axis).
     """
     d = p.dynamics
-    w0, t0, w1, t1 = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (
-        speed0_radps, torque0_nm, speed1_radps, torque1_nm)))
-    h = d.sim_step_s
-    n_steps = int(round(d.sim_duration_s / h))
+    w_start = np.asarray(w_start, dtype=float)
+    t_start = np.asarray(t_start, dtype=float)
     rt_v = AIR_GAS_CONSTANT_J_PER_KGK * d.manifold_temp_k / d.manifold_volume_m3
     p_amb = d.ambient_pressure_pa
     a_th = -np.expm1(-h / d.throttle_time_constant_s)
-    t_req = t1
-    reserve0 = d.torque_reserve_per_nm * np.abs(t1 - t0)
-
-    pm = np.minimum(steady_manifold_pressure_pa(p, w0, t0), p_amb)
-    u = _feedforward_throttle(p, w0, t0)
-    integ = np.zeros_like(w0)
-    penalty = np.zeros_like(w0)
-    fuel = np.zeros_like(w0)
-    err_int = np.zeros_like(w0)
+    decay_w = np.exp(-h / d.speed_time_constant_s)
+    decay_r = np.exp(-h / d.torque_reserve_time_constant_s)
+    ramp_free = d.torque_reserve_rate_threshold_nm_per_s * h
+    w_tgt, t_req = target(0)
+    shape = np.broadcast_shapes(w_start.shape, t_start.shape, np.shape(w_tgt), np.shape(t_req))
+    w_start, t_start = (np.broadcast_to(x, shape) for x in (w_start, t_start))
+    # speed at the first midpoint: the first-order response over h / 2
+    w = w_tgt + (w_start - w_tgt) * np.exp(-0.5 * h / d.speed_time_constant_s)
+    t_prev = t_start
+    reserve = np.zeros(shape)
+    pm = np.minimum(steady_manifold_pressure_pa(p, w_start, t_start), p_amb)
+    u = _feedforward_throttle(p, w_start, t_start)
+    integ = np.zeros(shape)
+    penalty = np.zeros(shape)
+    fuel = np.zeros(shape)
+    err_int = np.zeros(shape)
+    blocks = None
+    if interval_steps > 0:
+        blocks = np.zeros(shape + (-(-n_steps // interval_steps),))
     dp = 10.0
     for k in range(n_steps):
-        t = (k + 0.5) * h
-        w = w1 + (w0 - w1) * np.exp(-t / d.speed_time_constant_s)
+        if k > 0:
+            w_tgt, t_req = target(k)
+            w = w_tgt + (w - w_tgt) * decay_w
+        # reserve: only the part of the request change faster than the threshold rate
+        reserve = reserve * decay_r + d.torque_reserve_per_nm * np.maximum(
+            np.abs(t_req - t_prev) - ramp_free, 0.0)
+        t_prev = t_req
         air = _cylinder_air_kgps(p, w, pm)
         mf_gps = air / d.stoich_afr * 1e3
         t_air = torque_from_fuel_nm(p, w, mf_gps)
@@ -621,12 +668,15 @@ def simulate_transient(p: EngineParams, speed0_radps, torque0_nm, speed1_radps,
         t_floor = d.spark_efficiency_min * (t_air + loss) - loss
         t_del = np.where(t_air > t_req, np.maximum(t_req, t_floor), t_air)
         ss = fuel_rate_gps(p, w, t_del)
-        penalty += np.maximum(mf_gps - ss, 0.0) * h
+        step_pen = np.maximum(mf_gps - ss, 0.0) * h
+        penalty += step_pen
+        if blocks is not None:
+            blocks[..., k // interval_steps] += step_pen
         fuel += mf_gps * h
         err_int += np.abs(t_req - t_del) * h
         # ECU air path: PI on the set-point (request + reserve) through the
         # feed-forward map; the spark path above removes the reserve
-        t_set = t_req + reserve0 * np.exp(-t / d.torque_reserve_time_constant_s)
+        t_set = t_req + reserve
         e = t_set - t_air
         t_cmd = t_set + d.ecu_kp * e + integ
         u_cmd_raw = _feedforward_throttle(p, w, t_cmd)
@@ -639,7 +689,89 @@ def simulate_transient(p: EngineParams, speed0_radps, torque0_nm, speed1_radps,
         f1 = rt_v * (_throttle_flow_kgps(d, u, pm + dp) - _cylinder_air_kgps(p, w, pm + dp))
         jac = np.minimum((f1 - f0) / dp, 0.0)
         pm = np.clip(pm + h * f0 / (1.0 - h * jac), 1e3, p_amb)
-    return TransientResult(penalty_g=penalty, fuel_g=fuel, torque_error_nm_s=err_int)
+    return _Run(penalty, fuel, err_int, blocks)
+
+
+def simulate_transient(p: EngineParams, speed0_radps, torque0_nm, speed1_radps,
+                       torque1_nm, ramp_time_s: float = 0.0) -> TransientResult:
+    """Simulate the MVEM from steady state at (speed0, torque0) after a change of the
+    torque request to ``torque1_nm`` and of the speed target to ``speed1_radps``.
+
+    ``ramp_time_s`` = 0 is a step (the thesis's test); > 0 moves both linearly over
+    that time. The simulation runs ``ramp_time_s + sim_duration_s``. Batched over the
+    broadcast shape of the inputs. Returns the transient fuel penalty (g, >= 0), the
+    fuel burnt (g) and the integrated torque error (N*m*s).
+    """
+    d = p.dynamics
+    if not (np.isfinite(ramp_time_s) and ramp_time_s >= 0.0):
+        raise ValueError(f"ramp_time_s must be finite and >= 0, got {ramp_time_s!r}")
+    w0, t0, w1, t1 = np.broadcast_arrays(*(np.asarray(x, dtype=float) for x in (
+        speed0_radps, torque0_nm, speed1_radps, torque1_nm)))
+    h = d.sim_step_s
+    n_steps = int(round((ramp_time_s + d.sim_duration_s) / h))
+
+    def target(k):
+        if ramp_time_s <= 0.0:
+            return w1, t1
+        f = min((k + 0.5) * h / ramp_time_s, 1.0)
+        return w0 + f * (w1 - w0), t0 + f * (t1 - t0)
+
+    r = _mvem_integrate(p, w0, t0, target, n_steps, h)
+    return TransientResult(penalty_g=r.penalty_g, fuel_g=r.fuel_g,
+                           torque_error_nm_s=r.torque_error_nm_s)
+
+
+def simulate_trajectory(p: EngineParams, dt_s: float, speed_radps, torque_nm,
+                        step_s: float | None = None,
+                        settle_s: float | None = None) -> TrajectoryResult:
+    """Run the MVEM continuously along a sampled engine operating-point trajectory.
+
+    ``speed_radps`` and ``torque_nm`` are samples every ``dt_s`` seconds (last axis
+    time, leading axes a batch). Between samples the speed target and the torque
+    request move as linear ramps; after the last sample they are held for
+    ``settle_s`` (default ``sim_duration_s``) so that the last change settles, as a
+    map entry does. The run starts in steady state at the first sample. ``step_s``:
+    integration step (default ``sim_step_s``), rounded so that a whole number of steps
+    fits in ``dt_s``. Returns the excess fuel (g, the penalty of the module doc), the
+    fuel burnt, the torque error and the excess per sample interval (last axis: the
+    interval ending at sample i, i >= 1, the settle tail added to the last one).
+    """
+    d = p.dynamics
+    w = np.asarray(speed_radps, dtype=float)
+    t = np.asarray(torque_nm, dtype=float)
+    if w.shape != t.shape or w.ndim < 1 or w.shape[-1] < 1:
+        raise ValueError(f"speed_radps and torque_nm must have one shape with a time axis, "
+                         f"got {w.shape} and {t.shape}")
+    if not (np.isfinite(dt_s) and dt_s > 0.0):
+        raise ValueError(f"dt_s must be finite and > 0, got {dt_s!r}")
+    if not (np.all(np.isfinite(w)) and np.all(np.isfinite(t))):
+        raise ValueError("speed_radps and torque_nm must be finite")
+    settle = d.sim_duration_s if settle_s is None else float(settle_s)
+    per = max(1, int(round(dt_s / (d.sim_step_s if step_s is None else float(step_s)))))
+    h = dt_s / per
+    n = w.shape[-1]
+    n_steps = (n - 1) * per + int(round(settle / h))
+
+    def target(k):
+        x = (k + 0.5) / per  # in samples
+        i = min(int(x), n - 1)
+        if i >= n - 1:
+            return w[..., -1], t[..., -1]
+        f = x - i
+        return (w[..., i] + f * (w[..., i + 1] - w[..., i]),
+                t[..., i] + f * (t[..., i + 1] - t[..., i]))
+
+    r = _mvem_integrate(p, w[..., 0], t[..., 0], target, n_steps, h, interval_steps=per)
+    blocks = r.interval_penalty_g
+    interval = np.zeros(w.shape)
+    if n > 1:
+        interval[..., 1:] = blocks[..., :n - 1]
+        interval[..., -1] += blocks[..., n - 1:].sum(axis=-1)
+    else:
+        interval[..., 0] = blocks.sum(axis=-1)
+    return TrajectoryResult(excess_g=r.penalty_g, fuel_g=r.fuel_g,
+                            torque_error_nm_s=r.torque_error_nm_s,
+                            interval_excess_g=interval)
 
 
 def _signed_grid(g) -> np.ndarray:
@@ -652,18 +784,16 @@ def _penalty_map_cached(p: EngineParams) -> TransientPenaltyMap:
     d = p.dynamics
     dts = _signed_grid(d.map_d_torque_nm)
     dws = _signed_grid(d.map_d_speed_radps)
+    wls = np.asarray(d.map_speed_radps)
     n = d.map_starts_per_axis
-    lo_w, hi_w = d.map_min_speed_radps, p.max_speed_radps
     frac = np.linspace(0.0, 1.0, n) if n > 1 else np.array([0.5])
     rows = []  # (cell index, w0, t0, w1, t1)
-    for i, dt_nm in enumerate(dts):
-        for j, dw in enumerate(dws):
-            # the lower of the two speeds spans [min speed, min(max start, max - |dw|)],
-            # so that an increase and the matching decrease cover the same pairs
-            wb = min(d.map_max_low_speed_radps, hi_w - abs(dw))
-            if lo_w > wb:
-                continue
-            for w_low in lo_w + frac * (wb - lo_w):
+    for s, w_low in enumerate(wls):
+        for i, dt_nm in enumerate(dts):
+            for j, dw in enumerate(dws):
+                if w_low + abs(dw) > p.max_speed_radps:
+                    continue
+                # the lower speed is w_low for an increase and the matching decrease
                 w0 = w_low if dw >= 0 else w_low + abs(dw)
                 w1 = w0 + dw
                 t_hi = d.map_wot_fraction * min(float(max_torque_nm(p, w0)),
@@ -673,33 +803,42 @@ def _penalty_map_cached(p: EngineParams) -> TransientPenaltyMap:
                     continue
                 for t_low in d.map_min_torque_nm + frac * (tb - d.map_min_torque_nm):
                     t0 = t_low if dt_nm >= 0 else t_low + abs(dt_nm)
-                    rows.append((i * len(dws) + j, w0, t0, w1, t0 + dt_nm))
+                    rows.append(((s * dts.size + i) * dws.size + j, w0, t0, w1, t0 + dt_nm))
     arr = np.array(rows, dtype=float)
-    res = simulate_transient(p, arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4])
+    res = simulate_transient(p, arr[:, 1], arr[:, 2], arr[:, 3], arr[:, 4],
+                             ramp_time_s=d.map_ramp_time_s)
     cell = arr[:, 0].astype(int)
-    total = np.bincount(cell, weights=res.penalty_g, minlength=dts.size * dws.size)
-    count = np.bincount(cell, minlength=dts.size * dws.size)
-    table = np.where(count > 0, total / np.maximum(count, 1), np.nan).reshape(dts.size,
-                                                                                dws.size)
-    # cells without a feasible start (|dT| too large at that |dw|): nearest along dT
-    for j in range(dws.size):
-        col = table[:, j]
-        ok = np.isfinite(col)
-        if not ok.any():
-            col[:] = 0.0
-        elif not ok.all():
-            idx = np.arange(col.size)
-            col[~ok] = col[ok][np.abs(idx[~ok, None] - idx[None, ok]).argmin(axis=1)]
+    size = wls.size * dts.size * dws.size
+    total = np.bincount(cell, weights=res.penalty_g, minlength=size)
+    count = np.bincount(cell, minlength=size)
+    table = np.where(count > 0, total / np.maximum(count, 1), np.nan).reshape(
+        wls.size, dts.size, dws.size)
     ci, cj = dts.size // 2, dws.size // 2
-    table[ci, cj] = 0.0  # no change, no penalty
-    table = np.maximum(table, 0.0)
-    # non-decreasing in |dT| and |dw| away from the centre: a larger change never
-    # costs less (this also lifts cells that took a neighbour's value above)
-    for si in (slice(ci, None), slice(ci, None, -1)):
-        for sj in (slice(cj, None), slice(cj, None, -1)):
-            q = table[si, sj]
-            table[si, sj] = np.maximum.accumulate(np.maximum.accumulate(q, axis=0), axis=1)
-    return TransientPenaltyMap(*_readonly(dts, dws, table))
+    for s in range(wls.size):
+        tab = table[s]
+        # cells without a feasible start (|dT| too large at that |dw|): nearest along dT,
+        # then (|dw| beyond the speed range) nearest along dw
+        for j in range(dws.size):
+            col = tab[:, j]
+            ok = np.isfinite(col)
+            if ok.any() and not ok.all():
+                idx = np.arange(col.size)
+                col[~ok] = col[ok][np.abs(idx[~ok, None] - idx[None, ok]).argmin(axis=1)]
+        ok = np.isfinite(tab[ci])
+        idx = np.arange(dws.size)
+        near = np.flatnonzero(ok)[np.abs(idx[:, None] - np.flatnonzero(ok)[None, :]).argmin(
+            axis=1)]
+        tab[:, ~ok] = tab[:, near[~ok]]
+        tab[ci, cj] = 0.0  # no change, no penalty
+        tab = np.maximum(tab, 0.0)
+        # non-decreasing in |dT| and |dw| away from the centre: a larger change never
+        # costs less (this also lifts cells that took a neighbour's value above)
+        for si in (slice(ci, None), slice(ci, None, -1)):
+            for sj in (slice(cj, None), slice(cj, None, -1)):
+                q = tab[si, sj]
+                tab[si, sj] = np.maximum.accumulate(np.maximum.accumulate(q, axis=0), axis=1)
+        table[s] = tab
+    return TransientPenaltyMap(*_readonly(dts, dws, wls.copy(), table))
 
 
 def transient_penalty_map(p: EngineParams) -> TransientPenaltyMap:
@@ -707,16 +846,25 @@ def transient_penalty_map(p: EngineParams) -> TransientPenaltyMap:
     return _penalty_map_cached(p)
 
 
-def transient_penalty_g(p: EngineParams, d_speed_radps, d_torque_nm) -> np.ndarray:
+def transient_penalty_g(p: EngineParams, d_speed_radps, d_torque_nm,
+                        low_speed_radps) -> np.ndarray:
     """Transient fuel penalty (g, >= 0) of one change in engine operating point.
 
-    Bilinear lookup in the MVEM's average penalty map over the signed changes
-    (increases and decreases have their own values; see ``transient_penalty_map``);
-    changes beyond the map are clipped to its edge. Zero change gives zero.
+    Trilinear lookup in the MVEM's penalty map over the signed changes (increases and
+    decreases have their own values) and the lower of the two speeds of the change
+    (see ``transient_penalty_map``); values beyond the map are clipped to its edge.
+    Zero change gives zero.
     """
-    m = transient_penalty_map(p)
-    return _engine_apply(6, p, d_speed_radps, d_torque_nm,
-                         tables=(m.d_torque_nm, m.d_speed_radps, m.penalty_g))[0]
+    return _engine_apply(6, p, d_speed_radps, d_torque_nm, low_speed_radps,
+                         tables=_penalty_tables(transient_penalty_map(p)))[0]
+
+
+def _penalty_tables(m: TransientPenaltyMap):
+    """The map as the kernels take it: (dT grid, dw grid followed by the speed grid,
+    the table as [speed x dT, dw])."""
+    return (np.ascontiguousarray(m.d_torque_nm),
+            np.concatenate([m.d_speed_radps, m.speed_radps]),
+            np.ascontiguousarray(m.penalty_g.reshape(-1, m.d_speed_radps.size)))
 
 
 
@@ -740,13 +888,13 @@ def engine_row(p: EngineParams) -> list:
 
 
 def engine_tables(p: EngineParams) -> tuple[np.ndarray, ...]:
-    """(WOT speed, WOT torque, OOL power, OOL speed, penalty dT, penalty dw, penalty
-    table) as float64 arrays (the OOL of :func:`ool_point`'s defaults)."""
+    """(WOT speed, WOT torque, OOL power, OOL speed, penalty dT grid, penalty dw grid
+    followed by its speed grid, penalty table as [speed x dT, dw]) as float64 arrays
+    (the OOL of :func:`ool_point`'s defaults)."""
     line = optimal_operating_line(p)
-    m = transient_penalty_map(p)
     return tuple(np.ascontiguousarray(a, dtype=float) for a in (
-        p.wot_speed_radps, p.wot_torque_nm, line.power_w, line.speed_radps, m.d_torque_nm,
-        m.d_speed_radps, m.penalty_g))
+        p.wot_speed_radps, p.wot_torque_nm, line.power_w, line.speed_radps,
+        *_penalty_tables(transient_penalty_map(p))))
 
 
 @kernel
@@ -825,16 +973,28 @@ def _cell_k(grid, x: float) -> int:
 
 @kernel
 def transient_penalty_g_k(pen_dt, pen_dw, pen_table, d_speed_radps: float,
-                          d_torque_nm: float) -> float:
-    """Scalar kernel of :func:`transient_penalty_g`."""
-    x = clip(d_torque_nm, pen_dt[0], pen_dt[pen_dt.shape[0] - 1])
-    y = clip(d_speed_radps, pen_dw[0], pen_dw[pen_dw.shape[0] - 1])
+                          d_torque_nm: float, low_speed_radps: float) -> float:
+    """Scalar kernel of :func:`transient_penalty_g` (tables of :func:`engine_tables`:
+    ``pen_dw`` holds the dw grid, then the speed grid)."""
+    ndt = pen_dt.shape[0]
+    ndw = pen_table.shape[1]
+    dw = pen_dw[:ndw]
+    ws = pen_dw[ndw:]
+    x = clip(d_torque_nm, pen_dt[0], pen_dt[ndt - 1])
+    y = clip(d_speed_radps, dw[0], dw[ndw - 1])
+    z = clip(low_speed_radps, ws[0], ws[ws.shape[0] - 1])
     i = _cell_k(pen_dt, x)
-    j = _cell_k(pen_dw, y)
+    j = _cell_k(dw, y)
+    s = _cell_k(ws, z)
     fx = (x - pen_dt[i]) / (pen_dt[i + 1] - pen_dt[i])
-    fy = (y - pen_dw[j]) / (pen_dw[j + 1] - pen_dw[j])
-    v = ((1 - fx) * (1 - fy) * pen_table[i, j] + fx * (1 - fy) * pen_table[i + 1, j]
-         + (1 - fx) * fy * pen_table[i, j + 1] + fx * fy * pen_table[i + 1, j + 1])
+    fy = (y - dw[j]) / (dw[j + 1] - dw[j])
+    fz = (z - ws[s]) / (ws[s + 1] - ws[s])
+    v = 0.0
+    for ds in range(2):
+        r = (s + ds) * ndt + i
+        vs = ((1 - fx) * (1 - fy) * pen_table[r, j] + fx * (1 - fy) * pen_table[r + 1, j]
+              + (1 - fx) * fy * pen_table[r, j + 1] + fx * fy * pen_table[r + 1, j + 1])
+        v += (fz if ds == 1 else 1.0 - fz) * vs
     return fmax(v, 0.0)
 
 
@@ -843,7 +1003,8 @@ def _engine_batch(which: int, er, wot_speed, wot_torque, t0, t1, t2, x, y, z, ou
                   out2):
     """Elementwise engine kernels: ``which`` 0 WOT torque (x), 1 motoring torque (x),
     2 Willans coefficients (x), 3 fuel MEP (x, y), 4 fuel rate (x, y, on z), 5 OOL
-    point (power x; line t0, t1), 6 transient penalty (dw x, dT y; map t0, t1, t2)."""
+    point (power x; line t0, t1), 6 transient penalty (dw x, dT y, lower speed z; map
+    t0, t1, t2). ``t2`` is 2-D (the penalty table), t0 and t1 1-D."""
     for i in range(x.shape[0]):
         if which == 0:
             out0[i] = max_torque_nm_k(er, wot_speed, wot_torque, x[i])
@@ -858,8 +1019,7 @@ def _engine_batch(which: int, er, wot_speed, wot_torque, t0, t1, t2, x, y, z, ou
         elif which == 5:
             out0[i], out1[i] = ool_point_k(er, wot_speed, wot_torque, t0, t1, x[i])
         else:
-            out0[i] = transient_penalty_g_k(t0, t1, t2.reshape((t0.shape[0], t1.shape[0])),
-                                            x[i], y[i])
+            out0[i] = transient_penalty_g_k(t0, t1, t2, x[i], y[i], z[i])
 
 
 _NO_TABLE = np.zeros(2)
@@ -897,17 +1057,19 @@ def _engine_apply(which: int, p: EngineParams, x, y=0.0, z=0.0, tables=(_NO_TABL
         return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float),
                                                     shape)).reshape(-1)
 
-    t0, t1, t2 = (np.ascontiguousarray(t, dtype=float).reshape(-1) for t in tables)
+    t0, t1 = (np.ascontiguousarray(t, dtype=float).reshape(-1) for t in tables[:2])
+    t2 = np.ascontiguousarray(np.atleast_2d(np.asarray(tables[2], dtype=float)))
     _engine_batch(which, er, ws, wt, t0, t1, t2, flat(x), flat(y), flat(z), *outs)
     return tuple(o.reshape(shape) for o in outs)
 
 __all__ = [
     "AIR_GAMMA", "AIR_GAS_CONSTANT_J_PER_KGK", "GASOLINE_LHV_J_PER_KG", "RPM_TO_RADPS",
-    "EngineDynamicsParams", "EngineParams", "OperatingLine", "TransientPenaltyMap",
-    "TransientResult", "brake_efficiency", "bsfc_g_per_kwh", "bsfc_map", "clip_torque_nm",
-    "engine_speed_step", "friction_torque_nm", "fuel_mep_pa", "fuel_power_w",
-    "fuel_rate_gps", "idle_fuel_rate_gps", "inertia_torque_nm", "max_torque_nm",
-    "mean_piston_speed_mps", "motoring_torque_nm", "ool_point", "optimal_operating_line",
-    "simulate_transient", "steady_manifold_pressure_pa", "torque_from_fuel_nm",
-    "transient_penalty_g", "transient_penalty_map", "volumetric_efficiency",
+    "EngineDynamicsParams", "EngineParams", "OperatingLine", "TrajectoryResult",
+    "TransientPenaltyMap", "TransientResult", "brake_efficiency", "bsfc_g_per_kwh",
+    "bsfc_map", "clip_torque_nm", "engine_speed_step", "friction_torque_nm",
+    "fuel_mep_pa", "fuel_power_w", "fuel_rate_gps", "idle_fuel_rate_gps",
+    "inertia_torque_nm", "max_torque_nm", "mean_piston_speed_mps", "motoring_torque_nm",
+    "ool_point", "optimal_operating_line", "simulate_trajectory", "simulate_transient",
+    "steady_manifold_pressure_pa", "torque_from_fuel_nm", "transient_penalty_g",
+    "transient_penalty_map", "volumetric_efficiency",
 ]

@@ -499,7 +499,8 @@ def _volt_once_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_
     if on and not started and pr[_TRANS_ON] != 0.0:  # the map's grams, where they count
         tr_g = eng.transient_penalty_g_k(pen_dt, pen_dw, pen_table,
                                          w_e - engine_speed if running_before else 0.0,
-                                         t_e - engine_torque if running_before else 0.0)
+                                         t_e - engine_torque if running_before else 0.0,
+                                         fmin(w_e, engine_speed) if running_before else w_e)
     pen_cat, pen_cold, pen_crank, pen_trans = fuel_penalties_k(
         pr, base_gps, on, started, coolant_c, catalyst_c, fmax(w_e, 1.0) if started else 1.0,
         tr_g)

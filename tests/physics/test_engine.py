@@ -170,15 +170,20 @@ def test_engine_speed_step_newton_and_inertia_torque_energy():
 def test_transient_50_to_60_nm_step_costs_about_0_05_g():
     r = eng.simulate_transient(P, 1000 * RPM, 50.0, 1000 * RPM, 60.0)
     assert 0.02 <= float(r.penalty_g) <= 0.1
-    # the averaged map at +10 N*m, no speed change, is of the same order
-    assert 0.02 <= float(eng.transient_penalty_g(P, 0.0, 10.0)) <= 0.1
+    # a map of steps (ramp time 0) at +10 N*m, 1000 rpm, no speed change, is of the
+    # same order; the Volt's map of 1 s ramps charges far less (no reserve below the
+    # rise-rate threshold)
+    steps = dataclasses.replace(P, dynamics=dataclasses.replace(P.dynamics,
+                                                                map_ramp_time_s=0.0))
+    assert 0.02 <= float(eng.transient_penalty_g(steps, 0.0, 10.0, 1000 * RPM)) <= 0.1
+    assert float(eng.transient_penalty_g(P, 0.0, 10.0, 1000 * RPM)) < 0.3 * float(r.penalty_g)
 
 
 def test_transient_zero_change_zero_penalty():
     r = eng.simulate_transient(P, 2000 * RPM, 70.0, 2000 * RPM, 70.0)
     assert float(r.penalty_g) == pytest.approx(0.0, abs=1e-9)
     assert float(r.torque_error_nm_s) == pytest.approx(0.0, abs=1e-6)
-    assert float(eng.transient_penalty_g(P, 0.0, 0.0)) == 0.0
+    assert float(eng.transient_penalty_g(P, 0.0, 0.0, 2000 * RPM)) == 0.0
 
 
 def test_transient_decrease_documented_positive_and_comparable():
@@ -187,8 +192,8 @@ def test_transient_decrease_documented_positive_and_comparable():
     up = float(eng.simulate_transient(P, 1000 * RPM, 50.0, 1000 * RPM, 60.0).penalty_g)
     down = float(eng.simulate_transient(P, 1000 * RPM, 60.0, 1000 * RPM, 50.0).penalty_g)
     assert down > 0.0 and 0.5 < down / up < 2.0
-    m_up = float(eng.transient_penalty_g(P, 0.0, 20.0))
-    m_down = float(eng.transient_penalty_g(P, 0.0, -20.0))
+    m_up = float(eng.transient_penalty_g(P, 0.0, 20.0, 1000 * RPM))
+    m_down = float(eng.transient_penalty_g(P, 0.0, -20.0, 1000 * RPM))
     assert m_down > 0.0 and 0.5 < m_down / m_up < 2.0
 
 
@@ -197,17 +202,24 @@ def test_transient_map_grows_with_change_and_is_nonnegative():
     assert np.all(m.penalty_g >= 0.0) and np.all(np.isfinite(m.penalty_g))
     assert not m.penalty_g.flags.writeable
     dts = np.array([0.0, 5.0, 10.0, 20.0, 40.0, 70.0])
-    g = eng.transient_penalty_g(P, 0.0, dts)
+    g = eng.transient_penalty_g(P, 0.0, dts, 1500 * RPM)
     assert np.all(np.diff(g) > 0)
-    gw = eng.transient_penalty_g(P, np.array([0.0, 1000.0, 3000.0]) * RPM, 20.0)
+    gw = eng.transient_penalty_g(P, np.array([0.0, 1000.0, 3000.0]) * RPM, 20.0, 1000 * RPM)
     assert np.all(np.diff(gw) > 0)
-    assert float(eng.transient_penalty_g(P, 500 * RPM, 0.0)) > 0.0
+    assert float(eng.transient_penalty_g(P, 500 * RPM, 0.0, 1000 * RPM)) > 0.0
+    # the fuel of a surplus burnt at retarded spark grows with speed
+    gs = eng.transient_penalty_g(P, 0.0, 30.0, np.array([1000.0, 2000.0, 3000.0]) * RPM)
+    assert np.all(np.diff(gs) > 0)
 
 
 def test_transient_penalty_batched_and_clipped_beyond_map():
-    g = eng.transient_penalty_g(P, np.zeros((3, 1)), np.array([0.0, 10.0, 20.0, 1e4]))
+    g = eng.transient_penalty_g(P, np.zeros((3, 1)), np.array([0.0, 10.0, 20.0, 1e4]),
+                                2000 * RPM)
     assert g.shape == (3, 4)
-    assert g[0, 3] == pytest.approx(float(eng.transient_penalty_g(P, 0.0, 100.0)))
+    assert g[0, 3] == pytest.approx(float(eng.transient_penalty_g(P, 0.0, 100.0, 2000 * RPM)))
+    # below the lowest map speed: the lowest speed's value
+    assert float(eng.transient_penalty_g(P, 0.0, 20.0, 10.0)) == pytest.approx(
+        float(eng.transient_penalty_g(P, 0.0, 20.0, 1000 * RPM)))
 
 
 def test_transient_simulation_batched():
@@ -222,6 +234,20 @@ def test_no_reserve_leaves_the_air_path_penalty():
     with_r = float(eng.simulate_transient(P, 1000 * RPM, 50.0, 1000 * RPM, 60.0).penalty_g)
     without = float(eng.simulate_transient(p0, 1000 * RPM, 50.0, 1000 * RPM, 60.0).penalty_g)
     assert 0.0 < without < with_r
+
+
+def test_step_gets_the_reserve_a_slow_ramp_of_the_same_size_none():
+    # only the request rise faster than the rate threshold builds a reserve
+    p0 = dataclasses.replace(P, dynamics=dataclasses.replace(P.dynamics,
+                                                             torque_reserve_per_nm=0.0))
+    args = (1000 * RPM, 50.0, 1000 * RPM, 70.0)
+    step, step0 = (float(eng.simulate_transient(q, *args).penalty_g) for q in (P, p0))
+    ramp, ramp0 = (float(eng.simulate_transient(q, *args, ramp_time_s=2.0).penalty_g)
+                   for q in (P, p0))
+    assert step > 3.0 * step0  # the step's penalty is mostly its reserve
+    assert ramp == pytest.approx(ramp0, rel=1e-9)  # 10 N*m/s < threshold: no reserve
+    thr = P.dynamics.torque_reserve_rate_threshold_nm_per_s
+    assert 10.0 < thr < 5000.0  # the test's ramp is below it, the step far above
 
 
 def test_wot_air_reachable_by_the_mean_value_model():
@@ -268,5 +294,5 @@ def test_no_nan_or_inf_for_any_input(w, t, on, power, fuel):
     assert np.isfinite(eng.brake_efficiency(P, w, t))
     ws, ts = eng.ool_point(P, power)
     assert np.isfinite(ws) and np.isfinite(ts) and ts >= 0.0
-    g = eng.transient_penalty_g(P, w, t)
+    g = eng.transient_penalty_g(P, w, t, power)
     assert np.isfinite(g) and g >= 0.0

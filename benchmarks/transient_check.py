@@ -1,0 +1,94 @@
+"""Does the Volt's map-summed transient fuel penalty match the mean-value engine model?
+
+Runs the Volt (rule-based supervisor, charge sustaining, cold start) over a drive
+cycle, takes the engine's 1 Hz operating-point trajectory from the trace and runs
+the mean-value engine model (``evgym.physics.engine.simulate_trajectory``) along
+each running stretch: from steady state at the stretch's first running sample (the
+step kernel charges no transient on an engine start), through linear ramps between
+the samples, held for ``sim_duration_s`` after the last one. Its excess fuel is
+compared with the grams the step kernel charged from the penalty map
+(``pen_transient_g``, divided by ``penalties.transient_scale``).
+
+    python benchmarks/transient_check.py --cycle udds [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from evgym.cycles.cycle import load_cycle
+from evgym.physics.engine import simulate_trajectory
+from evgym.simulate import simulate_volt
+from evgym.vehicles.loader import load_vehicle
+
+
+def running_stretches(on: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) sample ranges where ``on`` is True."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+    return [(int(a), int(b)) for a, b in edges.reshape(-1, 2)]
+
+
+def check(vehicle: str, cycle: str, step_s: float | None, log=print) -> dict:
+    params = load_vehicle(vehicle)
+    t0 = time.perf_counter()
+    res = simulate_volt(params, load_cycle(cycle))
+    log(f"simulated {cycle}: {time.perf_counter() - t0:.1f} s")
+    tr = res.trace
+    w = tr["engine_speed_radps"][:, 0]
+    t = tr["engine_torque_nm"][:, 0]
+    on = tr["engine_on"][:, 0].astype(bool)
+    pen = tr["pen_transient_g"][:, 0]
+    scale = float(params.penalties.transient_scale)
+    if not params.penalties.transient_enabled or scale <= 0.0:
+        raise ValueError("the vehicle's transient penalty is off: nothing to compare")
+    map_g = pen / scale
+    stretches = [(a, b) for a, b in running_stretches(on) if b - a >= 2]
+    n = max(b - a for a, b in stretches)
+    # one batch row per stretch, held at its last sample to the longest length (a
+    # held request adds nothing once settled; the settle tail follows in any case)
+    ws = np.stack([np.pad(w[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
+    ts = np.stack([np.pad(t[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
+    t0 = time.perf_counter()
+    log(f"MVEM along {len(stretches)} running stretches ({n} samples at most) ...")
+    traj = simulate_trajectory(params.engine, res.dt_s, ws, ts, step_s=step_s)
+    log(f"MVEM: {time.perf_counter() - t0:.1f} s")
+    rows = []
+    for k, (a, b) in enumerate(stretches):
+        rows.append({"start_s": a, "samples": b - a, "mvem_g": float(traj.excess_g[k]),
+                     "map_g": float(map_g[a:b].sum())})
+    mvem = float(traj.excess_g.sum())
+    mapped = float(sum(r["map_g"] for r in rows))
+    return {"vehicle": params.name, "cycle": cycle, "running_s": int(on.sum()),
+            "mvem_excess_g": mvem, "map_sum_g": mapped,
+            "ratio_map_over_mvem": mapped / mvem if mvem > 0 else float("nan"),
+            "stretches": rows, "step_s": step_s or params.engine.dynamics.sim_step_s}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--vehicle", default="volt")
+    ap.add_argument("--cycle", default="udds")
+    ap.add_argument("--step-s", type=float, default=None,
+                    help="MVEM integration step (default: the engine's sim_step_s)")
+    ap.add_argument("--json", action="store_true", help="print the result as JSON")
+    a = ap.parse_args(argv)
+    out = check(a.vehicle, a.cycle, a.step_s, log=lambda s: print(s, file=sys.stderr))
+    if a.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for r in out["stretches"]:
+            print(f"  stretch at {r['start_s']:5d} s, {r['samples']:4d} s: "
+                  f"MVEM {r['mvem_g']:.3f} g, map {r['map_g']:.3f} g")
+        print(f"{out['cycle']}: running {out['running_s']} s, MVEM excess "
+              f"{out['mvem_excess_g']:.3f} g, map sum {out['map_sum_g']:.3f} g, "
+              f"ratio map/MVEM {out['ratio_map_over_mvem']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

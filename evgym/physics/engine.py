@@ -39,20 +39,27 @@ cached); ``ool_point`` interpolates speed over power and returns T = P / w.
 Rotational dynamics (thesis eq. 3.7): J dw/dt = T_br - T_L with constant inertia.
 
 Transient fuel penalty (thesis section 4.2): a mean-value engine model (MVEM,
-thesis eqs. 3.1-3.7 and Fig. 3.3) is simulated for steps in torque request and
-engine speed; the penalty of a step is the fuel burnt beyond the steady-state
+thesis eqs. 3.1-3.7 and Fig. 3.3) is simulated for changes in torque request and
+engine speed; the penalty of a change is the fuel burnt beyond the steady-state
 fuel for the brake torque actually delivered,
 
     m_pen = integral of [ mdot_f(t) - mdot_f,ss(T_delivered(t), w(t)) ] dt   >= 0,
 
 which arises where the air path overshoots the request and the ECU holds the
 torque down by retarding the spark (fuel follows air at lambda = 1 but the
-retarded combustion converts it less efficiently). Penalties are averaged over
-several start points per (delta torque, delta speed) like the thesis's "average
-fuel penalty map" (Fig. 4.12) and stored on a signed grid; ``transient_penalty_g``
-interpolates it. The rigid-body kinetic energy J (w1^2 - w0^2) / 2 is not in the
-penalty: the drive unit books it through J dw/dt (``inertia_torque_nm``), so
-nothing is counted twice. MVEM pieces:
+retarded combustion converts it less efficiently). The map's entries are linear
+ramps over ``map_ramp_time_s`` (1 s, the simulation step: a 1 Hz run's operating
+points are samples of a continuous path), from steady state, then held for
+``sim_duration_s``; ``simulate_transient`` with ramp time 0 is the thesis's step.
+Entries are averaged over several start torques per (delta torque, delta speed,
+lower speed of the change), like the thesis's "average fuel penalty map"
+(Fig. 4.12); the lower speed is an axis because the fuel of a surplus burnt at
+retarded spark grows with speed (a +25 N*m ramp costs 0.022 g at 1000 rpm, 0.047 g
+at 3000 rpm). ``transient_penalty_g`` interpolates it. ``simulate_trajectory``
+runs the same MVEM continuously along a sampled trajectory (ramps between the
+samples), the check of the map (``benchmarks/transient_check.py``). The rigid-body
+kinetic energy J (w1^2 - w0^2) / 2 is not in the penalty: the drive unit books it
+through J dw/dt (``inertia_torque_nm``), so nothing is counted twice. MVEM pieces:
 
 - throttle: mdot_at = C_D A_T p0 / sqrt(R T0) Psi(p_m / p0), Psi the
   compressible-flow function, choked below the critical pressure ratio (0.528)
@@ -73,10 +80,14 @@ nothing is counted twice. MVEM pieces:
   first-order electronic throttle actuator;
 - speed: the drive unit (MGA speed control) moves the speed to its new target as
   a first-order response, so the load torque is whatever eq. 3.7 then needs;
-- torque reserve (ECU strategy of torque-structured ECUs): after a request change
-  of |dT| the air path aims at T_req + r |dT| exp(-t / tau_r) and the spark path
-  removes the reserve, so that fast corrections stay possible while the air path
-  settles. Its fuel is burnt at retarded spark and is most of the penalty.
+- torque reserve (ECU strategy of torque-structured ECUs): the air path aims at
+  T_req + R and the spark path removes R, so that fast corrections stay possible
+  while the air path settles; R decays with tau_r and grows, per integration step
+  h, by r max(|dT_req| - a_thr h, 0): only the part of a request change faster
+  than the rate a_thr (``torque_reserve_rate_threshold_nm_per_s``, 20 N*m/s) builds
+  it. Slower rises the air path follows within a tau_man of lag (a few N*m, which
+  the Volt's motors cover); a step of |dT| gets r (|dT| - a_thr h) ~ r |dT| as before.
+  Its fuel is burnt at retarded spark and is most of a step's penalty.
 
 Where the penalty comes from, and what is assumed: with the reserve off
 (``torque_reserve_per_nm = 0``) the model still has a penalty, because an integral
@@ -86,8 +97,19 @@ part is ~0.007 g for the 50 -> 60 N*m step at 1000 rpm. The thesis reports
 0.054 g for that step (section 4.2) without publishing its ECU. The reserve
 (r = 0.5, tau_r = 1 s, ASSUMPTION) was chosen so that this step lands near the
 published value (0.037 g); all other MVEM numbers are physical assumptions, not
-fitted. The map is for steps; a 1 Hz simulation applies it to the change between
-consecutive steps.
+fitted. A 1 Hz simulation applies the map to the change between consecutive steps.
+
+How well a per-step map can do (``benchmarks/transient_check.py``, UDDS CS cold):
+summed over the run's changes the map gives 1.84 g, the MVEM of each change alone
+from steady state at the run's own points 1.81 g, and the MVEM along the whole
+trajectory 1.45 g (map / MVEM 1.26; HWFET 1.22). The reserve part adds up (it is
+linear in the fast part of the request); the integrator part does not: it repays
+a ramp's lag when the ramp stops, so its cost follows the changes of the request's
+slope, half their total variation, not the changes themselves. The map is exact
+for changes that settle before the next one (and for a zig-zag), charges a ramp
+that goes on over n steps n times instead of once, and independent wobbles about
+1.4 times (sqrt 2). Charging the slope change instead needs the torque two steps
+back, a state the Volt's step does not carry.
 """
 
 from __future__ import annotations

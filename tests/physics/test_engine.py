@@ -250,6 +250,72 @@ def test_step_gets_the_reserve_a_slow_ramp_of_the_same_size_none():
     assert 10.0 < thr < 5000.0  # the test's ramp is below it, the step far above
 
 
+def _coarse(p, h=0.005):
+    # 5 ms instead of 2 ms: the UDDS trajectory's excess moves by 0.45 %
+    return dataclasses.replace(p, dynamics=dataclasses.replace(p.dynamics, sim_step_s=h))
+
+
+def test_trajectory_of_one_ramp_is_the_ramp_transient():
+    p = _coarse(P)
+    w = np.array([1500.0, 1700.0]) * RPM
+    t = np.array([40.0, 65.0])
+    traj = eng.simulate_trajectory(p, 1.0, w, t)
+    ramp = eng.simulate_transient(p, w[0], t[0], w[1], t[1], ramp_time_s=1.0)
+    assert float(traj.excess_g) == pytest.approx(float(ramp.penalty_g), rel=1e-6)
+    assert float(traj.fuel_g) == pytest.approx(float(ramp.fuel_g), rel=1e-6)
+    assert traj.interval_excess_g.shape == (2,) and traj.interval_excess_g[0] == 0.0
+    assert traj.interval_excess_g.sum() == pytest.approx(float(traj.excess_g), rel=1e-9)
+    # batched: rows are independent
+    both = eng.simulate_trajectory(p, 1.0, np.stack([w, w]), np.stack([t, t[::-1]]))
+    assert both.excess_g[0] == pytest.approx(float(traj.excess_g), rel=1e-9)
+    assert both.excess_g[1] > 0.0
+
+
+def test_trajectory_input_errors():
+    with pytest.raises(ValueError, match="shape"):
+        eng.simulate_trajectory(P, 1.0, np.ones(3), np.ones(4))
+    with pytest.raises(ValueError, match="dt_s"):
+        eng.simulate_trajectory(P, 0.0, np.ones(3), np.ones(3))
+    with pytest.raises(ValueError, match="finite"):
+        eng.simulate_trajectory(P, 1.0, np.ones(3), np.array([1.0, np.nan, 1.0]))
+
+
+def _settled_changes():
+    """A trajectory of separate 1 s changes (each followed by 3 s at rest, as long as
+    a map entry settles) at the Volt's usual points: a small wobble, torque swings at
+    1000 rpm, speed changes."""
+    pts = [(1000, 40), (1000, 44), (1000, 68), (1000, 40), (1300, 55), (2000, 75),
+           (2000, 78), (1000, 38)]
+    w, t = [], []
+    for rpm, nm in pts:
+        w += [rpm * RPM] * 4
+        t += [float(nm)] * 4
+    return np.array(w), np.array(t)
+
+
+def test_map_sum_agrees_with_the_mvem_on_separate_changes():
+    # the map is the MVEM's cost of one change from rest: summed over changes that
+    # settle before the next one it must give the trajectory's excess fuel
+    p = _coarse(P)
+    w, t = _settled_changes()
+    traj = eng.simulate_trajectory(p, 1.0, w, t)
+    m = eng.transient_penalty_g(P, np.diff(w), np.diff(t), np.minimum(w[1:], w[:-1]))
+    assert float(traj.excess_g) > 0.02
+    assert m.sum() == pytest.approx(float(traj.excess_g), rel=0.2)
+
+
+def test_map_charges_a_continuing_ramp_more_than_the_mvem():
+    # the limit of a per-step map: the ECU integrator repays a ramp's lag when the
+    # ramp stops, so a ramp that goes on over five steps repays once in the MVEM
+    # but five times in the map sum (module doc)
+    p = _coarse(P)
+    t = np.array([40.0, 40.0, 45.0, 50.0, 55.0, 60.0, 65.0])
+    w = np.full(t.shape, 1000 * RPM)
+    traj = float(eng.simulate_trajectory(p, 1.0, w, t).excess_g)
+    m = float(eng.transient_penalty_g(P, 0.0, np.diff(t), 1000 * RPM).sum())
+    assert traj < 0.6 * m
+
+
 def test_wot_air_reachable_by_the_mean_value_model():
     w = np.linspace(P.idle_speed_radps, P.max_speed_radps, 50)
     pm = eng.steady_manifold_pressure_pa(P, w, eng.max_torque_nm(P, w))

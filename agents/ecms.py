@@ -346,7 +346,7 @@ def transition_costs(p: VoltParams, e: ECMSParams, s: float, dt: float, modes, p
             + e.stop_penalty_j / dt * stop)
     pen = p.penalties
     if pen.transient_enabled:
-        g = transient_penalty_g(p.engine, w1 - w0, t1 - t0)
+        g = transient_penalty_g(p.engine, w1 - w0, t1 - t0, np.minimum(w0, w1))
         cost = cost + np.where(run_run, g * pen.transient_scale * 1e-3
                                * p.engine.fuel_lhv_j_per_kg / dt, 0.0)
     return np.where(start, np.asarray(start_overhead)[None, :], cost)

@@ -7,7 +7,10 @@ each running stretch: from steady state at the stretch's first running sample (t
 step kernel charges no transient on an engine start), through linear ramps between
 the samples, held for ``sim_duration_s`` after the last one. Its excess fuel is
 compared with the grams the step kernel charged from the penalty map
-(``pen_transient_g``, divided by ``penalties.transient_scale``).
+(``pen_transient_g``, divided by ``penalties.transient_scale``), and with the MVEM
+of each change alone (a ramp over one step from steady state at the run's own
+points, held until settled: what a per-step map can at best represent). The gap
+between the last two is the model's memory (see the engine module doc).
 
     python benchmarks/transient_check.py --cycle udds [--json]
 """
@@ -15,6 +18,7 @@ compared with the grams the step kernel charged from the penalty map
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -22,7 +26,7 @@ import time
 import numpy as np
 
 from evgym.cycles.cycle import load_cycle
-from evgym.physics.engine import simulate_trajectory
+from evgym.physics.engine import simulate_trajectory, simulate_transient
 from evgym.simulate import simulate_volt
 from evgym.vehicles.loader import load_vehicle
 
@@ -61,10 +65,21 @@ def check(vehicle: str, cycle: str, step_s: float | None, log=print) -> dict:
     for k, (a, b) in enumerate(stretches):
         rows.append({"start_s": a, "samples": b - a, "mvem_g": float(traj.excess_g[k]),
                      "map_g": float(map_g[a:b].sum())})
+    # each change alone, from steady state at its start point
+    eng = params.engine
+    if step_s is not None:
+        eng = dataclasses.replace(eng, dynamics=dataclasses.replace(eng.dynamics,
+                                                                    sim_step_s=step_s))
+    pairs = np.array([(w[i - 1], t[i - 1], w[i], t[i]) for a, b in stretches
+                      for i in range(a + 1, b)])
+    t0 = time.perf_counter()
+    alone = simulate_transient(eng, *pairs.T, ramp_time_s=res.dt_s).penalty_g
+    log(f"MVEM of {len(pairs)} changes alone: {time.perf_counter() - t0:.1f} s")
     mvem = float(traj.excess_g.sum())
     mapped = float(sum(r["map_g"] for r in rows))
     return {"vehicle": params.name, "cycle": cycle, "running_s": int(on.sum()),
             "mvem_excess_g": mvem, "map_sum_g": mapped,
+            "mvem_changes_alone_g": float(alone.sum()),
             "ratio_map_over_mvem": mapped / mvem if mvem > 0 else float("nan"),
             "stretches": rows, "step_s": step_s or params.engine.dynamics.sim_step_s}
 
@@ -86,7 +101,8 @@ def main(argv=None) -> int:
                   f"MVEM {r['mvem_g']:.3f} g, map {r['map_g']:.3f} g")
         print(f"{out['cycle']}: running {out['running_s']} s, MVEM excess "
               f"{out['mvem_excess_g']:.3f} g, map sum {out['map_sum_g']:.3f} g, "
-              f"ratio map/MVEM {out['ratio_map_over_mvem']:.3f}")
+              f"ratio map/MVEM {out['ratio_map_over_mvem']:.3f}; MVEM of each change "
+              f"alone {out['mvem_changes_alone_g']:.3f} g")
     return 0
 
 

@@ -208,7 +208,7 @@ def test_ecms_transition_costs_by_hand():
     assert t[1, 0] == pytest.approx(1e3 + 500.0 + s * (1100.0 - 4000.0))
     # ER -> ER: switch, rotating energy, transient fuel (none for the same point)
     assert t[1, 1] == pytest.approx(s * 200.0)
-    g = float(transient_penalty_g(p.engine, 50.0, 20.0)) * 1e-3 * lhv
+    g = float(transient_penalty_g(p.engine, 50.0, 20.0, 200.0)) * 1e-3 * lhv
     assert g > 0.0
     assert t[1, 2] == pytest.approx(1e3 + s * (5300.0 - 4000.0) + g)
 

@@ -332,7 +332,7 @@ def cranking_fuel_g(p: FuelPenaltyParams, coolant_c, start_speed_radps) -> np.nd
 
 def fuel_penalties(p: FuelPenaltyParams, engine: EngineParams, base_fuel_gps, on, started,
                    coolant_c, catalyst_c, start_speed_radps=None, d_speed_radps=0.0,
-                   d_torque_nm=0.0) -> FuelPenalties:
+                   d_torque_nm=0.0, low_speed_radps=None) -> FuelPenalties:
     """Penalty fuel of one step (thesis Fig. 3.4), each term separately.
 
     base_fuel_gps: steady-state map fuel of the step; on: engine running;
@@ -340,7 +340,9 @@ def fuel_penalties(p: FuelPenaltyParams, engine: EngineParams, base_fuel_gps, on
     penalty then); coolant_c / catalyst_c: temperatures at the start of the step;
     start_speed_radps: engine speed reached by a start (defaults to the reference
     start speed); d_speed_radps / d_torque_nm: change of the engine operating
-    point since the previous step while running.
+    point since the previous step while running; low_speed_radps: the lower of the
+    two speeds of that change (the penalty map's third axis), needed when the
+    transient penalty is on and a change is given.
     """
     pa = _penalty_args(p)
     w_start = p.cranking_ref_speed_radps if start_speed_radps is None else start_speed_radps
@@ -349,7 +351,15 @@ def fuel_penalties(p: FuelPenaltyParams, engine: EngineParams, base_fuel_gps, on
     cat, cold, crank = (_PENALTY(k, *pa, base_fuel_gps, on_f, started_f, coolant_c, catalyst_c,
                                  w_start, 0.0) for k in range(3))
     # the map is built only where the penalty is on
-    tr = transient_penalty_g(engine, d_speed_radps, d_torque_nm) if p.transient_enabled else 0.0
+    tr = 0.0
+    if p.transient_enabled:
+        if low_speed_radps is None:
+            if np.any(np.asarray(d_speed_radps) != 0.0) or np.any(np.asarray(d_torque_nm)
+                                                                   != 0.0):
+                raise ValueError("fuel_penalties: low_speed_radps (the lower speed of the "
+                                 "operating-point change) is needed for a transient penalty")
+            low_speed_radps = engine.idle_speed_radps  # no change: the map gives 0
+        tr = transient_penalty_g(engine, d_speed_radps, d_torque_nm, low_speed_radps)
     trans = _PENALTY(3, *pa, 0.0, on_f, started_f, 0.0, 0.0, 0.0, tr)
     shape = np.broadcast_shapes(np.shape(cat), np.shape(trans), np.shape(d_speed_radps),
                                 np.shape(d_torque_nm))

@@ -214,11 +214,16 @@ def test_cranking_every_start_trends_and_magnitude():
 
 
 def test_transient_only_while_running_and_not_on_start():
-    base = _pen(d_torque_nm=10.0)
-    assert float(base.transient_g) == pytest.approx(float(eng.transient_penalty_g(ENG, 0, 10.0)))
-    assert float(_pen(d_torque_nm=10.0, started=True).transient_g) == 0.0
-    assert float(_pen(d_torque_nm=10.0, on=False).transient_g) == 0.0
+    w = 1000 * RPM
+    base = _pen(d_torque_nm=30.0, low_speed_radps=w)
+    assert float(base.transient_g) == pytest.approx(float(eng.transient_penalty_g(ENG, 0, 30.0,
+                                                                                  w)))
+    assert float(base.transient_g) > 0.0
+    assert float(_pen(d_torque_nm=30.0, low_speed_radps=w, started=True).transient_g) == 0.0
+    assert float(_pen(d_torque_nm=30.0, low_speed_radps=w, on=False).transient_g) == 0.0
     assert float(_pen().transient_g) == 0.0
+    with pytest.raises(ValueError, match="low_speed_radps"):
+        _pen(d_torque_nm=30.0)
 
 
 @pytest.mark.parametrize("flag, field", [
@@ -229,7 +234,7 @@ def test_transient_only_while_running_and_not_on_start():
 ])
 def test_enable_flags_switch_each_penalty_off(flag, field):
     kw = dict(coolant_c=20.0, catalyst_c=100.0, started=np.array([True, False]),
-              d_torque_nm=10.0)
+              d_torque_nm=10.0, low_speed_radps=1000 * RPM)
     on_all = _pen(**kw)
     off_one = _pen(dataclasses.replace(PEN, **{flag: False}), **kw)
     assert np.any(getattr(on_all, field) > 0)

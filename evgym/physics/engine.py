@@ -54,8 +54,8 @@ points are samples of a continuous path), from steady state, then held for
 Entries are averaged over several start torques per (delta torque, delta speed,
 lower speed of the change), like the thesis's "average fuel penalty map"
 (Fig. 4.12); the lower speed is an axis because the fuel of a surplus burnt at
-retarded spark grows with speed (a +25 N*m ramp costs 0.022 g at 1000 rpm, 0.047 g
-at 3000 rpm). ``transient_penalty_g`` interpolates it. ``simulate_trajectory``
+retarded spark grows with speed (a 1 s ramp 40 -> 65 N*m costs 0.022 g at 1000 rpm,
+0.049 g at 3000 rpm). ``transient_penalty_g`` interpolates it. ``simulate_trajectory``
 runs the same MVEM continuously along a sampled trajectory (ramps between the
 samples), the check of the map (``benchmarks/transient_check.py``). The rigid-body
 kinetic energy J (w1^2 - w0^2) / 2 is not in the penalty: the drive unit books it
@@ -769,7 +769,12 @@ def simulate_trajectory(p: EngineParams, dt_s: float, speed_radps, torque_nm,
     if not (np.all(np.isfinite(w)) and np.all(np.isfinite(t))):
         raise ValueError("speed_radps and torque_nm must be finite")
     settle = d.sim_duration_s if settle_s is None else float(settle_s)
-    per = max(1, int(round(dt_s / (d.sim_step_s if step_s is None else float(step_s)))))
+    if not (np.isfinite(settle) and settle >= 0.0):
+        raise ValueError(f"settle_s must be finite and >= 0, got {settle_s!r}")
+    h_want = d.sim_step_s if step_s is None else float(step_s)
+    if not (np.isfinite(h_want) and h_want > 0.0):
+        raise ValueError(f"step_s must be finite and > 0, got {step_s!r}")
+    per = max(1, int(round(dt_s / h_want)))
     h = dt_s / per
     n = w.shape[-1]
     n_steps = (n - 1) * per + int(round(settle / h))

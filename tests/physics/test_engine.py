@@ -278,6 +278,12 @@ def test_trajectory_input_errors():
         eng.simulate_trajectory(P, 0.0, np.ones(3), np.ones(3))
     with pytest.raises(ValueError, match="finite"):
         eng.simulate_trajectory(P, 1.0, np.ones(3), np.array([1.0, np.nan, 1.0]))
+    with pytest.raises(ValueError, match="settle_s"):
+        eng.simulate_trajectory(P, 1.0, np.ones(3), np.ones(3), settle_s=-1.0)
+    with pytest.raises(ValueError, match="step_s"):
+        eng.simulate_trajectory(P, 1.0, np.ones(3), np.ones(3), step_s=0.0)
+    with pytest.raises(ValueError, match="ramp_time_s"):
+        eng.simulate_transient(P, 100.0, 40.0, 100.0, 50.0, ramp_time_s=-1.0)
 
 
 def _settled_changes():

@@ -620,7 +620,7 @@ def test_udds_cs_cold_fuel_matches_the_thesis_measurement():
 
 @pytest.mark.xfail(strict=True, reason=(
     "known miss, not a tolerance to widen: the thermal penalties (catalyst heating, cold "
-    "start, cranking) cost 15 g here, 3.8 % of the 397 g run, where the thesis's cost "
+    "start, cranking) cost 16 g here, 4.2 % of the 378 g run, where the thesis's cost "
     "34 g (401 g vs 367 g, 8.5 %); the thesis gives the thresholds and the trends but no "
     "magnitudes, and the magnitudes in volt_gen2.yaml are assumptions that were not "
     "raised to reach the 6-12 % band"))

@@ -103,13 +103,15 @@ How well a per-step map can do (``benchmarks/transient_check.py``, UDDS CS cold)
 summed over the run's changes the map gives 1.84 g, the MVEM of each change alone
 from steady state at the run's own points 1.81 g, and the MVEM along the whole
 trajectory 1.45 g (map / MVEM 1.26; HWFET 1.22). The reserve part adds up (it is
-linear in the fast part of the request); the integrator part does not: it repays
-a ramp's lag when the ramp stops, so its cost follows the changes of the request's
-slope, half their total variation, not the changes themselves. The map is exact
-for changes that settle before the next one (and for a zig-zag), charges a ramp
-that goes on over n steps n times instead of once, and independent wobbles about
-1.4 times (sqrt 2). Charging the slope change instead needs the torque two steps
-back, a state the Volt's step does not carry.
+linear in the fast part of the request); the integrator part does not (reserve
+off: changes alone 1.17 g, trajectory 0.80 g): it repays a ramp's lag when the
+ramp stops, so its cost follows the changes of the request's slope, in a linear
+picture half their total variation, not the changes themselves. The map is exact
+for changes that settle before the next one (test: 0.99) and for a zig-zag,
+charges a ramp that goes on over n steps n times instead of once (five steps:
+MVEM 0.24 x the map sum), and independent wobbles about sqrt 2 times. Charging
+the slope change instead needs the torque two steps back, a state the Volt's
+step does not carry.
 """
 
 from __future__ import annotations

@@ -170,15 +170,20 @@ def test_engine_speed_step_newton_and_inertia_torque_energy():
 def test_transient_50_to_60_nm_step_costs_about_0_05_g():
     r = eng.simulate_transient(P, 1000 * RPM, 50.0, 1000 * RPM, 60.0)
     assert 0.02 <= float(r.penalty_g) <= 0.1
-    # the averaged map at +10 N*m, no speed change, is of the same order
-    assert 0.02 <= float(eng.transient_penalty_g(P, 0.0, 10.0)) <= 0.1
+    # a map of steps (ramp time 0) at +10 N*m, 1000 rpm, no speed change, is of the
+    # same order; the Volt's map of 1 s ramps charges far less (no reserve below the
+    # rise-rate threshold)
+    steps = dataclasses.replace(P, dynamics=dataclasses.replace(P.dynamics,
+                                                                map_ramp_time_s=0.0))
+    assert 0.02 <= float(eng.transient_penalty_g(steps, 0.0, 10.0, 1000 * RPM)) <= 0.1
+    assert float(eng.transient_penalty_g(P, 0.0, 10.0, 1000 * RPM)) < 0.3 * float(r.penalty_g)
 
 
 def test_transient_zero_change_zero_penalty():
     r = eng.simulate_transient(P, 2000 * RPM, 70.0, 2000 * RPM, 70.0)
     assert float(r.penalty_g) == pytest.approx(0.0, abs=1e-9)
     assert float(r.torque_error_nm_s) == pytest.approx(0.0, abs=1e-6)
-    assert float(eng.transient_penalty_g(P, 0.0, 0.0)) == 0.0
+    assert float(eng.transient_penalty_g(P, 0.0, 0.0, 2000 * RPM)) == 0.0
 
 
 def test_transient_decrease_documented_positive_and_comparable():
@@ -187,8 +192,8 @@ def test_transient_decrease_documented_positive_and_comparable():
     up = float(eng.simulate_transient(P, 1000 * RPM, 50.0, 1000 * RPM, 60.0).penalty_g)
     down = float(eng.simulate_transient(P, 1000 * RPM, 60.0, 1000 * RPM, 50.0).penalty_g)
     assert down > 0.0 and 0.5 < down / up < 2.0
-    m_up = float(eng.transient_penalty_g(P, 0.0, 20.0))
-    m_down = float(eng.transient_penalty_g(P, 0.0, -20.0))
+    m_up = float(eng.transient_penalty_g(P, 0.0, 20.0, 1000 * RPM))
+    m_down = float(eng.transient_penalty_g(P, 0.0, -20.0, 1000 * RPM))
     assert m_down > 0.0 and 0.5 < m_down / m_up < 2.0
 
 
@@ -197,17 +202,24 @@ def test_transient_map_grows_with_change_and_is_nonnegative():
     assert np.all(m.penalty_g >= 0.0) and np.all(np.isfinite(m.penalty_g))
     assert not m.penalty_g.flags.writeable
     dts = np.array([0.0, 5.0, 10.0, 20.0, 40.0, 70.0])
-    g = eng.transient_penalty_g(P, 0.0, dts)
+    g = eng.transient_penalty_g(P, 0.0, dts, 1500 * RPM)
     assert np.all(np.diff(g) > 0)
-    gw = eng.transient_penalty_g(P, np.array([0.0, 1000.0, 3000.0]) * RPM, 20.0)
+    gw = eng.transient_penalty_g(P, np.array([0.0, 1000.0, 3000.0]) * RPM, 20.0, 1000 * RPM)
     assert np.all(np.diff(gw) > 0)
-    assert float(eng.transient_penalty_g(P, 500 * RPM, 0.0)) > 0.0
+    assert float(eng.transient_penalty_g(P, 500 * RPM, 0.0, 1000 * RPM)) > 0.0
+    # the fuel of a surplus burnt at retarded spark grows with speed
+    gs = eng.transient_penalty_g(P, 0.0, 30.0, np.array([1000.0, 2000.0, 3000.0]) * RPM)
+    assert np.all(np.diff(gs) > 0)
 
 
 def test_transient_penalty_batched_and_clipped_beyond_map():
-    g = eng.transient_penalty_g(P, np.zeros((3, 1)), np.array([0.0, 10.0, 20.0, 1e4]))
+    g = eng.transient_penalty_g(P, np.zeros((3, 1)), np.array([0.0, 10.0, 20.0, 1e4]),
+                                2000 * RPM)
     assert g.shape == (3, 4)
-    assert g[0, 3] == pytest.approx(float(eng.transient_penalty_g(P, 0.0, 100.0)))
+    assert g[0, 3] == pytest.approx(float(eng.transient_penalty_g(P, 0.0, 100.0, 2000 * RPM)))
+    # below the lowest map speed: the lowest speed's value
+    assert float(eng.transient_penalty_g(P, 0.0, 20.0, 10.0)) == pytest.approx(
+        float(eng.transient_penalty_g(P, 0.0, 20.0, 1000 * RPM)))
 
 
 def test_transient_simulation_batched():
@@ -222,6 +234,92 @@ def test_no_reserve_leaves_the_air_path_penalty():
     with_r = float(eng.simulate_transient(P, 1000 * RPM, 50.0, 1000 * RPM, 60.0).penalty_g)
     without = float(eng.simulate_transient(p0, 1000 * RPM, 50.0, 1000 * RPM, 60.0).penalty_g)
     assert 0.0 < without < with_r
+
+
+def test_step_gets_the_reserve_a_slow_ramp_of_the_same_size_none():
+    # only the request rise faster than the rate threshold builds a reserve
+    p0 = dataclasses.replace(P, dynamics=dataclasses.replace(P.dynamics,
+                                                             torque_reserve_per_nm=0.0))
+    args = (1000 * RPM, 50.0, 1000 * RPM, 70.0)
+    step, step0 = (float(eng.simulate_transient(q, *args).penalty_g) for q in (P, p0))
+    ramp, ramp0 = (float(eng.simulate_transient(q, *args, ramp_time_s=2.0).penalty_g)
+                   for q in (P, p0))
+    assert step > 3.0 * step0  # the step's penalty is mostly its reserve
+    assert ramp == pytest.approx(ramp0, rel=1e-9)  # 10 N*m/s < threshold: no reserve
+    thr = P.dynamics.torque_reserve_rate_threshold_nm_per_s
+    assert 10.0 < thr < 5000.0  # the test's ramp is below it, the step far above
+
+
+def _coarse(p, h=0.005):
+    # 5 ms instead of 2 ms: the UDDS trajectory's excess moves by 0.45 %
+    return dataclasses.replace(p, dynamics=dataclasses.replace(p.dynamics, sim_step_s=h))
+
+
+def test_trajectory_of_one_ramp_is_the_ramp_transient():
+    p = _coarse(P)
+    w = np.array([1500.0, 1700.0]) * RPM
+    t = np.array([40.0, 65.0])
+    traj = eng.simulate_trajectory(p, 1.0, w, t)
+    ramp = eng.simulate_transient(p, w[0], t[0], w[1], t[1], ramp_time_s=1.0)
+    assert float(traj.excess_g) == pytest.approx(float(ramp.penalty_g), rel=1e-6)
+    assert float(traj.fuel_g) == pytest.approx(float(ramp.fuel_g), rel=1e-6)
+    assert traj.interval_excess_g.shape == (2,) and traj.interval_excess_g[0] == 0.0
+    assert traj.interval_excess_g.sum() == pytest.approx(float(traj.excess_g), rel=1e-9)
+    # batched: rows are independent
+    both = eng.simulate_trajectory(p, 1.0, np.stack([w, w]), np.stack([t, t[::-1]]))
+    assert both.excess_g[0] == pytest.approx(float(traj.excess_g), rel=1e-9)
+    assert both.excess_g[1] > 0.0
+
+
+def test_trajectory_input_errors():
+    with pytest.raises(ValueError, match="shape"):
+        eng.simulate_trajectory(P, 1.0, np.ones(3), np.ones(4))
+    with pytest.raises(ValueError, match="dt_s"):
+        eng.simulate_trajectory(P, 0.0, np.ones(3), np.ones(3))
+    with pytest.raises(ValueError, match="finite"):
+        eng.simulate_trajectory(P, 1.0, np.ones(3), np.array([1.0, np.nan, 1.0]))
+    with pytest.raises(ValueError, match="settle_s"):
+        eng.simulate_trajectory(P, 1.0, np.ones(3), np.ones(3), settle_s=-1.0)
+    with pytest.raises(ValueError, match="step_s"):
+        eng.simulate_trajectory(P, 1.0, np.ones(3), np.ones(3), step_s=0.0)
+    with pytest.raises(ValueError, match="ramp_time_s"):
+        eng.simulate_transient(P, 100.0, 40.0, 100.0, 50.0, ramp_time_s=-1.0)
+
+
+def _settled_changes():
+    """A trajectory of separate 1 s changes (each followed by 3 s at rest, as long as
+    a map entry settles) at the Volt's usual points: a small wobble, torque swings at
+    1000 rpm, speed changes."""
+    pts = [(1000, 40), (1000, 44), (1000, 68), (1000, 40), (1300, 55), (2000, 75),
+           (2000, 78), (1000, 38)]
+    w, t = [], []
+    for rpm, nm in pts:
+        w += [rpm * RPM] * 4
+        t += [float(nm)] * 4
+    return np.array(w), np.array(t)
+
+
+def test_map_sum_agrees_with_the_mvem_on_separate_changes():
+    # the map is the MVEM's cost of one change from rest: summed over changes that
+    # settle before the next one it must give the trajectory's excess fuel
+    p = _coarse(P)
+    w, t = _settled_changes()
+    traj = eng.simulate_trajectory(p, 1.0, w, t)
+    m = eng.transient_penalty_g(P, np.diff(w), np.diff(t), np.minimum(w[1:], w[:-1]))
+    assert float(traj.excess_g) > 0.02
+    assert m.sum() == pytest.approx(float(traj.excess_g), rel=0.2)
+
+
+def test_map_charges_a_continuing_ramp_more_than_the_mvem():
+    # the limit of a per-step map: the ECU integrator repays a ramp's lag when the
+    # ramp stops, so a ramp that goes on over five steps repays once in the MVEM
+    # but five times in the map sum (module doc)
+    p = _coarse(P)
+    t = np.array([40.0, 40.0, 45.0, 50.0, 55.0, 60.0, 65.0])
+    w = np.full(t.shape, 1000 * RPM)
+    traj = float(eng.simulate_trajectory(p, 1.0, w, t).excess_g)
+    m = float(eng.transient_penalty_g(P, 0.0, np.diff(t), 1000 * RPM).sum())
+    assert traj < 0.6 * m
 
 
 def test_wot_air_reachable_by_the_mean_value_model():
@@ -268,5 +366,5 @@ def test_no_nan_or_inf_for_any_input(w, t, on, power, fuel):
     assert np.isfinite(eng.brake_efficiency(P, w, t))
     ws, ts = eng.ool_point(P, power)
     assert np.isfinite(ws) and np.isfinite(ts) and ts >= 0.0
-    g = eng.transient_penalty_g(P, w, t)
+    g = eng.transient_penalty_g(P, w, t, power)
     assert np.isfinite(g) and g >= 0.0

@@ -13,6 +13,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from evgym import calibration
 from evgym.controllers.volt import volt_supervisor
 from evgym.cycles import load_cycle
 from evgym.physics.aux_pump import aux_pump_power_w
@@ -645,27 +646,35 @@ def test_record_udds_cs_cold_fuel(record_property):
     assert on["fuel_g"] > off["fuel_g"] > 0.0
 
 
-THESIS_UDDS_CS_COLD_G = 405.0  # volt_gen2_energy_thesis 3.2.1.6: ANL test, UDDS CS, 22 degC
-
-
 def test_udds_cs_cold_fuel_matches_the_thesis_measurement():
-    """Issue 3: UDDS charge sustaining from a cold start at 22 degC with the rule-based
-    supervisor burns 405 g +/- 5 %, ending within 1 % SOC of the target (so the raw
-    fuel is the figure, not only the SOC-corrected one)."""
-    s = run("udds", "cs", cold=True).summary()
+    """Issues 3 and 24: UDDS charge sustaining from a cold start at the thesis test's
+    conditions (ANL 61607029: 29 degC test cell, no climate control; see
+    evgym.calibration) with the rule-based supervisor burns 405 g +/- 5 %, ending
+    within 1 % SOC of the target (so the raw fuel is the figure, not only the
+    SOC-corrected one)."""
+    s = calibration.thesis_test_run(volt())
     p = volt()
     assert abs(s["final_soc"] - p.charge_sustaining.target_soc) <= 0.01
-    assert s["fuel_g"] == pytest.approx(THESIS_UDDS_CS_COLD_G, rel=0.05)
-    assert s["soc_corrected_fuel_g"] == pytest.approx(THESIS_UDDS_CS_COLD_G, rel=0.05)
+    assert s["fuel_g"] == pytest.approx(calibration.THESIS_MEASURED_G, rel=0.05)
+    assert s["soc_corrected_fuel_g"] == pytest.approx(calibration.THESIS_MEASURED_G, rel=0.05)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known miss, not a tolerance to widen: the thermal penalties (catalyst heating, cold "
-    "start, cranking) cost 16 g here, 4.2 % of the 378 g run, where the thesis's cost "
-    "34 g (401 g vs 367 g, 8.5 %); the thesis gives the thresholds and the trends but no "
-    "magnitudes, and the magnitudes in volt_gen2.yaml are assumptions that were not "
-    "raised to reach the 6-12 % band"))
+def test_thermal_penalties_match_the_thesis_decomposition():
+    """Issue 24 item 5: the thermal penalties' magnitudes in volt_gen2.yaml are the
+    calibration of evgym.calibration (one common scale on the four magnitudes), so
+    that on the thesis's test they cost the share of the run the thesis's model
+    gives them, 1 - 367 / 401. A physics change that moves the share by more than
+    0.3 points needs the calibration re-run
+    (benchmarks/volt_thermal_calibration.py)."""
+    share, on, off = calibration.thermal_share(volt())
+    assert share == pytest.approx(calibration.THESIS_THERMAL_SHARE, abs=0.003)
+    assert all(off["penalties_g"][k] == 0.0 for k in THERMAL)
+    assert all(on["penalties_g"][k] > 0.0 for k in THERMAL)
+
+
 def test_thermal_penalties_off_lower_udds_fuel_by_6_to_12_percent():
+    """At 22 degC with the HVAC model on (the package's default run) the calibrated
+    penalties still cost 6-12 % of a cold UDDS."""
     on = run("udds", "cs", cold=True).summary()
     off = run("udds", "cs", cold=True, off=THERMAL).summary()
     assert 0.06 <= 1.0 - off["fuel_g"] / on["fuel_g"] <= 0.12

@@ -3,10 +3,10 @@
 - on 256 random rows (every mode, engine on and off, starts, cold and warm
   coolant and catalyst, traction and braking, surplus-limited requests), at two
   step lengths, with shared and with batched (per-row) parameters, the step equals
-  what the numpy implementation it replaced gave, bit for bit: the values
-  recorded in tests/data/volt_step/reference.npz by
-  tests/data/volt_step/make_reference.py at commit 1a6693f, with the physics
-  added since switched off (:func:`_as_recorded`; each addition has its own tests);
+  the values in tests/data/volt_step/reference.npz bit for bit: recorded by
+  tests/data/volt_step/make_reference.py from the numpy implementation the
+  compiled step replaced (commit 1a6693f), and re-recorded where the physics
+  changed since (its docstring says when and which fields moved);
 - a batched parameter object steps each row as its own parameter set does;
 - parameter rows of batched parameters are the rows of their members;
 - non-finite demands and controls are refused with the input's name.
@@ -38,16 +38,9 @@ def _same_bits(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return both_nan | ((a == b) & (np.signbit(a) == np.signbit(b)))
 
 
-def _as_recorded(p):
-    """``p`` with the physics added after the reference was recorded switched off:
-    the ECU's catalyst-heating speed floor (issue 24)."""
-    return dataclasses.replace(p, penalties=dataclasses.replace(
-        p.penalties, catalyst_heating_speed_radps=0.0))
-
-
 @pytest.fixture(scope="module")
 def outputs():
-    return make_reference.outputs(_as_recorded(VOLT))
+    return make_reference.outputs(VOLT)
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +59,7 @@ def test_reference_covers_the_step(reference):
     assert (reference[res + "pen_cold_start_g"] > 0).any()
     # some requests were lowered by the surplus limiter
     x = make_reference.cases()
-    raw, _ = volt_step(_as_recorded(VOLT), *make_reference.inputs(x)[:3], limit_surplus=False)
+    raw, _ = volt_step(VOLT, *make_reference.inputs(x)[:3], limit_surplus=False)
     lowered = raw.engine_power_w - reference[res + "engine_power_w"] > 1.0
     assert lowered.sum() >= 2
 

@@ -297,19 +297,31 @@ catalyst:                           # [Thesis] eqs. 3.10-3.13, lumped close-coup
   # light-off at 1200 rpm / 20 N*m with the heating penalty: ~70 s from 22 degC
 
 penalties:                          # [Thesis] Fig. 3.4 flow chart; each term separately, with an ablation flag
+  # CALIBRATION (issue 24): the four thermal magnitudes below (catalyst_heating_extra,
+  # cold_start_extra_at_ref, cold_start_extra_max, cranking_warm_g) are the physical
+  # ASSUMPTIONS 0.20 / 0.15 / 0.35 / 0.25 g times one common scale k = 2.995, fitted by
+  # evgym.calibration (benchmarks/volt_thermal_calibration.py) so that on the thesis's
+  # test, ANL 61607029 (UDDS CS cold start from SOC 0.17, 29 degC test cell per [Thesis]
+  # Table B.7, no climate control: B.7 lists "72F auto" only for the -7 degC tests),
+  # with the rule-based supervisor, they cost the share of the run that the thesis's
+  # own model gives them: 1 - 367 g / 401 g = 8.48 % ([Thesis] 3.2.1.6). Fitted on
+  # 2026-12-24 with the issue-24 physics: 401.9 g with, 367.8 g without them (the 405 g
+  # measurement was not a fit target). The shapes (thresholds, linear fall to 55 degC,
+  # the cranking trends) are not fitted. Re-run the calibration after a change to the
+  # Volt's physics (tests/test_volt.py checks the share).
   catalyst_heating_enabled: true
   cold_start_enabled: true
   cranking_enabled: true
   transient_enabled: true
   catalyst_light_off_c: 300.0       # [Thesis] 3.2.1.6: from vehicle tests and GM
-  catalyst_heating_extra: 0.20      # ASSUMPTION: spark retard costs 10-30 % of fuel while the engine runs and the TWC is < 300 degC
+  catalyst_heating_extra: 0.599     # CALIBRATION: 0.20 x k (ASSUMPTION 0.20: spark retard costs 10-30 % of fuel while the engine runs and the TWC is < 300 degC)
   cold_start_threshold_c: 55.0      # [Thesis] 3.2.1.6: coolant 55 degC
-  cold_start_extra_at_ref: 0.15     # ASSUMPTION: lambda ~0.9 enrichment + cold-oil friction at 20 degC (lambda 0.8-0.9 typical); linear to 0 at 55 degC
+  cold_start_extra_at_ref: 0.4493   # CALIBRATION: 0.15 x k (ASSUMPTION 0.15: lambda ~0.9 enrichment + cold-oil friction at 20 degC, lambda 0.8-0.9 typical); linear to 0 at 55 degC
   cold_start_ref_temp_c: 20.0
-  cold_start_extra_max: 0.35        # ASSUMPTION: cap at very cold coolant (reached below -27 degC)
-  cranking_warm_g: 0.25             # ASSUMPTION: g per start, warm engine, 1200 rpm start ([Thesis] Fig. 4.16 gives trends only)
+  cold_start_extra_max: 1.048       # CALIBRATION: 0.35 x k (ASSUMPTION 0.35: cap at very cold coolant, reached below -27 degC)
+  cranking_warm_g: 0.7488           # CALIBRATION: 0.25 g x k (ASSUMPTION 0.25 g per start, warm engine, 1200 rpm start; [Thesis] Fig. 4.16 gives trends only)
   cranking_warm_ref_c: 90.0
-  cranking_per_k: 0.02              # ASSUMPTION: +2 %/K below 90 degC: 0.6 g at 20 degC, 0.73 g at -7 degC (colder: more, Fig. 4.16)
+  cranking_per_k: 0.02              # ASSUMPTION: +2 %/K below 90 degC: 1.8 g at 20 degC, 2.2 g at -7 degC after the calibration (colder: more, Fig. 4.16)
   cranking_min_coolant_c: -40.0
   cranking_ref_speed_radps: 125.663706   # 1200 rpm
   cranking_speed_sensitivity: 0.5   # ASSUMPTION: +50 % fuel per +100 % start speed (higher start speed: more, Fig. 4.16)

@@ -9,6 +9,13 @@ with a machine at zero torque or in EV2 (whose loss-minimising split sees the sa
 losses) changed (66-76 of 256 per case), and only in the machine/inverter losses
 and what follows from them (battery power, current, voltage, loss, SOC, temperature,
 refused charge), besides one EV2 row's MGA torque (the split's new optimum).
+Re-recorded again for the rest of issue 24's physics: the transient map built from
+ramps (evgym.physics.engine), the ECU's catalyst-heating speed floor and the
+calibrated thermal-penalty magnitudes (configs/vehicles/volt_gen2.yaml). Against
+the file before, 140 of 256 rows changed (shared, 1 s), in the engine operating
+point of rows with the catalyst below light-off, the fuel and penalty fields, the
+coolant and catalyst temperatures that follow the fuel, and in those rows' drive
+unit torques, losses and battery fields.
 Run from the repository root: ``python tests/data/volt_step/make_reference.py``.
 """
 

@@ -192,6 +192,32 @@ def test_cs_ends_within_the_j1711_window(name, cold):
     assert corr["within_j1711_tolerance"]
 
 
+def test_transient_map_sum_matches_the_mvem_along_a_udds_run():
+    """Issue 24 item 1: the grams the step charges from the ramp-built penalty map over
+    a cold UDDS run agree within 20 % with the excess fuel of the mean-value engine
+    model run continuously along the same engine trajectory (every running stretch,
+    from steady state at its first sample; benchmarks/transient_check.py at the
+    engine's 2 ms step gives map 4.65 g against MVEM 4.21 g). 5 ms here: the UDDS
+    excess moves 0.5 % against 2 ms."""
+    from evgym.physics.engine import simulate_trajectory
+
+    p = volt()
+    t = run("udds", "cs", cold=True).trace
+    on = t["engine_on"][:, 0].astype(bool)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+    stretches = [(a, b) for a, b in edges.reshape(-1, 2) if b - a >= 2]
+    assert len(stretches) >= 5
+    n = max(b - a for a, b in stretches)
+    w, tq = t["engine_speed_radps"][:, 0], t["engine_torque_nm"][:, 0]
+    ws = np.stack([np.pad(w[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
+    ts = np.stack([np.pad(tq[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
+    mvem = float(simulate_trajectory(p.engine, 1.0, ws, ts, step_s=0.005).excess_g.sum())
+    mapped = sum(float(t["pen_transient_g"][a:b, 0].sum()) for a, b in stretches)
+    mapped /= p.penalties.transient_scale
+    assert mvem > 0.5
+    assert mapped == pytest.approx(mvem, rel=0.20)
+
+
 def test_catalyst_heating_after_a_cold_start():
     """Issue 24: from the first start to light-off the engine runs at the ECU's
     catalyst-heating speed floor (in the speed-free modes) and at the supervisor's

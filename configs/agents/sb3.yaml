@@ -214,7 +214,10 @@ presets:
   # in all; these two ran side by side). Retrained alone on the device-data
   # inverter losses: bolt2-ppo 19700 steps/s (307 s in all), volt-ppo-route 3934
   # (2.2M in 560 s; 955 s in all), volt-ppo-mode 3027 (3.6M in 1189 s), volt-ppo-dp
-  # 2.2M in 609 s (1007 s in all, beside a bolt2 training).
+  # 2.2M in 609 s (1007 s in all, beside a bolt2 training). Retrained on issue 24's
+  # physics (2026-12-24): volt-ppo-route 3006 steps/s (2.2M in 733 s; 1220 s in all)
+  # beside volt-ppo-dp 3140 (702 s; 1170 s in all), then volt-ppo-mode 5203 (3.6M
+  # in 692 s) beside an `evgym benchmark` and the DP tables.
   # max_minutes stops training (and still saves and reports) if a slower machine
   # would run over.
   volt-ppo-route:

@@ -296,8 +296,9 @@ def run(args) -> int:
             "Light-off: cycle time at which the catalyst first reaches light-off after "
             "the first engine start. Penalties: catalyst heating, cold start, cranking, "
             "transient fuel (g). For reference, volt_gen2_energy_thesis reports 405 g "
-            "measured on UDDS CS (cold start, 22 degC) and 401 g / 367 g for its model "
-            "with / without the penalties."))
+            "measured on UDDS CS (cold start, 29 degC test cell, no climate control) and "
+            "401 g / 367 g for its model with / without the penalties; "
+            "`python benchmarks/volt_thermal_calibration.py` runs that test."))
     if ranges:
         sections.append((
             "EPA two-cycle range", report.markdown_table(r_head, r_cells),

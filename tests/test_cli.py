@@ -411,10 +411,16 @@ def test_benchmark_agents_against_dp(capsys, tmp_path):
         assert [(r["agent"], r["cycle"]) for r in got] == [(a, "hwfet") for a in expected]
         dp = next(r for r in got if r["agent"] == "dp")
         assert dp["gap_to_dp"] == 0.0
-        for r in got:  # the DP is the lowest-cost agent (Volt: under J1711)
+        for r in got:  # the DP is the lowest-cost agent
             assert r["completed"], r["agent"]
             assert r["cost"] == pytest.approx(dp["cost"] * (1.0 + r["gap_to_dp"]))
-            assert r["gap_to_dp"] >= 0.0, (vehicle, r["agent"])
+            # Volt under J1711: only among agents that end at or below the DP's SOC.
+            # J1711 credits stored charge at a higher rate than the DP's own marginal
+            # value of SOC (docs/dp.md, "the J1711 correction can be gamed"), so an
+            # agent ending above it can come out below the DP there (ECMS on HWFET:
+            # SOC 0.171, -0.08 %); at the DP's price of SOC it cannot (checked below)
+            if vehicle != "volt" or r["final_soc"] <= dp["final_soc"] + 1e-9:
+                assert r["gap_to_dp"] >= 0.0, (vehicle, r["agent"])
         if vehicle == "volt":  # the DP's marginal value of SOC prices the SOC change too
             assert 1000.0 < dp["dp_costate_g_per_soc"] < 10000.0
             assert dp["gap_to_dp_at_costate"] == 0.0

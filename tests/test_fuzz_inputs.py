@@ -665,8 +665,9 @@ def _parquet_body(pa, pq, header, rows, mutations, folder: Path) -> bytes:
     for col, kind in zip(cells, kinds, strict=True):
         try:
             arrays.append(_arrow_column(pa, col, kind))
-        except (ValueError, TypeError, OverflowError, pa.ArrowException):
-            # this kind cannot hold these cells (text in an int column...): keep text
+        except (ValueError, TypeError, OverflowError, ArithmeticError, pa.ArrowException):
+            # this kind cannot hold these cells (text in an int column, or in a decimal
+            # one: decimal.InvalidOperation is an ArithmeticError): keep text
             arrays.append(_arrow_column(pa, col, "string"))
     table = pa.Table.from_arrays(arrays, names=names) if names else pa.table({})
     if meta is not None:
@@ -686,6 +687,9 @@ def _parquet_body(pa, pq, header, rows, mutations, folder: Path) -> bytes:
 @example(case=((["time_s", "speed_kph", "altitude_m"], [["0.0", "0.0", "0.0"],
                                                         ["0.1", "0.0", "0.0"]], []),
                [("kind", 2, "list"), ("rename_col", 2, "x")]))
+# found by the fuzzer (2026-12-24): text cells in a decimal column broke the harness
+@example(case=((["time_s", "speed_kph", "event"], [["0.0", "0.0", "e"], ["0.1", "0.0", "e"]],
+                []), [("kind", 2, "decimal")]))
 def test_fuzzed_log_parquet_loads_or_raises_log_format_error(case):
     pa = pytest.importorskip("pyarrow")
     pq = pytest.importorskip("pyarrow.parquet")

@@ -99,10 +99,12 @@ part is ~0.007 g for the 50 -> 60 N*m step at 1000 rpm. The thesis reports
 published value (0.037 g); all other MVEM numbers are physical assumptions, not
 fitted. A 1 Hz simulation applies the map to the change between consecutive steps.
 
-How well a per-step map can do (``benchmarks/transient_check.py``, UDDS CS cold):
-summed over the run's changes the map gives 1.84 g, the MVEM of each change alone
-from steady state at the run's own points 1.81 g, and the MVEM along the whole
-trajectory 1.45 g (map / MVEM 1.26; HWFET 1.22). The reserve part adds up (it is
+How well a per-step map can do (``benchmarks/transient_check.py``, the rule-based
+supervisor's UDDS CS cold run): summed over the run's changes the map gives 4.65 g,
+the MVEM of each change alone from steady state at the run's own points 4.51 g,
+and the MVEM along the whole trajectory 4.21 g (map / MVEM 1.11; HWFET 1.22, US06
+1.13; 2026-12-24; on the supervisor before issue 24's charge-sustaining rules,
+UDDS gave 1.84 / 1.81 / 1.45 g, 1.26). The reserve part adds up (it is
 linear in the fast part of the request); the integrator part does not (reserve
 off: changes alone 1.17 g, trajectory 0.80 g): it repays a ramp's lag when the
 ramp stops, so its cost follows the changes of the request's slope, in a linear

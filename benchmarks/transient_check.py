@@ -25,16 +25,11 @@ import time
 
 import numpy as np
 
+from evgym.calibration import transient_map_check
 from evgym.cycles.cycle import load_cycle
-from evgym.physics.engine import simulate_trajectory, simulate_transient
+from evgym.physics.engine import simulate_transient
 from evgym.simulate import simulate_volt
 from evgym.vehicles.loader import load_vehicle
-
-
-def running_stretches(on: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) sample ranges where ``on`` is True."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
-    return [(int(a), int(b)) for a, b in edges.reshape(-1, 2)]
 
 
 def check(vehicle: str, cycle: str, step_s: float | None, log=print) -> dict:
@@ -46,25 +41,13 @@ def check(vehicle: str, cycle: str, step_s: float | None, log=print) -> dict:
     w = tr["engine_speed_radps"][:, 0]
     t = tr["engine_torque_nm"][:, 0]
     on = tr["engine_on"][:, 0].astype(bool)
-    pen = tr["pen_transient_g"][:, 0]
-    scale = float(params.penalties.transient_scale)
-    if not params.penalties.transient_enabled or scale <= 0.0:
-        raise ValueError("the vehicle's transient penalty is off: nothing to compare")
-    map_g = pen / scale
-    stretches = [(a, b) for a, b in running_stretches(on) if b - a >= 2]
-    n = max(b - a for a, b in stretches)
-    # one batch row per stretch, held at its last sample to the longest length (a
-    # held request adds nothing once settled; the settle tail follows in any case)
-    ws = np.stack([np.pad(w[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
-    ts = np.stack([np.pad(t[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
     t0 = time.perf_counter()
-    log(f"MVEM along {len(stretches)} running stretches ({n} samples at most) ...")
-    traj = simulate_trajectory(params.engine, res.dt_s, ws, ts, step_s=step_s)
-    log(f"MVEM: {time.perf_counter() - t0:.1f} s")
-    rows = []
-    for k, (a, b) in enumerate(stretches):
-        rows.append({"start_s": a, "samples": b - a, "mvem_g": float(traj.excess_g[k]),
-                     "map_g": float(map_g[a:b].sum())})
+    log("MVEM along the running stretches ...")
+    c = transient_map_check(params, res, step_s=step_s)
+    stretches = c["stretches"]
+    log(f"MVEM along {len(stretches)} stretches: {time.perf_counter() - t0:.1f} s")
+    rows = [{"start_s": a, "samples": b - a, "mvem_g": float(c["mvem_g"][k]),
+             "map_g": float(c["map_g"][k])} for k, (a, b) in enumerate(stretches)]
     # each change alone, from steady state at its start point
     eng = params.engine
     if step_s is not None:
@@ -75,8 +58,7 @@ def check(vehicle: str, cycle: str, step_s: float | None, log=print) -> dict:
     t0 = time.perf_counter()
     alone = simulate_transient(eng, *pairs.T, ramp_time_s=res.dt_s).penalty_g
     log(f"MVEM of {len(pairs)} changes alone: {time.perf_counter() - t0:.1f} s")
-    mvem = float(traj.excess_g.sum())
-    mapped = float(sum(r["map_g"] for r in rows))
+    mvem, mapped = c["mvem_excess_g"], c["map_sum_g"]
     return {"vehicle": params.name, "cycle": cycle, "running_s": int(on.sum()),
             "mvem_excess_g": mvem, "map_sum_g": mapped,
             "mvem_changes_alone_g": float(alone.sum()),

@@ -1,4 +1,9 @@
-"""The Volt's thermal fuel penalties calibrated to the thesis's own decomposition.
+"""The Volt's map-based fuel penalties against the thesis's models.
+
+Two checks of the Volt's penalties against what volt_gen2_energy_thesis builds:
+the thermal penalties calibrated to the thesis's own decomposition (below), and
+the transient penalty map against the mean-value engine model it is meant to
+reproduce (:func:`transient_map_check`).
 
 volt_gen2_energy_thesis 3.2.1.6 models the ANL UDDS charge-sustaining cold-start
 test 61607029 (405 g measured) with its dynamic engine model: 401 g with the fuel
@@ -27,7 +32,10 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from evgym.cycles import load_cycle
+from evgym.physics.engine import simulate_trajectory
 from evgym.simulate import simulate_volt
 
 THESIS_TEST_AMBIENT_C = 29.0
@@ -91,3 +99,46 @@ def fit_thermal_scale(p, target: float = THESIS_THERMAL_SHARE, *, lo: float = 0.
         raise ValueError(f"the thermal share {target:.4f} is not reached for scales in "
                          f"[{lo:g}, {hi:g}] (share {g_lo + target:.4f} .. {g_hi + target:.4f})")
     return float(brentq(gap, lo, hi, xtol=xtol))
+
+
+def running_stretches(on) -> list[tuple[int, int]]:
+    """[start, stop) sample ranges where ``on`` is True."""
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(on, dtype=int), [0]])))
+    return [(int(a), int(b)) for a, b in edges.reshape(-1, 2)]
+
+
+def transient_map_check(params, result, step_s: float | None = None) -> dict:
+    """The grams the step charged from the transient penalty map over a Volt run
+    against the excess fuel of the mean-value engine model run continuously along
+    the same engine trajectory (``evgym.physics.engine.simulate_trajectory``).
+
+    ``result``: a :func:`evgym.simulate.simulate_volt` result (first batch row) with
+    ``params``. Each running stretch of two samples or more starts in steady state
+    at its first running sample (the step charges no transient on an engine start),
+    follows linear ramps between the samples and is held to settle after the last
+    one; all stretches run as one batch. ``step_s``: the MVEM integration step
+    (default the engine's ``sim_step_s``). Returns the stretches with their
+    ``(start, stop)``, the MVEM excess per stretch and in all, and the map's grams
+    per stretch and in all (``pen_transient_g`` / ``penalties.transient_scale``).
+    """
+    pen = params.penalties
+    scale = float(pen.transient_scale)
+    if not pen.transient_enabled or scale <= 0.0:
+        raise ValueError("the vehicle's transient penalty is off: nothing to compare")
+    tr = result.trace
+    w = tr["engine_speed_radps"][:, 0]
+    t = tr["engine_torque_nm"][:, 0]
+    map_g = tr["pen_transient_g"][:, 0] / scale
+    stretches = [(a, b) for a, b in running_stretches(tr["engine_on"][:, 0].astype(bool))
+                 if b - a >= 2]
+    if not stretches:
+        raise ValueError("the run has no running stretch of two samples or more")
+    n = max(b - a for a, b in stretches)
+    # one batch row per stretch, held at its last sample to the longest length (a
+    # held request adds nothing once settled; the settle tail follows in any case)
+    ws = np.stack([np.pad(w[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
+    ts = np.stack([np.pad(t[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
+    excess = simulate_trajectory(params.engine, result.dt_s, ws, ts, step_s=step_s).excess_g
+    mapped = np.array([map_g[a:b].sum() for a, b in stretches])
+    return {"stretches": stretches, "mvem_g": excess, "map_g": mapped,
+            "mvem_excess_g": float(excess.sum()), "map_sum_g": float(mapped.sum())}

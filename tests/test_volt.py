@@ -199,21 +199,9 @@ def test_transient_map_sum_matches_the_mvem_along_a_udds_run():
     from steady state at its first sample; benchmarks/transient_check.py at the
     engine's 2 ms step gives map 4.65 g against MVEM 4.21 g). 5 ms here: the UDDS
     excess moves 0.5 % against 2 ms."""
-    from evgym.physics.engine import simulate_trajectory
-
-    p = volt()
-    t = run("udds", "cs", cold=True).trace
-    on = t["engine_on"][:, 0].astype(bool)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
-    stretches = [(a, b) for a, b in edges.reshape(-1, 2) if b - a >= 2]
-    assert len(stretches) >= 5
-    n = max(b - a for a, b in stretches)
-    w, tq = t["engine_speed_radps"][:, 0], t["engine_torque_nm"][:, 0]
-    ws = np.stack([np.pad(w[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
-    ts = np.stack([np.pad(tq[a:b], (0, n - (b - a)), mode="edge") for a, b in stretches])
-    mvem = float(simulate_trajectory(p.engine, 1.0, ws, ts, step_s=0.005).excess_g.sum())
-    mapped = sum(float(t["pen_transient_g"][a:b, 0].sum()) for a, b in stretches)
-    mapped /= p.penalties.transient_scale
+    c = calibration.transient_map_check(volt(), run("udds", "cs", cold=True), step_s=0.005)
+    assert len(c["stretches"]) >= 5
+    mvem, mapped = c["mvem_excess_g"], c["map_sum_g"]
     assert mvem > 0.5
     assert mapped == pytest.approx(mvem, rel=0.20)
 

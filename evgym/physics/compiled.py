@@ -30,20 +30,30 @@ from numba.core import caching as _caching
 _EVGYM_DIR = Path(__file__).resolve().parents[1]
 
 
-def _kernel_sources_digest() -> bytes:
-    """SHA-256 over every evgym source file that defines or calls kernels.
+def _sources_digest(root: Path) -> bytes:
+    """SHA-256 over every source file under ``root`` that defines or calls kernels."""
+    h = hashlib.sha256(numba.__version__.encode())
+    for path in sorted(root.rglob("*.py")):
+        text = path.read_bytes()
+        if path.name == "compiled.py" or b"evgym.physics.compiled" in text:
+            h.update(str(path.relative_to(root)).encode())
+            h.update(text)
+    return h.digest()
+
+
+def kernel_sources_digest() -> bytes:
+    """SHA-256 over every evgym source file that defines or calls kernels (read once
+    per process).
 
     numba stamps a cached function with its own file only, so a kernel whose callee
     (in another file) changed would load stale machine code; evgym's kernels are
     stamped with all of their files together instead (:class:`_EvgymInTreeLocator`).
+    The disk cache of the physics' tables (:mod:`evgym.physics.disk_cache`) keys its
+    entries with it too.
     """
-    h = hashlib.sha256(numba.__version__.encode())
-    for path in sorted(_EVGYM_DIR.rglob("*.py")):
-        text = path.read_bytes()
-        if path.name == "compiled.py" or b"evgym.physics.compiled" in text:
-            h.update(str(path.relative_to(_EVGYM_DIR)).encode())
-            h.update(text)
-    return h.digest()
+    if not _DIGEST:
+        _DIGEST.append(_sources_digest(_EVGYM_DIR))
+    return _DIGEST[0]
 
 
 _DIGEST: list[bytes] = []
@@ -59,9 +69,7 @@ class _EvgymStampMixin:
         return super().from_function(py_func, py_file)
 
     def get_source_stamp(self):
-        if not _DIGEST:
-            _DIGEST.append(_kernel_sources_digest())
-        return _DIGEST[0]
+        return kernel_sources_digest()
 
 
 class _EvgymUserProvidedLocator(_EvgymStampMixin, _caching.UserProvidedCacheLocator):

@@ -126,6 +126,7 @@ import numpy as np
 
 from evgym.config import param
 from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, interp, kernel
+from evgym.physics.disk_cache import cached_arrays
 from evgym.physics.road_load import KELVIN_OFFSET
 
 RPM_TO_RADPS = 2.0 * np.pi / 60.0
@@ -812,6 +813,14 @@ def _signed_grid(g) -> np.ndarray:
 
 @functools.lru_cache(maxsize=8)
 def _penalty_map_cached(p: EngineParams) -> TransientPenaltyMap:
+    # about 5 s of MVEM runs: kept on disk per (params, physics code) as well
+    arrays = cached_arrays("transient_penalty_map", p,
+                           lambda: _build_penalty_map(p)._asdict())
+    return TransientPenaltyMap(*_readonly(*(np.array(arrays[f], dtype=float)
+                                            for f in TransientPenaltyMap._fields)))
+
+
+def _build_penalty_map(p: EngineParams) -> TransientPenaltyMap:
     d = p.dynamics
     dts = _signed_grid(d.map_d_torque_nm)
     dws = _signed_grid(d.map_d_speed_radps)
@@ -869,7 +878,7 @@ def _penalty_map_cached(p: EngineParams) -> TransientPenaltyMap:
                 q = tab[si, sj]
                 tab[si, sj] = np.maximum.accumulate(np.maximum.accumulate(q, axis=0), axis=1)
         table[s] = tab
-    return TransientPenaltyMap(*_readonly(dts, dws, wls.copy(), table))
+    return TransientPenaltyMap(dts, dws, wls.copy(), table)
 
 
 def transient_penalty_map(p: EngineParams) -> TransientPenaltyMap:

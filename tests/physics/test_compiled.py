@@ -62,19 +62,18 @@ def test_interp_is_numpys():
     assert np.isnan(interp(np.nan, xp, fp))
 
 
-def test_kernel_cache_stamp_covers_every_kernel_file(tmp_path, monkeypatch):
+def test_kernel_cache_stamp_covers_every_kernel_file(tmp_path):
     (tmp_path / "physics").mkdir()
     (tmp_path / "physics" / "compiled.py").write_text("# the helpers\n")
     kernels = tmp_path / "physics" / "battery.py"
     kernels.write_text("from evgym.physics.compiled import kernel\n")
     other = tmp_path / "cli.py"
     other.write_text("print('no kernels here')\n")
-    monkeypatch.setattr(compiled, "_EVGYM_DIR", tmp_path)
-    first = compiled._kernel_sources_digest()
+    first = compiled._sources_digest(tmp_path)
     other.write_text("print('changed, still no kernels')\n")
-    assert compiled._kernel_sources_digest() == first
+    assert compiled._sources_digest(tmp_path) == first
     kernels.write_text("from evgym.physics.compiled import kernel\nX = 2\n")
-    assert compiled._kernel_sources_digest() != first
+    assert compiled._sources_digest(tmp_path) != first
 
 
 def test_evgym_kernels_use_evgym_cache_stamp():
@@ -82,7 +81,7 @@ def test_evgym_kernels_use_evgym_cache_stamp():
 
     locator = bev_step_batch._cache._impl._locator
     assert isinstance(locator, compiled._EvgymStampMixin)
-    assert locator.get_source_stamp() == compiled._kernel_sources_digest()
+    assert locator.get_source_stamp() == compiled.kernel_sources_digest()
 
 
 def test_kernel_params_rows_of_batched_parameters():

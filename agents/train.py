@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import shutil
 import time
 import warnings
 from collections.abc import Callable
@@ -55,7 +56,9 @@ from evgym.agents.training.config import (
 from evgym.agents.training.envs import build_envs
 from evgym.agents.training.report import write_report
 from evgym.agents.training.run_folder import (
+    BEST_MODEL_FILE,
     CONFIG_FILE,
+    LAST_MODEL_FILE,
     MODEL_FILE,
     REPORT_FILE,
     VECNORMALIZE_FILE,
@@ -117,6 +120,31 @@ def planned_timesteps(model, total: int) -> int:
     return -(-int(total) // chunk) * chunk
 
 
+def check_final_model(cfg: TrainConfig) -> None:
+    """``final_model: best`` needs evaluations during training, and a best model that
+    runs alone: without observation statistics (VecNormalize's are saved only at the
+    end, not with the best model)."""
+    if cfg.get("final_model") != "best":
+        return
+    if not cfg.get("eval_freq"):
+        raise ConfigError(f"{cfg.source}: final_model 'best' needs evaluations during "
+                          "training; set eval_freq > 0, or final_model 'last'")
+    norm = normalize_kwargs(cfg.get("normalize"))
+    if norm is not None and norm.get("norm_obs"):
+        raise ConfigError(f"{cfg.source}: final_model 'best' cannot be used with "
+                          "normalize.norm_obs: the observation statistics are saved at the "
+                          "end of training only, not with the best model; set "
+                          "normalize.norm_obs false, or final_model 'last'")
+
+
+def best_timesteps(history: list[dict]) -> int | None:
+    """Timesteps of the evaluation the best model is from (:class:`CycleEvalCallback`:
+    the highest mean reward among those that drove every cycle to its end), or None
+    without one."""
+    best = [h for h in history if h.get("best")]
+    return int(best[-1]["timesteps"]) if best else None
+
+
 def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = True,
           verbose: int = 0, log: Callable[[str], None] = stderr_line,
           overwrite: bool = False,
@@ -158,6 +186,7 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
         log("train: tensorboard is not installed; skipping TensorBoard logs "
             "(pip install tensorboard); progress.csv is written")
 
+    check_final_model(cfg)
     pre = {}
     if cfg.get("pretrain") not in (None, False):
         from evgym.agents import imitation
@@ -203,8 +232,8 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
                                                use_bar, log, planned, on_evaluation)
     pre_report = None
     if pre:
-        pre_report = imitation.pretrain_ppo(model, adapter.venv.core, cfg.env_kwargs, pre,
-                                            cfg.seed, log)
+        start = imitation.pretrain_sac if cfg.algo == "sac" else imitation.pretrain_ppo
+        pre_report = start(model, adapter.venv.core, cfg.env_kwargs, pre, cfg.seed, log)
         callbacks.append(imitation.CriticWarmup(int(pre["critic_steps"]), log))
     train_cycles = cfg.env_kwargs.get("cycles")
     log(f"train: {cfg.algo} on {cfg.env_id} for {total} steps ({n_envs} envs, seed "
@@ -223,19 +252,36 @@ def train(cfg: TrainConfig, out: str | Path | None = None, *, progress: bool = T
     if vecnorm is not None:
         vecnorm.save(str(out / VECNORMALIZE_FILE))
     done = int(model.num_timesteps)
+    history = eval_cb.history if eval_cb is not None else []
+    final_model, best_at = model, None
+    if cfg.get("final_model") == "best":
+        best_at = best_timesteps(history)
+        if best_at is not None and (out / BEST_MODEL_FILE).is_file():
+            shutil.copyfile(out / MODEL_FILE, out / LAST_MODEL_FILE)
+            shutil.copyfile(out / BEST_MODEL_FILE, out / MODEL_FILE)
+            final_model = algo_cls.load(out / BEST_MODEL_FILE, device="cpu")
+            log(f"train: final_model best: model.zip is the best model on the evaluation "
+                f"cycles {eval_cycles}, at {best_at} steps; the last one is "
+                f"{LAST_MODEL_FILE}")
+        else:
+            best_at = None
+            log("train: final_model best: no evaluation drove every cycle to its end, so "
+                "model.zip is the last model")
     log(f"train: {done} steps in {wall_s:.0f} s ({done / max(wall_s, 1e-9):.0f} steps/s); "
         "evaluating the final model")
     if vecnorm is not None:
         from stable_baselines3.common.vec_env import sync_envs_normalization
 
         sync_envs_normalization(train_env, eval_env)
-    final = evaluate_cycles(model, eval_env)
+    final = evaluate_cycles(final_model, eval_env)
     log("train: final model: " + eval_line(final))
     report = write_report(cfg, out, done, total, wall_s, eval_cycles, final,
-                     eval_cb.history if eval_cb is not None else [],
+                     history,
                      stopped_by_wall=bool(wall and wall.hit), interrupted=interrupted,
                      normalized=vecnorm is not None, feats=feats,
                      extra={"pretrain": pre_report, "soc_costate_g_per_soc": costate,
+                            "final_model": cfg.get("final_model"),
+                            "final_model_timesteps": best_at if best_at is not None else done,
                             "total_wall_s": round(time.perf_counter() - t_start, 1)})
     model.logger.close()  # progress.csv: closed here, not whenever the model is collected
     train_env.close()

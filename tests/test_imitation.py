@@ -58,7 +58,9 @@ def test_soft_targets():
     ({"window_s": 60}, VOLT, "ppo", {"action_mode": "control"}, r"must exceed the 60 s"),
     ({}, VOLT, "ppo", {"action_mode": "mode+power"}, r"action_mode 'control'.*'mode\+power'"),
     ({}, VOLT, "ppo", {"action_mode": "control", "cold_start": True}, r"cold_start must be false"),
-    ({}, VOLT, "dqn", {"action_mode": "control"}, r"with --algo ppo, not .* with dqn"),
+    ({}, VOLT, "dqn", {"action_mode": "control"}, r"with --algo ppo or sac, not .* with dqn"),
+    ({}, VOLT, "sac", {"action_mode": "control"},
+     r"with sac needs env_kwargs.action_mode 'continuous'.*got 'control'"),
     ({}, "evgym/Bolt2Speed-v0", "ppo", {}, r"for evgym/VoltPHEV-v0"),
     ("yes", VOLT, "ppo", {"action_mode": "control"}, r"must be a mapping"),
     ({}, VOLT, "ppo", {"action_mode": "control", "ambient_c": [0.0, 30.0]},
@@ -205,3 +207,55 @@ def test_soc_costate_reward_needs_one_ambient():
                             reward="soc-costate")
     with pytest.raises(ConfigError, match="are for the Volt PHEV env"):
         make_sb3_vec_env("evgym/Bolt2Speed-v0", 1, {}, reward="soc-costate")
+
+
+def test_box_actions_of_the_dp_controls_map_back_to_them():
+    from evgym.agents.dp import VoltControlSet
+    from evgym.envs.volt_env import build_volt_core
+
+    ctrl = VoltControlSet.build(load_vehicle("volt"), 11)
+    idx = np.arange(ctrl.size)
+    box = imitation.control_box_actions(ctrl, idx)
+    assert box.shape == (ctrl.size, 2) and np.all(np.abs(box) <= 1.0)
+    np.testing.assert_array_equal(imitation.box_control_index(ctrl, box), idx)
+    # the fitted targets (within +-0.96) still map back to the same controls
+    lim = imitation.BOX_TARGET_LIMIT
+    np.testing.assert_array_equal(imitation.box_control_index(ctrl, np.clip(box, -lim, lim)),
+                                  idx)
+    # and the env reads each box action as that control's mode and engine power
+    core = build_volt_core(ctrl.size, action_mode="continuous")
+    core.reset_envs(np.arange(ctrl.size))
+    controls, info = core.controls_from_actions(box.astype(np.float32), core.state,
+                                                core.demand_at())
+    np.testing.assert_array_equal(controls.mode, ctrl.mode)
+    np.testing.assert_allclose(controls.engine_power_w, ctrl.power_w, rtol=1e-6, atol=1e-2)
+
+
+def test_train_sac_with_pretrain_smoke(tmp_path, wltc_head_csv):
+    from stable_baselines3 import SAC
+
+    from evgym.agents import harness
+
+    cfg = tr.resolve_config(preset="volt-sac")
+    cfg.section.update(n_timesteps=300, n_envs=2, learning_starts=20, batch_size=32,
+                       buffer_size=1000, eval_freq=0, checkpoint_freq=0,
+                       policy_kwargs={"net_arch": [16, 16]}, final_model="last",
+                       pretrain={"window_s": 120, "stride_s": 150, "rounds": 1,
+                                 "first_steps": 40, "round_steps": 30, "n_envs": 4,
+                                 "critic_steps": 200})
+    cfg.section["env_kwargs"] = {**cfg.section["env_kwargs"], "cycles": [str(wltc_head_csv)],
+                                 "min_segment_s": 100}
+    cfg.section["eval_env_kwargs"] = {"cycles": [str(wltc_head_csv)]}
+    logs = []
+    report = tr.train(cfg, tmp_path / "run", progress=False, log=logs.append)
+    pre = report["pretrain"]
+    assert pre["windows"] == 2 and [r["round"] for r in pre["rounds"]] == [0, 1]
+    assert all(0.0 <= r["accuracy"] <= 1.0 for r in pre["rounds"])
+    assert any("actor trainable from" in m for m in logs)
+    model = SAC.load(tmp_path / "run" / "model.zip", device="cpu")
+    for part in (model.policy.actor, model.policy.critic, model.policy.critic_target):
+        ext = part.features_extractor
+        assert isinstance(ext, imitation.Standardize)
+        assert not np.allclose(ext.std.numpy(), 1.0)
+    row, _ = harness.run_episode("volt", f"sac:{tmp_path / 'run'}", str(wltc_head_csv))
+    assert row["action_mode"] == "continuous" and row["completed"]

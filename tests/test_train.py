@@ -149,6 +149,8 @@ def test_config_unknown_key_has_hint(tmp_path):
     ("presets:\n  p:\n    env: evgym/Bolt2Speed-v0\n    algo: sac\n    lerning_rate: 1\n",
      r"presets\.p.*lerning_rate.*did you mean 'learning_rate'"),
     ("presets:\n  p:\n    algo: sac\n", r"missing required key 'presets\.p\.env'"),
+    ("presets:\n  p:\n    env: evgym/Bolt2Speed-v0\n    algo: sac\n    final_model: top\n",
+     r"presets\.p\.final_model' must be one of last, best, got 'top'"),
     # SB3 hyperparameters of the wrong type or range: named, before any training
     ("evgym/VoltPHEV-v0:\n  ppo:\n    n_steps: sixty-four\n",
      r"ppo\.n_steps' must be an integer >= 1, got 'sixty-four'"),
@@ -508,3 +510,51 @@ def test_cli_json_stdout_is_only_the_report(monkeypatch, capsys):
     captured = capsys.readouterr()
     assert json.loads(captured.out) == report
     assert "8/64" in captured.err
+
+
+def test_final_model_best_makes_the_best_evaluation_model_zip(tmp_path, short_cycle_csv):
+    cfg = tr.resolve_config(BOLT2, "sac")
+    cfg.section.update(n_timesteps=240, n_envs=2, learning_starts=20, buffer_size=1000,
+                       batch_size=32, eval_freq=60, checkpoint_freq=0, final_model="best",
+                       policy_kwargs={"net_arch": [16, 16]})
+    cfg.section["env_kwargs"] = {**cfg.section["env_kwargs"], "min_segment_s": 20,
+                                 "max_segment_s": 40}
+    # a fixed initial SOC, so that every evaluation starts alike
+    cfg.section["eval_env_kwargs"] = {"cycles": [str(short_cycle_csv)], "init_soc": 0.9}
+    out = tmp_path / "best"
+    report = tr.train(cfg, out, progress=False, log=lambda m: None)
+    hist = report["evaluations"]
+    assert len(hist) == 4
+    rewards = [h["mean_reward"] for h in hist]
+    assert report["final_model_timesteps"] == hist[rewards.index(max(rewards))]["timesteps"]
+    assert (out / "model.zip").read_bytes() == (out / "best_model.zip").read_bytes()
+    assert report["files"]["last_model"] == "last_model.zip"
+    assert "the best model on the evaluation cycles" in (out / "report.md").read_text()
+    # the final evaluation is the best model's: its reward is the best one's
+    (final,) = report["final_evaluation"].values()
+    assert final["reward"] == pytest.approx(max(rewards))
+
+
+@pytest.mark.parametrize("update, message", [
+    ({"eval_freq": 0}, "final_model 'best' needs evaluations during training"),
+    ({"normalize": True}, "final_model 'best' cannot be used with normalize.norm_obs"),
+])
+def test_final_model_best_needs_evaluations_and_no_obs_statistics(tmp_path, update, message):
+    cfg = tr.resolve_config(BOLT2, "sac")
+    cfg.section.update(final_model="best", **update)
+    with pytest.raises(ConfigError, match=message):
+        tr.train(cfg, tmp_path / "x", progress=False, log=lambda m: None)
+    assert not (tmp_path / "x").exists()
+
+
+
+def test_an_evaluation_that_emptied_the_battery_is_never_the_best():
+    from evgym.agents.training.callbacks import is_new_best
+
+    whole = {"wltc3b": {"reward": -3404.6, "terminated": False}}
+    cut = {"wltc3b": {"reward": -2446.0, "terminated": True}}  # fewer steps to pay for
+    assert is_new_best(whole, -3404.6, -np.inf)
+    assert not is_new_best(cut, -2446.0, -3404.6)  # a higher reward, but cut short
+    assert not is_new_best(whole, -3404.6, -3404.6)  # the first of equals stays
+    assert is_new_best({"a": {"terminated": False}, "b": {"terminated": False}}, -1.0, -2.0)
+    assert not is_new_best({"a": {"terminated": False}, "b": {"terminated": True}}, -1.0, -2.0)

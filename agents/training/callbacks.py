@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -95,18 +96,37 @@ def evaluate_cycles(model, eval_env: VecEnv) -> dict[str, dict]:
     return metrics.summary()
 
 
+def drove_every_cycle(summary: Mapping[str, Mapping]) -> bool:
+    """Whether no evaluation cycle of ``summary`` ended early (battery floor)."""
+    return not any(row.get("terminated") for row in summary.values())
+
+
+def is_new_best(summary: Mapping[str, Mapping], mean_reward: float, best: float) -> bool:
+    """Whether an evaluation is the new best model: every cycle driven to its end, and
+    a mean reward above the best so far (the first of equals stays)."""
+    return drove_every_cycle(summary) and float(mean_reward) > best
+
+
 class CycleEvalCallback(EvalCallback):
     """EvalCallback on the held-out cycles, one episode each, plus energy metrics
     (:class:`CycleMetrics`) logged and kept in :attr:`history`; ``log`` gets a line
-    per evaluation."""
+    per evaluation.
+
+    The best model (``best_model.zip`` in ``best_model_save_path``) is the one of the
+    highest mean reward among the evaluations in which every cycle was driven to its
+    end: an episode cut short at the battery floor has fewer steps to pay for, so its
+    reward can beat a whole trip's although the policy is worse. ``history`` marks each
+    evaluation ``complete`` (no cycle ended early) and the best one ``best``."""
 
     def __init__(self, *args, log: Callable[[str], None],
                  on_evaluation: Callable[[int, dict], None] | None = None, **kwargs):
-        super().__init__(*args, **kwargs)
+        self.best_path = kwargs.pop("best_model_save_path", None)
+        super().__init__(*args, best_model_save_path=None, **kwargs)
         self.log_line = log
         self.on_evaluation = on_evaluation
         self.metrics = CycleMetrics(self.eval_env)
         self.history: list[dict] = []
+        self.best_complete_reward = -np.inf
 
     def _log_success_callback(self, locals_, globals_):
         self.metrics(locals_, globals_)
@@ -119,9 +139,19 @@ class CycleEvalCallback(EvalCallback):
         keep_going = super()._on_step()
         if due:
             summary = self.metrics.summary()
-            self.history.append({"timesteps": int(self.num_timesteps),
-                                 "mean_reward": float(self.last_mean_reward),
-                                 "cycles": summary})
+            complete = drove_every_cycle(summary)
+            entry = {"timesteps": int(self.num_timesteps),
+                     "mean_reward": float(self.last_mean_reward), "cycles": summary,
+                     "complete": complete, "best": False}
+            if is_new_best(summary, self.last_mean_reward, self.best_complete_reward):
+                self.best_complete_reward = float(self.last_mean_reward)
+                for h in self.history:
+                    h["best"] = False
+                entry["best"] = True
+                if self.best_path is not None:
+                    os.makedirs(self.best_path, exist_ok=True)
+                    self.model.save(os.path.join(self.best_path, "best_model"))
+            self.history.append(entry)
             for cycle, row in summary.items():
                 for key in ("reward", "soc_corrected_fuel_g", "wh_per_km", "final_soc"):
                     if row.get(key) is not None:

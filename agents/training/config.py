@@ -59,11 +59,15 @@ SECTION_KEYS = {
     "policy_kwargs": "policy keyword arguments (net_arch, activation_fn: tanh|relu|...)",
     "reward": "training reward: env (the env's own), soc-dense or soc-costate (Volt, see "
               "SocDenseReward, SocCostateReward)",
-    "pretrain": "Volt PPO in action mode 'control' only: DAgger imitation of the DP before "
-                "PPO, a mapping of evgym.agents.imitation.PRETRAIN_DEFAULTS' keys (or true)",
+    "pretrain": "Volt only, PPO in action mode 'control' or SAC in 'continuous': DAgger "
+                "imitation of the DP before training, a mapping of "
+                "evgym.agents.imitation.PRETRAIN_DEFAULTS' keys (or true)",
     "bootstrap_on_terminate": "treat terminations as truncations when bootstrapping "
                               "(see SB3VecEnv)",
     "terminal_penalty": "reward units subtracted on a terminating step (see SB3VecEnv)",
+    "final_model": "which model becomes model.zip: last (the last one trained) or best (the "
+                   "best on the evaluation cycles during training; set "
+                   "eval_env_kwargs.cycles to cycles you do not score on)",
 }
 PRESET_KEYS = {"env": "env id", "algo": "ppo, sac or dqn", "seed": "random seed",
                "description": "one line shown by the report"}
@@ -76,7 +80,7 @@ SECTION_DEFAULTS: dict[str, Any] = {
     "policy": "MlpPolicy", "n_timesteps": 100_000, "n_envs": 8, "normalize": False,
     "env_kwargs": {}, "eval_env_kwargs": {}, "eval_freq": 20_000, "checkpoint_freq": 50_000,
     "max_minutes": None, "policy_kwargs": {}, "reward": "env", "bootstrap_on_terminate": False,
-    "terminal_penalty": 0.0, "pretrain": None,
+    "terminal_penalty": 0.0, "pretrain": None, "final_model": "last",
 }
 # section keys that hold a count (an integral float such as 3.0e+5 is taken as an int)
 _COUNT_KEYS = {"n_timesteps": 1, "n_envs": 1, "eval_freq": 0, "checkpoint_freq": 0}
@@ -273,6 +277,7 @@ def section_schema(env_id: str, algo: str, preset: bool = False) -> type:
         _field("pretrain", bool | dict | None),
         _field("bootstrap_on_terminate", bool),
         _field("terminal_penalty", Any, _hp_float(0.0)),
+        _field("final_model", Literal["last", "best"]),
     ]
     for arg in algo_arguments(algo):
         check = HYPERPARAMETER_CHECKS.get(arg)

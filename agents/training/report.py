@@ -23,6 +23,7 @@ from evgym.agents.training.config import TrainConfig, plain
 from evgym.agents.training.run_folder import (
     BEST_MODEL_FILE,
     CONFIG_FILE,
+    LAST_MODEL_FILE,
     MODEL_FILE,
     REPORT_FILE,
     VECNORMALIZE_FILE,
@@ -55,6 +56,8 @@ def write_report(cfg: TrainConfig, out: Path, done: int, total: int, wall_s: flo
         files["vecnormalize"] = VECNORMALIZE_FILE
     if (out / BEST_MODEL_FILE).exists():
         files["best_model"] = BEST_MODEL_FILE
+    if (out / LAST_MODEL_FILE).exists() and (extra or {}).get("final_model") == "best":
+        files["last_model"] = LAST_MODEL_FILE
     report = {
         "env_id": cfg.env_id, "algo": cfg.algo, "preset": cfg.preset,
         "description": cfg.description, "seed": cfg.seed, "config_source": cfg.source,
@@ -134,8 +137,12 @@ def report_markdown(report: Mapping) -> str:
         f"(whole cycles, one deterministic episode each; "
         + ("held out from training)" if r["evaluation"]["held_out"] else
            f"NOT held out: {', '.join(r['evaluation']['overlap'])} also used in training)"),
+        *([f"- model.zip: the best model on the evaluation cycles (final_model best), at "
+           f"{r['final_model_timesteps']} of {r['timesteps']} steps; the last one is "
+           f"{LAST_MODEL_FILE}"] if "last_model" in r.get("files", {}) else []),
         "",
-        "## Final model on the evaluation cycles", "",
+        "## Final model on the evaluation cycles"
+        + (" (model.zip)" if "last_model" in r.get("files", {}) else ""), "",
     ]
     final = r.get("final_evaluation") or {}
     if final:
@@ -178,8 +185,9 @@ def report_markdown(report: Mapping) -> str:
               "SOC-corrected fuel (Volt) = fuel + nominal battery energy x (initial - "
               "final SOC) / (LHV x cs_efficiency), SAE J1711 style.",
               "`best_model.zip` is selected on the evaluation cycles, so its scores there "
-              "are not held-out scores; `model.zip` (the final model) is the one loaded by "
-              "default.", ""]
+              "are not held-out scores; `model.zip` is the one loaded by default"
+              + (" (here the best model; score it on other cycles)."
+                 if "last_model" in r.get("files", {}) else " (the final model)."), ""]
     return "\n".join(lines)
 
 

@@ -5,7 +5,10 @@ Output folder::
 
     model.zip            final model (``PPO.load``; ``make_agent("ppo:DIR", env)``)
     vecnormalize.pkl     VecNormalize statistics (only with ``normalize``)
-    best_model.zip       best model on the evaluation cycles (EvalCallback)
+    best_model.zip       best model on the evaluation cycles (among the evaluations
+                         that drove every cycle to its end; CycleEvalCallback)
+    last_model.zip       with ``final_model: best`` only: the last model trained
+                         (``model.zip`` is then the best one)
     checkpoints/         periodic checkpoints (``checkpoint_freq``)
     eval/evaluations.npz EvalCallback history
     logs/                progress.csv (+ TensorBoard event files when installed)
@@ -27,11 +30,12 @@ VECNORMALIZE_FILE = "vecnormalize.pkl"
 REPORT_FILE = "report.json"
 CONFIG_FILE = "config.yaml"
 BEST_MODEL_FILE = "best_model.zip"
+LAST_MODEL_FILE = "last_model.zip"
 
 # What a training run writes into its folder (module doc); --overwrite removes these
 # and nothing else, so a new run never inherits an old one's normalizer or best model.
 RUN_FILES = (MODEL_FILE, VECNORMALIZE_FILE, REPORT_FILE, "report.md", CONFIG_FILE,
-             BEST_MODEL_FILE)
+             BEST_MODEL_FILE, LAST_MODEL_FILE)
 RUN_FOLDERS = ("checkpoints", "eval", "logs")
 
 

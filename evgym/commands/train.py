@@ -71,13 +71,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "train", help="train a PPO/SAC/DQN agent (stable-baselines3) on an evgym env",
         description="Train on the native vector env with periodic evaluation on held-out "
-                    "cycles, checkpoints and logs; writes the final model and a report.")
+                    "cycles, checkpoints and logs; writes the final model (or, with the "
+                    "final_model: best key, the best on the evaluation cycles) and a "
+                    "report.")
     p.add_argument("--env", metavar="ID",
                    help="env id, e.g. evgym/VoltPHEV-v0, evgym/Bolt2Speed-v0, evgym/BoltBEV-v0")
     p.add_argument("--algo", choices=ALGOS, help="algorithm")
     p.add_argument("--preset", metavar="NAME",
                    help="named preset (env, algorithm, hyperparameters): volt-ppo-route, "
-                        "volt-ppo-dp, volt-ppo-mode, bolt2-ppo; see --list-presets")
+                        "volt-ppo-dp, volt-ppo-mode, bolt2-ppo, bolt2-sac, volt-sac; see "
+                        "--list-presets")
     p.add_argument("--config", metavar="YAML",
                    help="hyperparameter file (default: the bundled configs/agents/sb3.yaml)")
     p.add_argument("--steps", type=int_arg(1), metavar="N",

@@ -100,9 +100,13 @@ def readme_table(title: str) -> tuple[list[str], dict[str, list[float]]]:
     gaps = {}
     for r in body:
         found = [GAP.search(c) for c in r[1:-1]]
-        if not all(found):
-            raise ValueError(f"README table {title!r}: row {r[0]!r} has a cell without a gap")
-        gaps[r[0]] = [float(m.group(1)) for m in found]
+        bad = [c for c, m in zip(r[1:-1], found, strict=True)
+               if m is None and not c.startswith("incomplete")]
+        if bad:
+            raise ValueError(f"README table {title!r}: row {r[0]!r} has a cell without a gap "
+                             f"({bad[0]!r}; a run that did not finish reads 'incomplete ...')")
+        # an incomplete run (battery empty before the end) has no gap: no bar
+        gaps[r[0]] = [float(m.group(1)) if m else float("nan") for m in found]
     return agents, gaps
 
 
@@ -117,8 +121,12 @@ def gap_to_dp(out: Path) -> Path:
         for j, a in enumerate(agents):
             label = re.sub(r"\s*\(.*\)", "", a) if "PPO" not in a else a.replace(
                 ", bundled `ppo`", "").replace(", bundled", "")
-            ax.bar(x + (j - (len(agents) - 1) / 2) * w, [gaps[c][j] for c in cycles], w,
-                   label=label)
+            xs = x + (j - (len(agents) - 1) / 2) * w
+            ax.bar(xs, [gaps[c][j] for c in cycles], w, label=label)
+            for xi, c in zip(xs, cycles, strict=True):
+                if np.isnan(gaps[c][j]):  # an incomplete run: say so where its bar would be
+                    ax.text(xi, 0.0, "battery empty", rotation=90, ha="center", va="bottom",
+                            fontsize=5)
         ax.set_xticks(x, [c.upper() for c in cycles])
         ax.set_ylabel("gap to DP [%]", fontsize=8)
         ax.set_title(title, fontsize=9)

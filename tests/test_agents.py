@@ -84,16 +84,25 @@ def _protocol_cases():
     return cases
 
 
+def _has_preset(algo: str, vehicle: str) -> bool:
+    """Whether a bundled preset defines ``algo``'s policy for ``vehicle``'s env."""
+    from evgym.agents.training.config import presets
+
+    env_id = harness.VEHICLE_ENVS.get(vehicle)
+    return any(p["algo"] == algo and p["env"] == env_id for p in presets().values())
+
+
 @pytest.mark.parametrize(("name", "vehicle"), _protocol_cases())
 def test_protocol_every_registered_agent(name, vehicle, short_cycle):
     """reset/act gives a valid action every step of a short episode, for every
     registered agent on every vehicle it supports. Other modules' agents that cannot
-    be built here (a trained policy that is not bundled) are skipped, with the
-    agent's own error as the reason; ours must always run."""
+    be built here (a trained policy for an env that no preset covers) are skipped,
+    with the agent's own error as the reason; ours, and every SB3 agent whose preset
+    names a bundled policy (ppo, sac), must always run."""
     try:
         env, steps, terminated = _episode(name, vehicle, short_cycle)
     except (ValueError, FileNotFoundError, ImportError) as exc:
-        if name in OUR_AGENTS:
+        if name in OUR_AGENTS or _has_preset(name, vehicle):
             raise
         pytest.skip(f"{name} cannot be built here: {exc}")
     assert steps == 150 and not terminated

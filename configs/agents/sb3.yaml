@@ -2,7 +2,8 @@
 # env id and algorithm (see agents/training/config.py, load_config). Keys of a section:
 # policy, n_timesteps, n_envs, normalize, env_kwargs, eval_env_kwargs, eval_freq,
 # checkpoint_freq, max_minutes, policy_kwargs, reward, bootstrap_on_terminate,
-# terminal_penalty, pretrain (Volt PPO, agents/imitation.py), plus the algorithm's own
+# terminal_penalty, pretrain (Volt PPO or SAC, agents/imitation.py), final_model (last,
+# or best: the best evaluation becomes model.zip), plus the algorithm's own
 # constructor arguments (learning_rate, n_steps, batch_size, gamma, ...).
 #
 # Cycles: training on WLTC class 3b (random segments); evaluation on whole UDDS,
@@ -305,21 +306,26 @@ presets:
     seed: 0
     description: >-
       SAC choosing gear and regen fraction (gear+regen Box) of the two-speed Bolt;
-      trained on WLTC 3b segments, evaluated on UDDS, HWFET and US06.
+      trained on WLTC 3b segments; model.zip is the best on the whole WLTC 3b;
+      evaluated on UDDS, HWFET and US06.
     # ASSUMPTION (ours, not tuned on the scored cycles): 16 native vector envs with
     # 4 gradient steps per vector step (one update per 4 transitions), and the
     # PPO preset's ~10 s horizon (gamma 0.9: gear and regen choices pay off within
-    # seconds). Measured (2026-12-24, 2 loaded cores, 866 s): the training evaluations
-    # at 100k / 200k / 300k / 400k steps gave UDDS 103.5 / 99.7 / 108.3 / 106.7 Wh/km
-    # (bolt2-ppo: 99.1), HWFET 130.8 / 123.6 / 124.3 / 124.2, US06 166.3 / 165.5 /
-    # 167.5 / 167.5; the final model 105.3 / 124.3 / 167.1. Not yet a policy to
-    # bundle: the settings are to be chosen on WLTC 3b evaluations (issue 28).
+    # seconds). Its evaluations on UDDS/HWFET/US06 at 100k-400k steps (2026-12-24)
+    # showed it unsteady after 200k, so it is evaluated on the whole WLTC 3b every
+    # 25k steps instead and the best of those becomes model.zip (final_model best).
+    # Chosen on WLTC 3b (DP 129.7 Wh/km, bolt2-ppo 130.7), 2026-12-24, seed 0, 400k
+    # steps each: these settings reached 130.8 Wh/km from 200k steps on; with
+    # learning rate 1e-4 and target entropy -4 it was at 147.8 at 100k (stopped);
+    # with SB3's default 256 x 256 network 132.1-133.7 at 125k-175k (stopped).
     n_envs: 16
     n_timesteps: 400000
     gamma: 0.9
     gradient_steps: 4
     learning_starts: 10000
-    eval_freq: 100000
+    eval_env_kwargs: {cycles: [wltc3b], init_soc: 0.9}
+    eval_freq: 25000
+    final_model: best
     checkpoint_freq: 200000
     max_minutes: 27
   volt-sac:
@@ -328,21 +334,37 @@ presets:
     seed: 0
     description: >-
       SAC choosing the Volt's mode and engine power (action mode continuous:
-      a[0] -> one of 5 modes, a[1] -> engine power), with SOC priced at the DP's
-      costate; charge sustaining with a warm engine at 22 degC; trained on WLTC 3b
-      segments, evaluated on UDDS, HWFET and US06.
-    # ASSUMPTION (ours, not tuned on the scored cycles): the Volt PPO presets'
-    # choices where they carry over (soc-costate reward, the ~20 s horizon of
-    # gamma 0.95, segments of at least 300 s, CS warm at 22 degC), with 16 native
-    # vector envs and 4 gradient steps per vector step as bolt2-sac. Not yet trained
-    # to the end (a 3000-step smoke run: 58 s, most of it the costate's DP)
+      a[0] -> one of 5 modes, a[1] -> engine power) with the route preview of the
+      bundled PPO, started from a DAgger imitation of the DP on windows of WLTC 3b
+      and trained with SOC priced at the DP's costate; charge sustaining with a
+      warm engine at 22 degC; model.zip is the best on WLTC 3b; evaluated on UDDS,
+      HWFET and US06.
+    # ASSUMPTION (ours, not tuned on the scored cycles): the bundled PPO's recipe
+    # where it carries over (route preview, DAgger start from the DP on 600 s
+    # windows of WLTC 3b, soc-costate reward, the DP's warm CS setting), its actor
+    # fitted to the DP's controls as continuous actions (agents/imitation.py,
+    # pretrain_sac), the critics trained alone for the first 100k steps; small
+    # steps (1e-4) and little entropy (initial coefficient 0.01) so that SAC refines
+    # the imitation instead of restarting from noise. The evaluations are on the
+    # whole WLTC 3b (not a scored cycle), and the best of them is model.zip.
+    # Measured (2026-12-24, seed 0, WLTC 3b, DP 777.7 g): the imitation 795.1 g; every
+    # evaluation after the actor was released was worse (862.0 g at 200k, battery
+    # empty from 250k; with learning rate 1e-4 and 100k critic steps, SOC 0.90 at
+    # 150k and empty from 250k), so model.zip is the imitation (docs/studies/agents.md,
+    # "SAC"). 1597 s in all on 2 cores beside other trainings.
     reward: soc-costate
+    pretrain: {window_s: 600, stride_s: 150, rounds: 8, temperature_g: 0.2,
+               critic_steps: 150000}
+    normalize: {norm_obs: false, norm_reward: true}
     n_envs: 16
     n_timesteps: 400000
-    gamma: 0.95
+    gamma: 0.99
+    learning_rate: 3.0e-5
+    ent_coef: auto_0.01
     gradient_steps: 4
-    learning_starts: 10000
+    learning_starts: 2000
     buffer_size: 400000
+    policy_kwargs: {net_arch: [128, 128]}
     env_kwargs:
       action_mode: continuous
       cycles: [wltc3b]
@@ -351,6 +373,9 @@ presets:
       init_soc: [0.16, 0.19]
       cold_start: false
       ambient_c: 22.0
-    eval_freq: 100000
+      route_preview_s: [60, 300]
+    eval_env_kwargs: {cycles: [wltc3b], init_soc: 0.17}
+    eval_freq: 50000
+    final_model: best
     checkpoint_freq: 200000
     max_minutes: 27

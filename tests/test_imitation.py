@@ -166,21 +166,29 @@ def test_critic_warmup_freezes_the_actor_only(wltc_head_csv):
     assert all(q.requires_grad for q in imitation.actor_parameters(model.policy))
 
 
+def _tiny_pretrained_run(cfg, tmp_path, cycle_csv, critic_steps: int, **section):
+    """Train ``cfg`` with a pretrain section shrunk to seconds (two 120 s windows of
+    ``cycle_csv``, one DAgger round) into ``tmp_path / "run"``; (report, log lines)."""
+    cfg.section.update(n_envs=2, eval_freq=0, checkpoint_freq=0,
+                       policy_kwargs={"net_arch": [16, 16]},
+                       pretrain={"window_s": 120, "stride_s": 150, "rounds": 1,
+                                 "first_steps": 40, "round_steps": 30, "n_envs": 4,
+                                 "critic_steps": critic_steps}, **section)
+    cfg.section["env_kwargs"] = {**cfg.section["env_kwargs"], "cycles": [str(cycle_csv)],
+                                 "min_segment_s": 100}
+    cfg.section["eval_env_kwargs"] = {"cycles": [str(cycle_csv)]}
+    logs = []
+    report = tr.train(cfg, tmp_path / "run", progress=False, log=logs.append)
+    return report, logs
+
+
 def test_train_with_pretrain_smoke(tmp_path, wltc_head_csv):
     from evgym.agents import harness
 
     cfg = tr.resolve_config(preset="volt-ppo-route")  # the bundled default's recipe
     assert cfg.env_kwargs["route_preview_s"] == [60, 300]
-    cfg.section.update(n_timesteps=512, n_envs=2, n_steps=128, batch_size=128, n_epochs=2,
-                       eval_freq=0, checkpoint_freq=0, policy_kwargs={"net_arch": [16, 16]},
-                       pretrain={"window_s": 120, "stride_s": 150, "rounds": 1,
-                                 "first_steps": 40, "round_steps": 30, "n_envs": 4,
-                                 "critic_steps": 256})
-    cfg.section["env_kwargs"] = {**cfg.section["env_kwargs"], "cycles": [str(wltc_head_csv)],
-                                 "min_segment_s": 100}
-    cfg.section["eval_env_kwargs"] = {"cycles": [str(wltc_head_csv)]}
-    logs = []
-    report = tr.train(cfg, tmp_path / "run", progress=False, log=logs.append)
+    report, logs = _tiny_pretrained_run(cfg, tmp_path, wltc_head_csv, 256, n_timesteps=512,
+                                        n_steps=128, batch_size=128, n_epochs=2)
     pre = report["pretrain"]
     assert pre["windows"] == 2 and [r["round"] for r in pre["rounds"]] == [0, 1]
     labels = [r["labels"] for r in pre["rounds"]]
@@ -237,17 +245,9 @@ def test_train_sac_with_pretrain_smoke(tmp_path, wltc_head_csv):
     from evgym.agents import harness
 
     cfg = tr.resolve_config(preset="volt-sac")
-    cfg.section.update(n_timesteps=300, n_envs=2, learning_starts=20, batch_size=32,
-                       buffer_size=1000, eval_freq=0, checkpoint_freq=0,
-                       policy_kwargs={"net_arch": [16, 16]}, final_model="last",
-                       pretrain={"window_s": 120, "stride_s": 150, "rounds": 1,
-                                 "first_steps": 40, "round_steps": 30, "n_envs": 4,
-                                 "critic_steps": 200})
-    cfg.section["env_kwargs"] = {**cfg.section["env_kwargs"], "cycles": [str(wltc_head_csv)],
-                                 "min_segment_s": 100}
-    cfg.section["eval_env_kwargs"] = {"cycles": [str(wltc_head_csv)]}
-    logs = []
-    report = tr.train(cfg, tmp_path / "run", progress=False, log=logs.append)
+    report, logs = _tiny_pretrained_run(cfg, tmp_path, wltc_head_csv, 200, n_timesteps=300,
+                                        learning_starts=20, batch_size=32, buffer_size=1000,
+                                        final_model="last")
     pre = report["pretrain"]
     assert pre["windows"] == 2 and [r["round"] for r in pre["rounds"]] == [0, 1]
     assert all(0.0 <= r["accuracy"] <= 1.0 for r in pre["rounds"])

@@ -411,9 +411,8 @@ def pretrain_sac(model, train_core, env_kwargs: Mapping, pre: Mapping, seed: int
     :func:`control_box_actions`, targets within +-:data:`BOX_TARGET_LIMIT`, the power
     only in extended-range modes), plus the DP's regret of the controls it lands near
     (:func:`box_regret`, in units of ``temperature_g``), and it drives the later rounds
-    through
-    :func:`box_control_index`. Then its exploration is set to :data:`SAC_START_STD`.
-    Returns a report."""
+    through :func:`box_control_index`. Then its exploration is set to
+    :data:`SAC_START_STD`. Returns a report."""
     t0 = time.perf_counter()
     policy = model.policy
     if tuple(policy.action_space.shape) != (2,):

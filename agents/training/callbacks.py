@@ -139,10 +139,9 @@ class CycleEvalCallback(EvalCallback):
         keep_going = super()._on_step()
         if due:
             summary = self.metrics.summary()
-            complete = drove_every_cycle(summary)
             entry = {"timesteps": int(self.num_timesteps),
                      "mean_reward": float(self.last_mean_reward), "cycles": summary,
-                     "complete": complete, "best": False}
+                     "complete": drove_every_cycle(summary), "best": False}
             if is_new_best(summary, self.last_mean_reward, self.best_complete_reward):
                 self.best_complete_reward = float(self.last_mean_reward)
                 for h in self.history:

@@ -301,7 +301,10 @@ def _trial(params: dict, *, sweep: Sweep, trials_dir: str, metric: str,
     from ray import tune
 
     from evgym.agents.train import train
+    from evgym.physics.compiled import set_num_threads
 
+    # the trial's own CPUs only: trials side by side would oversubscribe the cores
+    set_num_threads(max(1, int(sweep.spec.resources.cpu)))
     cfg = trial_config(sweep, params)
     out = Path(trials_dir) / trial_folder(params, tune.get_context().get_trial_id())
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from evgym.physics.compiled import fmax, kernel
+from evgym.physics.compiled import SCRATCH_COLUMN, allocating_kernel, fmax, kernel
 from evgym.vehicles.bev import (
     _N_OUT,
     _N_STATE,
@@ -68,7 +68,7 @@ def best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_fact
                                   ambient_c, hvac_given, hvac_w, trip_time_s, cabin0_c, dt,
                                   soc, rc1_v, rc2_v,
                                   temp_c, gear, time_in_gear_s, g, 1.0, scratch,
-                                  scratch_state, 0)
+                                  scratch_state, SCRATCH_COLUMN)
         unmet = scratch[22, 0] + fmax(scratch[23, 0], 0.0)
         # battery power less the rotor's synchronisation energy (row 7): that is
         # stored in the rotor, not lost, and comes back on the next upshift
@@ -81,7 +81,7 @@ def best_gear_k(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_fact
     return gear if cur_cost <= best_cost + hysteresis_w else best
 
 
-@kernel
+@allocating_kernel
 def _best_gear_batch(rows, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor,
                      c_soc_factor, v0_mps, v1_mps, grade, ambient_c, hvac_given, hvac_w,
                      trip_time_s, cabin0_c, dt, soc, rc1_v, rc2_v, temp_c, gear,

@@ -63,7 +63,7 @@ from evgym.physics import machine
 from evgym.physics import planetary as du
 from evgym.physics.auxiliaries import hvac_power_w, hvac_power_w_k
 from evgym.physics.batching import map_param_leaves
-from evgym.physics.compiled import clip, fmax, fmin, kernel
+from evgym.physics.compiled import SCRATCH_COLUMN, clip, fmax, fmin, kernel
 from evgym.physics.engine_thermal import _LIGHT_OFF as PEN_LIGHT_OFF
 from evgym.physics.machine import max_torque_nm_k as machine_max_torque_nm_k
 from evgym.physics.road_load import road_forces_n
@@ -406,7 +406,7 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
                          v0_mps, v1_mps, grade, ambient_c, dt, soc, rc1_v, rc2_v, temp_c,
                          prev_mode, engine_on, engine_speed, engine_torque, coolant_c,
                          catalyst_c, time_since_switch_s, mode, p_e, 1.0, True, scratch,
-                         scratch_state, scratch_int, 0)
+                         scratch_state, scratch_int, SCRATCH_COLUMN)
         p_e = clip(p_e + ((scratch[vk._O_BP, 0] + scratch[vk._O_UB, 0]) + charge_w), e_min, e_max)
         if not lit:
             p_e = fmin(p_e, sup[_CAT_HEAT_P])
@@ -424,7 +424,7 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
                              c_soc_factor, v0_mps, v1_mps, grade, ambient_c, dt, soc, rc1_v,
                              rc2_v, temp_c, prev_mode, engine_on, engine_speed, engine_torque,
                              coolant_c, catalyst_c, time_since_switch_s, m, p_e, 1.0, True,
-                             scratch, scratch_state, scratch_int, 0)
+                             scratch, scratch_state, scratch_int, SCRATCH_COLUMN)
             unmet = scratch[vk._O_UW, 0] + fmax(scratch[vk._O_UB, 0], 0.0)
             if j == 0 or unmet < best_unmet:
                 best_unmet, best = unmet, m
@@ -449,7 +449,7 @@ def volt_supervisor_k(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt,
                          v0_mps, v1_mps, grade, ambient_c, dt, soc, rc1_v, rc2_v, temp_c,
                          prev_mode, engine_on, engine_speed, engine_torque, coolant_c,
                          catalyst_c, time_since_switch_s, m, 0.0, 1.0, True, scratch,
-                         scratch_state, scratch_int, 0)
+                         scratch_state, scratch_int, SCRATCH_COLUMN)
         pw = scratch[vk._O_BP, 0]
         unmet = scratch[vk._O_UW, 0] + fmax(scratch[vk._O_UB, 0], 0.0)
         if j == 0:

@@ -37,6 +37,7 @@ from evgym.envs.options import (
 )
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.battery import BatteryState
+from evgym.physics.compiled import run_rows
 from evgym.physics.road_load import road_forces
 from evgym.vehicles.bev import (
     _N_OUT,
@@ -288,11 +289,11 @@ class BEVCore(CompiledStepCore):
         ib = np.empty((4, n), dtype=np.int64)
         bb = np.empty((4, n), dtype=bool)
         obs = np.empty((n, bounds.shape[1]), dtype=np.float32)
-        bk.bev_env_step_k(rows, tables, ends, cycles, self.cycle_index, self.k, self.end,
-                          self.amb_const, self.episode_step, b.soc, b.v1_v, b.v2_v, b.temp_c,
-                          st.gear, st.time_in_gear_s,
-                          np.asarray(actions, dtype=float).reshape(n, -1), settings, bounds,
-                          fb, ib, bb, obs)
+        run_rows(bk.bev_env_step_k, n, rows, tables, ends, cycles, self.cycle_index, self.k,
+                 self.end, self.amb_const, self.episode_step, b.soc, b.v1_v, b.v2_v, b.temp_c,
+                 st.gear, st.time_in_gear_s,
+                 np.asarray(actions, dtype=float).reshape(n, -1), settings, bounds,
+                 fb, ib, bb, obs)
         gear = ib[bk.I_GEAR]
         s0 = bk.F_STATE
         self.state = BEVState(battery=BatteryState(fb[s0], fb[s0 + 1], fb[s0 + 2], fb[s0 + 3]),

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from evgym.controllers.bev import best_gear_k
-from evgym.physics.compiled import clip, fmax, fmin, kernel
+from evgym.physics.compiled import allocating_kernel, clip, fmax, fmin, kernel
 from evgym.physics.road_load import road_forces_n
 from evgym.vehicles.bev import _GB, _N_OUT, _N_STATE, bev_step_row
 
@@ -107,11 +107,11 @@ C_SCALES = 9  # then the six observation scales of observe_row
 N_SETTINGS = C_SCALES + 6
 
 
-@kernel
+@allocating_kernel
 def bev_env_step_k(rows, tables, table_ends, cycles, cycle_index, k, end, amb_const,
                    episode_step, soc, rc1_v, rc2_v, temp_c, gear, time_in_gear_s, actions,
-                   settings, obs_bounds, fblock, iblock, bblock, obs):
-    """One env step of every env of the batch; see the module docstring.
+                   settings, obs_bounds, fblock, iblock, bblock, obs, lo, hi):
+    """One env step of the envs ``lo``..``hi - 1`` of the batch; see the module docstring.
 
     Inputs: the vehicle's parameter rows and its tables (ratios, efficiencies and
     the five battery tables, one after the other, ending at ``table_ends``), the
@@ -121,6 +121,21 @@ def bev_env_step_k(rows, tables, table_ends, cycles, cycle_index, k, end, amb_co
     Outputs, one column per env: ``fblock``, ``iblock``, ``bblock`` (layouts above)
     and the next observation ``obs``.
     """
+    scratch = np.empty((_N_OUT, 1))
+    scratch_state = np.empty((_N_STATE, 1))
+    _bev_env_step_rows(rows, tables, table_ends, cycles, cycle_index, k, end, amb_const,
+                       episode_step, soc, rc1_v, rc2_v, temp_c, gear, time_in_gear_s, actions,
+                       settings, obs_bounds, fblock, iblock, bblock, obs, scratch,
+                       scratch_state, lo, hi)
+
+
+@kernel
+def _bev_env_step_rows(rows, tables, table_ends, cycles, cycle_index, k, end, amb_const,
+                       episode_step, soc, rc1_v, rc2_v, temp_c, gear, time_in_gear_s, actions,
+                       settings, obs_bounds, fblock, iblock, bblock, obs, scratch,
+                       scratch_state, lo, hi):
+    """:func:`bev_env_step_k` given its scratch columns (no allocation: compiled
+    without numba's reference counting)."""
     te = table_ends
     ratios, efficiencies = tables[:te[0]], tables[te[0]:te[1]]
     ocv_soc, ocv_cell_v = tables[te[1]:te[2]], tables[te[2]:te[3]]
@@ -137,9 +152,7 @@ def bev_env_step_k(rows, tables, table_ends, cycles, cycle_index, k, end, amb_co
     state_out = fblock[F_STATE:F_STATE + _N_STATE]
     shared = rows.shape[0] == 1
     n_gears = ratios.shape[0]
-    scratch = np.empty((_N_OUT, 1))
-    scratch_state = np.empty((_N_STATE, 1))
-    for i in range(k.shape[0]):
+    for i in range(lo, hi):
         q = rows[0] if shared else rows[i]
         c, kk, e = cycle_index[i], k[i], end[i]
         v0, v1, g, a = demand_row(speed, grade, amb, c, kk, e, amb_const[i])

@@ -46,6 +46,7 @@ from evgym.envs.options import (
 )
 from evgym.envs.single_base import CoreEnv
 from evgym.physics.battery import BatteryState
+from evgym.physics.compiled import run_rows
 from evgym.physics.road_load import road_forces
 from evgym.vehicles import volt as vk_step
 from evgym.vehicles.bev import StepDemand
@@ -462,15 +463,14 @@ class VoltCore(CompiledStepCore):
         ib = np.empty((vk.N_INT, n), dtype=np.int64)
         bb = np.empty((2, n), dtype=bool)
         obs = np.empty((n, bounds.shape[1]), dtype=np.float32)
-        vk.volt_env_step_k(kp.rows, kp.ev2_grid, kp.wot_speed, kp.wot_torque, kp.ool_power,
-                           kp.ool_speed, kp.pen_dt, kp.pen_dw, kp.pen_table, kp.ocv_soc,
-                           kp.ocv_cell_v, kp.rc_soc, kp.r_soc_factor, kp.c_soc_factor, sup,
-                           levels, cycles, self.cycle_index, self.k, self.end, self.amb_const,
-                           self.episode_step, b.soc, b.v1_v, b.v2_v, b.temp_c, st.mode,
-                           st.engine_on, st.engine_speed_radps, st.engine_torque_nm,
-                           st.coolant_c, st.catalyst_c, st.time_since_switch_s,
-                           np.asarray(actions, dtype=float).reshape(n, -1), settings, bounds,
-                           fb, ib, bb, obs)
+        run_rows(vk.volt_env_step_k, n, kp.rows, kp.ev2_grid, kp.wot_speed, kp.wot_torque,
+                 kp.ool_power, kp.ool_speed, kp.pen_dt, kp.pen_dw, kp.pen_table, kp.ocv_soc,
+                 kp.ocv_cell_v, kp.rc_soc, kp.r_soc_factor, kp.c_soc_factor, sup, levels,
+                 cycles, self.cycle_index, self.k, self.end, self.amb_const,
+                 self.episode_step, b.soc, b.v1_v, b.v2_v, b.temp_c, st.mode, st.engine_on,
+                 st.engine_speed_radps, st.engine_torque_nm, st.coolant_c, st.catalyst_c,
+                 st.time_since_switch_s, np.asarray(actions, dtype=float).reshape(n, -1),
+                 settings, bounds, fb, ib, bb, obs, min_rows=vk_step.MIN_ROWS_PER_THREAD)
         s0 = vk.F_STATE
         flags = ib[1:vk_step._N_INT].astype(bool)
         self.state = VoltState(

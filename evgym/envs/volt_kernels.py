@@ -17,7 +17,7 @@ import numpy as np
 
 from evgym.controllers.volt import mode_engine_power_w_k, volt_supervisor_k
 from evgym.envs.bev_kernels import demand_row
-from evgym.physics.compiled import clip, fmax, fmin, kernel
+from evgym.physics.compiled import allocating_kernel, clip, fmax, fmin, kernel
 from evgym.physics.road_load import road_forces_n
 from evgym.vehicles import volt as vk
 
@@ -95,14 +95,14 @@ def observe_row(q, speed, grade, amb, c: int, k: int, end: int, amb_const: float
         j += 1
 
 
-@kernel
+@allocating_kernel
 def volt_env_step_k(rows, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
                     pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, sup,
                     power_levels, cycles, cycle_index, k, end, amb_const, episode_step, soc,
                     rc1_v, rc2_v, temp_c, prev_mode, engine_on, engine_speed, engine_torque,
                     coolant_c, catalyst_c, time_since_switch_s, actions, settings,
-                    obs_bounds, fblock, iblock, bblock, obs):
-    """One env step of every env of the batch; see the module docstring.
+                    obs_bounds, fblock, iblock, bblock, obs, lo, hi):
+    """One env step of the envs ``lo``..``hi - 1`` of the batch; see the module docstring.
 
     Inputs: the vehicle's parameter rows and tables (as
     :func:`evgym.vehicles.volt.volt_step_batch` takes them), the supervisor's row
@@ -112,6 +112,28 @@ def volt_env_step_k(rows, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt
     and the observation bounds (low, high). Outputs, one column per env: ``fblock``,
     ``iblock``, ``bblock`` (layouts above) and the next observation ``obs``.
     """
+    scratch = np.empty((vk._N_OUT, 1))
+    scratch_state = np.empty((vk._N_STATE, 1))
+    scratch_int = np.empty((vk._N_INT, 1), dtype=np.int64)
+    _volt_env_step_rows(rows, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
+                        pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, sup,
+                        power_levels, cycles, cycle_index, k, end, amb_const, episode_step, soc,
+                        rc1_v, rc2_v, temp_c, prev_mode, engine_on, engine_speed, engine_torque,
+                        coolant_c, catalyst_c, time_since_switch_s, actions, settings,
+                        obs_bounds, fblock, iblock, bblock, obs,
+                        scratch, scratch_state, scratch_int, lo, hi)
+
+
+@kernel
+def _volt_env_step_rows(rows, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
+                        pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, sup,
+                        power_levels, cycles, cycle_index, k, end, amb_const, episode_step, soc,
+                        rc1_v, rc2_v, temp_c, prev_mode, engine_on, engine_speed, engine_torque,
+                        coolant_c, catalyst_c, time_since_switch_s, actions, settings,
+                        obs_bounds, fblock, iblock, bblock, obs,
+                        scratch, scratch_state, scratch_int, lo, hi):
+    """:func:`volt_env_step_k` given its scratch columns (no allocation: compiled
+    without numba's reference counting)."""
     speed, grade, amb, time_s = cycles[0], cycles[1], cycles[2], cycles[3]
     dt = settings[C_DT]
     amode = np.int64(settings[C_MODE])
@@ -122,11 +144,8 @@ def volt_env_step_k(rows, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt
     eu = settings[C_ENERGY_UNIT]
     out = fblock
     state_out = fblock[F_STATE:F_STATE + vk._N_STATE]
-    scratch = np.empty((vk._N_OUT, 1))
-    scratch_state = np.empty((vk._N_STATE, 1))
-    scratch_int = np.empty((vk._N_INT, 1), dtype=np.int64)
     shared = rows.shape[0] == 1
-    for i in range(k.shape[0]):
+    for i in range(lo, hi):
         q = rows[0] if shared else rows[i]
         c, kk, e = cycle_index[i], k[i], end[i]
         v0, v1, g, a = demand_row(speed, grade, amb, c, kk, e, amb_const[i])

@@ -13,6 +13,11 @@ a change pays it. ``fastmath`` stays off: the kernels follow IEEE arithmetic in
 the order the formulas are written, which keeps results equal to the numpy
 reference within rounding.
 
+Kernels run without numba's reference counting (:func:`kernel`), and a batched step
+can be split over threads by rows (:func:`run_rows`, :func:`set_num_threads`,
+``EVGYM_NUM_THREADS``), with bitwise the same results (docs/design.md, "Reference
+counts, one signature per kernel, row threads").
+
 The helpers here reproduce numpy's semantics where numpy's differ from Python's:
 ``fmax``/``fmin`` propagate NaN as ``np.maximum``/``np.minimum`` do, ``clip`` is
 ``np.clip`` (max, then min), ``interp`` is ``np.interp`` (end values held).
@@ -21,6 +26,9 @@ The helpers here reproduce numpy's semantics where numpy's differ from Python's:
 from __future__ import annotations
 
 import hashlib
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numba
@@ -92,12 +100,28 @@ def _install_locators() -> None:
 
 _install_locators()
 
-__all__ = ["broadcast_kernel", "clip", "fmax", "fmin", "inline_kernel", "interp", "kernel",
+__all__ = ["SCRATCH_COLUMN", "allocating_kernel", "broadcast_kernel", "clip", "fmax", "fmin",
+           "inline_kernel", "interp", "kernel", "num_threads", "run_rows", "set_num_threads",
            "sign"]
 
 
 def kernel(fn):
-    """Compile ``fn`` as an evgym physics kernel (nopython, cached on disk, no fastmath)."""
+    """Compile ``fn`` as an evgym physics kernel (nopython, cached on disk, no fastmath,
+    the GIL released).
+
+    Compiled without numba's reference-counted runtime (NRT): a kernel that takes
+    arrays then passes and slices them with no atomic reference-count updates, which
+    otherwise cost about as much as a component's arithmetic (measured: the Volt's
+    vector env at batch 1024 steps 1.65x faster without them, with bitwise-equal
+    results). Such a kernel cannot allocate an array; one that must is an
+    :func:`allocating_kernel`.
+    """
+    return numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)(fn)
+
+
+def allocating_kernel(fn):
+    """:func:`kernel` with numba's runtime, for a kernel that allocates (its scratch
+    arrays); it should hand its loop to a :func:`kernel`."""
     return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
 
 
@@ -105,7 +129,97 @@ def inline_kernel(fn):
     """:func:`kernel` for a small scalar kernel that takes arrays: inlined into its
     callers at numba's IR level (a call with array arguments costs tens of ns in
     reference counting, more than the kernel's arithmetic)."""
-    return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")(fn)
+    return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always", _nrt=False)(fn)
+
+
+#: the column a kernel's one-column scratch arrays are written at, as an int64 value:
+#: a literal 0 in the call would make numba compile the callee (a whole vehicle step)
+#: a second time, specialised to the literal (the Volt's first compile: 15 s more)
+SCRATCH_COLUMN = np.int64(0)
+
+
+# ------------------------------------------------------------------ row threads
+
+#: the fewest rows a thread of :func:`run_rows` is given by default (ASSUMPTION, measured
+#: by us: a hand-over to a pool thread and back costs 20-40 us, about 50 rows of the
+#: BEV's env step, 10 of the Volt's)
+MIN_ROWS_PER_THREAD = 256
+_THREADS_ENV = "EVGYM_NUM_THREADS"
+_pool_lock = threading.Lock()
+_pool: dict = {}  # "pid", "executor", "workers"
+_threads: list[int] = []  # set_num_threads' value (empty: the environment's / the CPUs')
+
+
+def _usable_cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def num_threads() -> int:
+    """Threads a batched kernel call may use: :func:`set_num_threads`'s value, else
+    the ``EVGYM_NUM_THREADS`` environment variable, else the CPUs this process may
+    run on."""
+    if _threads:
+        return _threads[0]
+    raw = os.environ.get(_THREADS_ENV)
+    if raw is None or raw.strip() == "":
+        return _usable_cpus()
+    try:
+        value = int(raw)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ValueError(f"{_THREADS_ENV} must be an integer >= 1, got {raw!r}")
+    return value
+
+
+def set_num_threads(n: int | None) -> None:
+    """Use at most ``n`` threads (>= 1) per batched kernel call in this process; None:
+    back to ``EVGYM_NUM_THREADS`` or the CPU count. 1 runs every call on the calling
+    thread, as several processes that each step a large batch should."""
+    if n is None:
+        _threads.clear()
+        return
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"set_num_threads needs an integer >= 1 or None, got {n!r}")
+    _threads[:] = [int(n)]
+
+
+def _executor(workers: int) -> ThreadPoolExecutor:
+    """The process's pool of row threads (a new one after a fork: threads do not
+    survive it, and a child that waited on its parent's pool would hang)."""
+    with _pool_lock:
+        if _pool.get("pid") != os.getpid() or _pool.get("workers", 0) < workers:
+            _pool.update(pid=os.getpid(), workers=workers,
+                         executor=ThreadPoolExecutor(max_workers=workers,
+                                                     thread_name_prefix="evgym-rows"))
+        return _pool["executor"]
+
+
+def run_rows(fn, n: int, *args, min_rows: int = MIN_ROWS_PER_THREAD) -> None:
+    """``fn(*args, lo, hi)`` over the rows ``0..n - 1``, split into contiguous chunks
+    run at once on up to :func:`num_threads` threads (the calling thread takes the
+    first), each of at least ``min_rows`` rows.
+
+    ``fn`` is a kernel that steps rows ``lo..hi - 1`` and writes only their columns,
+    so the result does not depend on the split: it is bitwise that of one call over
+    all rows. Kernels release the GIL, so the chunks run in parallel.
+    """
+    chunks = n // max(int(min_rows), 1)
+    threads = min(num_threads(), chunks) if chunks > 1 else 1  # no lookup for small batches
+    if threads <= 1:
+        fn(*args, 0, n)
+        return
+    pool = _executor(threads - 1)
+    cut = [n * t // threads for t in range(threads + 1)]
+    futures = [pool.submit(fn, *args, cut[t], cut[t + 1]) for t in range(1, threads)]
+    try:
+        fn(*args, cut[0], cut[1])
+    finally:
+        for f in futures:
+            f.result()
 
 
 @kernel

@@ -932,9 +932,18 @@ def engine_tables(p: EngineParams) -> tuple[np.ndarray, ...]:
     followed by its speed grid, penalty table as [speed x dT, dw]) as float64 arrays
     (the OOL of :func:`ool_point`'s defaults)."""
     line = optimal_operating_line(p)
-    return tuple(np.ascontiguousarray(a, dtype=float) for a in (
+    return tuple(_frozen_view(a) for a in (
         p.wot_speed_radps, p.wot_torque_nm, line.power_w, line.speed_radps,
         *_penalty_tables(transient_penalty_map(p))))
+
+
+def _frozen_view(a) -> np.ndarray:
+    """A read-only C-contiguous float64 view of ``a`` (a copy where ``a`` is not one):
+    every table reaches the kernels read-only, since numba compiles a kernel again
+    (seconds) for each mix of read-only and writeable arguments."""
+    view = np.ascontiguousarray(a, dtype=float).view()
+    view.flags.writeable = False
+    return view
 
 
 @kernel
@@ -1074,9 +1083,8 @@ def _engine_consts(p: EngineParams):
     if any(v.size != 1 for v in row):
         raise ValueError("batched engine parameters are not supported (the engine's "
                          "optimal operating line and maps are built per parameter set)")
-    consts = (np.array([float(v) for v in row]),
-              np.ascontiguousarray(p.wot_speed_radps, dtype=float),
-              np.ascontiguousarray(p.wot_torque_nm, dtype=float))
+    consts = (np.array([float(v) for v in row]), _frozen_view(p.wot_speed_radps),
+              _frozen_view(p.wot_torque_nm))
     if len(_CONSTS) > 64:
         _CONSTS.clear()
     _CONSTS[id(p)] = (p, consts)
@@ -1093,12 +1101,15 @@ def _engine_apply(which: int, p: EngineParams, x, y=0.0, z=0.0, tables=(_NO_TABL
     n = int(np.prod(shape))
     outs = [np.empty(n) for _ in range(3)]
 
+    # numba compiles a kernel again (seconds) for each mix of read-only and writeable
+    # arguments: the inputs are passed writeable (broadcast views are read-only), the
+    # tables read-only, as the engine's frozen tables reach the vehicle kernels
     def flat(a):
-        return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float),
-                                                    shape)).reshape(-1)
+        return np.require(np.broadcast_to(np.asarray(a, dtype=float), shape), dtype=float,
+                          requirements=("C", "W")).reshape(-1)
 
-    t0, t1 = (np.ascontiguousarray(t, dtype=float).reshape(-1) for t in tables[:2])
-    t2 = np.ascontiguousarray(np.atleast_2d(np.asarray(tables[2], dtype=float)))
+    t0, t1 = (_frozen_view(np.asarray(t, dtype=float).reshape(-1)) for t in tables[:2])
+    t2 = _frozen_view(np.atleast_2d(np.asarray(tables[2], dtype=float)))
     _engine_batch(which, er, ws, wt, t0, t1, t2, flat(x), flat(y), flat(z), *outs)
     return tuple(o.reshape(shape) for o in outs)
 

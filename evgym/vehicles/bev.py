@@ -23,7 +23,7 @@ from evgym.physics import battery as batt
 from evgym.physics.auxiliaries import AuxParams, hvac_with_warmup_w_k
 from evgym.physics.batching import parameter_rows, per_object_cache
 from evgym.physics.brakes import RegenParams, split_braking_w_k
-from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
+from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel, run_rows
 from evgym.physics.gearbox import GearboxParams
 from evgym.physics.inverter import InverterParams, inverter_loss_w_k, inverter_phase_current_a_k
 from evgym.physics.machine import MachineParams, machine_loss_w_k, max_torque_nm_k
@@ -401,11 +401,11 @@ def bev_step_batch(rows, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc, r_so
                    c_soc_factor, v0_mps, v1_mps, grade, ambient_c, hvac_given: bool, hvac_w,
                    trip_time_s, cabin0_c, dt: float, soc, rc1_v, rc2_v, temp_c, gear,
                    time_in_gear_s, gear_req, regen_fraction, out, state_out, gear_out,
-                   flags_out):
-    """The step of every vehicle of a batch (1-D inputs of one length B; ``rows`` one
-    parameter row or B); ``flags_out`` rows: overridden, shifted."""
+                   flags_out, lo, hi):
+    """The step of the vehicles ``lo``..``hi - 1`` of a batch (1-D inputs of one length
+    B; ``rows`` one parameter row or B); ``flags_out`` rows: overridden, shifted."""
     shared = rows.shape[0] == 1
-    for i in range(v0_mps.shape[0]):
+    for i in range(lo, hi):
         q = rows[0] if shared else rows[i]
         g, o, s = bev_step_row(q, ratios, efficiencies, ocv_soc, ocv_cell_v, rc_soc,
                                r_soc_factor, c_soc_factor, v0_mps[i], v1_mps[i], grade[i],
@@ -476,10 +476,10 @@ def bev_step(p: BEVParams, state: BEVState, demand: StepDemand,
     state_out = np.empty((_N_STATE, n))
     gear_out = np.empty(n, dtype=np.int64)
     flags = np.empty((2, n), dtype=bool)
-    bev_step_batch(kp.rows, kp.ratios, kp.efficiencies, kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc,
-                   kp.r_soc_factor, kp.c_soc_factor, v0, v1, grade, amb, hvac_given, hvac,
-                   trip_time, cabin0, float(demand.dt_s), soc, rc1, rc2, temp, gear, tig, req,
-                   frac, out, state_out, gear_out, flags)
+    run_rows(bev_step_batch, n, kp.rows, kp.ratios, kp.efficiencies, kp.ocv_soc,
+             kp.ocv_cell_v, kp.rc_soc, kp.r_soc_factor, kp.c_soc_factor, v0, v1, grade, amb,
+             hvac_given, hvac, trip_time, cabin0, float(demand.dt_s), soc, rc1, rc2, temp,
+             gear, tig, req, frac, out, state_out, gear_out, flags)
     return wrap_step_outputs(out, state_out, gear_out, flags, shape)
 
 

@@ -67,7 +67,7 @@ from evgym.physics.aux_pump import AUX_PUMP_ROW, AuxPumpParams, aux_pump_power_w
 from evgym.physics.auxiliaries import AuxParams, hvac_power_w_k
 from evgym.physics.batching import parameter_rows, per_object_cache
 from evgym.physics.brakes import RegenParams, split_braking_w_k
-from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel
+from evgym.physics.compiled import clip, fmax, fmin, inline_kernel, kernel, run_rows
 from evgym.physics.engine_thermal import (
     _CAT_ON,
     _CAT_SPEED,
@@ -643,23 +643,30 @@ def volt_step_row(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen
 
 
 @kernel
+def first_nonfinite_input(v0_mps, v1_mps, grade, ambient_c, engine_power_w,
+                          regen_fraction) -> int:
+    """0 when every step input of the batch is finite, else 1 + the index of the
+    first one (v0, v1, grade, ambient, engine power, regen fraction) of the first row
+    that is not (:data:`_INPUT_NAMES`)."""
+    for i in range(v0_mps.shape[0]):
+        for k, x in enumerate((v0_mps[i], v1_mps[i], grade[i], ambient_c[i],
+                               engine_power_w[i], regen_fraction[i])):
+            if not np.isfinite(x):
+                return k + 1
+    return 0
+
+
+@kernel
 def volt_step_batch(rows, row, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
                     pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor, v0_mps,
                     v1_mps, grade, ambient_c, dt: float, soc, rc1_v, rc2_v, temp_c, prev_mode,
                     engine_on, engine_speed, engine_torque, coolant_c, catalyst_c,
                     time_since_switch_s, mode, engine_power_w, regen_fraction,
-                    limit_surplus: bool, out, state_out, int_out) -> int:
-    """The step of every vehicle of a batch (1-D inputs of one length B; ``rows`` one
-    parameter row or B). Returns 0, or 1 + the index of the first input (v0, v1,
-    grade, ambient, engine power, regen fraction) that is not finite (nothing is
-    stepped then). ``row[i]``: the parameter row of vehicle ``i``."""
-    n = v0_mps.shape[0]
-    for i in range(n):
-        for k, x in enumerate((v0_mps[i], v1_mps[i], grade[i], ambient_c[i],
-                               engine_power_w[i], regen_fraction[i])):
-            if not np.isfinite(x):
-                return k + 1
-    for i in range(n):
+                    limit_surplus: bool, out, state_out, int_out, lo: int, hi: int) -> None:
+    """The step of the vehicles ``lo``..``hi - 1`` of a batch (1-D inputs of one
+    length B, checked finite by :func:`first_nonfinite_input`; ``rows`` one parameter
+    row or B). ``row[i]``: the parameter row of vehicle ``i``."""
+    for i in range(lo, hi):
         q = rows[row[i]]
         volt_step_row(q, u, wot_speed, wot_torque, ool_power, ool_speed, pen_dt, pen_dw,
                       pen_table, ocv_soc, ocv_cell_v, rc_soc, r_soc_factor, c_soc_factor,
@@ -668,7 +675,11 @@ def volt_step_batch(rows, row, u, wot_speed, wot_torque, ool_power, ool_speed, p
                       engine_torque[i], coolant_c[i], catalyst_c[i], time_since_switch_s[i],
                       mode[i], engine_power_w[i], regen_fraction[i], limit_surplus, out,
                       state_out, int_out, i)
-    return 0
+
+
+#: the fewest vehicles a thread of :func:`volt_step` steps (ASSUMPTION, measured by us:
+#: a Volt row costs 2-4 us, so 64 rows outweigh a thread hand-over of 20-40 us)
+MIN_ROWS_PER_THREAD = 64
 
 
 @kernel
@@ -738,14 +749,15 @@ def volt_step(p: VoltParams, state: VoltState, demand: StepDemand,
     out = np.empty((_N_OUT, n))
     state_out = np.empty((_N_STATE, n))
     int_out = np.empty((_N_INT, n), dtype=np.int64)
-    bad = volt_step_batch(kp.rows, _row_index(kp, shape), kp.ev2_grid, kp.wot_speed,
-                          kp.wot_torque, kp.ool_power, kp.ool_speed, kp.pen_dt, kp.pen_dw,
-                          kp.pen_table, kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc, kp.r_soc_factor,
-                          kp.c_soc_factor, *flat[:4], float(demand.dt_s), *flat[4:],
-                          bool(limit_surplus), out, state_out, int_out)
+    bad = first_nonfinite_input(*flat[:4], flat[16], flat[17])
     if bad:
         raise ValueError(f"volt_step: {_INPUT_NAMES[bad - 1]} must be finite, got non-finite "
                          "values")
+    run_rows(volt_step_batch, n, kp.rows, _row_index(kp, shape), kp.ev2_grid, kp.wot_speed,
+             kp.wot_torque, kp.ool_power, kp.ool_speed, kp.pen_dt, kp.pen_dw, kp.pen_table,
+             kp.ocv_soc, kp.ocv_cell_v, kp.rc_soc, kp.r_soc_factor, kp.c_soc_factor, *flat[:4],
+             float(demand.dt_s), *flat[4:], bool(limit_surplus), out, state_out, int_out,
+             min_rows=MIN_ROWS_PER_THREAD)
     return wrap_step_outputs(out, state_out, int_out, shape)
 
 

@@ -214,3 +214,144 @@ def test_a_replaced_hook_is_used_by_the_step():
     del core.physics_step
     core.step(np.array([0, 1]))
     assert len(seen) == 1  # the compiled step again
+
+
+# ------------------------------------------------------------------ row threads
+
+def _vector_rollout(env_id: str, action_mode: str, n: int, steps: int):
+    import gymnasium as gym
+
+    envs = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                        action_mode=action_mode)
+    envs.action_space.seed(7)
+    obs, _ = envs.reset(seed=11)
+    out = [obs]
+    for _ in range(steps):
+        obs, reward, term, trunc, info = envs.step(envs.action_space.sample())
+        out += [obs, reward, term, trunc, info["batt_power_w"], info["soc"]]
+    envs.close()
+    return out
+
+
+@pytest.mark.parametrize(("env_id", "action_mode", "n"), [
+    ("evgym/Bolt2Speed-v0", "gear+regen", 700),  # 2 chunks of the BEV's 256-row minimum
+    ("evgym/VoltPHEV-v0", "mode", 200),  # 3 chunks of the Volt's 64
+])
+def test_row_threads_give_the_one_thread_results_bitwise(env_id, action_mode, n):
+    compiled.set_num_threads(1)
+    try:
+        one = _vector_rollout(env_id, action_mode, n, 30)
+        compiled.set_num_threads(3)
+        assert compiled.num_threads() == 3
+        three = _vector_rollout(env_id, action_mode, n, 30)
+    finally:
+        compiled.set_num_threads(None)
+    assert len(one) == len(three)
+    for a, b in zip(one, three, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_run_rows_splits_into_contiguous_chunks_of_at_least_min_rows():
+    seen = []
+
+    def record(tag, lo, hi):
+        seen.append((tag, lo, hi))
+
+    compiled.set_num_threads(4)
+    try:
+        compiled.run_rows(record, 1000, "a", min_rows=300)  # 3 chunks: 1000 // 300
+        compiled.run_rows(record, 100, "b", min_rows=300)  # too few rows: the caller alone
+    finally:
+        compiled.set_num_threads(None)
+    chunks = sorted(c for c in seen if c[0] == "a")
+    assert [c[1:] for c in chunks] == [(0, 333), (333, 666), (666, 1000)]
+    assert [c for c in seen if c[0] == "b"] == [("b", 0, 100)]
+
+
+def test_num_threads_setting_and_its_errors(monkeypatch):
+    monkeypatch.setenv("EVGYM_NUM_THREADS", "2")
+    assert compiled.num_threads() == 2
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv("EVGYM_NUM_THREADS", bad)
+        with pytest.raises(ValueError, match=f"EVGYM_NUM_THREADS must be an integer >= 1, "
+                                             f"got '{bad}'"):
+            compiled.num_threads()
+    compiled.set_num_threads(5)  # the call wins over the environment
+    try:
+        assert compiled.num_threads() == 5
+    finally:
+        compiled.set_num_threads(None)
+    for bad in (0, 1.5, True, "3"):
+        with pytest.raises(ValueError, match="set_num_threads needs an integer >= 1"):
+            compiled.set_num_threads(bad)
+
+
+def test_row_threads_work_in_a_forked_child():
+    """A child forked after the pool started gets a pool of its own (its parent's
+    threads do not exist there: waiting on them would hang)."""
+    import multiprocessing as mp
+
+    if "fork" not in mp.get_all_start_methods():
+        pytest.skip("no fork start method on this platform")
+    compiled.set_num_threads(2)
+    try:
+        compiled.run_rows(lambda lo, hi: None, 1024)  # the parent's pool exists now
+        ctx = mp.get_context("fork")
+        with ctx.Pool(1) as pool:
+            result = pool.apply_async(_child_run_rows)
+            assert result.get(timeout=60) == [(0, 512), (512, 1024)]
+    finally:
+        compiled.set_num_threads(None)
+
+
+def _child_run_rows():
+    seen = []
+    compiled.run_rows(lambda lo, hi: seen.append((lo, hi)), 1024)
+    return sorted(seen)
+
+
+def _row_sum(a, b):
+    return a.sum() + b[0]
+
+
+def test_kernels_run_without_reference_counting():
+    """evgym's kernels compile with numba's ``_nrt=False`` (no atomic reference-count
+    updates for the arrays they slice and pass on); the kernels that allocate keep the
+    runtime."""
+    import numba
+
+    from evgym.envs import bev_kernels, volt_kernels
+    from evgym.vehicles import bev as bev_step_module
+
+    for k in (bev_step_module.bev_step_row, bev_kernels._bev_env_step_rows,
+              volt_kernels._volt_env_step_rows, compiled.interp):
+        assert k.targetoptions.get("_nrt") is False, k
+    for k in (bev_kernels.bev_env_step_k, volt_kernels.volt_env_step_k):
+        assert "_nrt" not in k.targetoptions, k
+    # numba honours the flag: the same code compiled with kernel's options has no
+    # reference counting left, with numba's defaults it has
+    irs = {}
+    for name, opts in (("kernel", dict(compiled.kernel(_row_sum).targetoptions)),
+                       ("default", {})):
+        opts["cache"] = False
+        opts.pop("nopython", None)
+        outer = _slicing_pair(numba, opts)
+        rows = np.arange(12.0).reshape(3, 4)
+        out = np.zeros(3)
+        outer(rows, out)
+        np.testing.assert_array_equal(out, rows[:, 1:].sum(axis=1) + rows[:, 0])
+        irs[name] = "".join(outer.inspect_llvm().values())
+    assert "NRT_incref" not in irs["kernel"]
+    assert "NRT_incref" in irs["default"]
+
+
+def _slicing_pair(numba, opts):
+    """A kernel that slices rows and passes the views to another, both with ``opts``."""
+    inner = numba.njit(**opts)(_row_sum)
+
+    def outer(rows, out):
+        for i in range(rows.shape[0]):
+            q = rows[i]
+            out[i] = inner(q[1:], q)
+
+    return numba.njit(**opts)(outer)

@@ -139,6 +139,7 @@ import numpy as np
 
 from evgym.agents.protocol import Agent, register_agent
 from evgym.physics.battery import BatteryState
+from evgym.physics.compiled import clip, kernel, run_rows
 from evgym.simulate import soc_corrected_fuel_g, soc_fuel_equivalent_g
 from evgym.vehicles.bev import (
     BEVControls,
@@ -171,6 +172,9 @@ UNMET_TOL_W = 1.0  # demand unmet by more than this makes a control infeasible
 TERMINAL_CONSTRAINT_FACTOR = 2.0  # x J1711 fuel equivalent below the target SOC
 UNMET_FACTOR = 10.0  # unmet energy costs 10 x its fuel equivalent (the env's weight)
 CHUNK_STEPS = 24  # time steps per batched physics call of the backward pass
+#: the fewest SOC nodes of a backward stage a thread takes (ASSUMPTION, measured by
+#: us: a node costs about 15 us on the benchmark's grid, a thread hand-over 20-40 us)
+STAGE_ROWS_PER_THREAD = 16
 
 VOLT_ER_MODES = (LER, FER, HER)
 # The default SOC grid spans [soc_min, target + 0.04] (0.15..0.21 on the Volt); an
@@ -295,6 +299,53 @@ def _interp_columns(grid: np.ndarray, table: np.ndarray, q: np.ndarray, col: np.
         j = np.where(w >= 0.5, i + 1, i)
         return table[j, col]
     return (1.0 - w) * table[i, col] + w * table[i + 1, col]
+
+
+@kernel
+def _volt_stage_min_k(grid, j_next, socn_st, dsoc, cost_st, dcost, bad_st, bad_p,
+                      soc_floor: float, big_g: float, nearest: bool, j_now, lo: int,
+                      hi: int) -> None:
+    """One backward stage of the Volt DP, fused, for the SOC nodes ``lo``..``hi - 1``
+    (:func:`~evgym.physics.compiled.run_rows` splits them over threads): for SOC node
+    ``a``, previous control ``b`` and control ``c``, the next SOC ``socn_st[a, c] +
+    dsoc[b, c]``, the cost-to-go there (:func:`_interp_columns` of column ``c`` of
+    ``j_next``) and the pair's infeasibility; ``j_now[a, b]`` is the least total over
+    ``c``.
+
+    The same operations in the same order, element by element, as the numpy form in
+    the comment of :func:`_volt_backward`, so the tables are bitwise equal to it,
+    without its (S, C', C) temporaries (most of the DP's time outside the physics).
+    """
+    s = grid.shape[0]
+    for a in range(lo, hi):
+        for b in range(dsoc.shape[0]):
+            best = np.inf
+            nan = False
+            for c in range(dsoc.shape[1]):
+                q = socn_st[a, c] + dsoc[b, c]
+                if q != q:  # searchsorted puts NaN after every node
+                    i = s - 2
+                else:
+                    lo_i, hi_i = 0, s  # count the nodes <= q (searchsorted "right")
+                    while lo_i < hi_i:
+                        mid = (lo_i + hi_i) >> 1
+                        if grid[mid] <= q:
+                            lo_i = mid + 1
+                        else:
+                            hi_i = mid
+                    i = min(max(lo_i - 1, 0), s - 2)
+                w = clip((q - grid[i]) / (grid[i + 1] - grid[i]), 0.0, 1.0)
+                if nearest:
+                    jn = j_next[i + 1, c] if w >= 0.5 else j_next[i, c]
+                else:
+                    jn = (1.0 - w) * j_next[i, c] + w * j_next[i + 1, c]
+                bad = bad_st[a, c] or bad_p[b, c] or q <= soc_floor
+                total = cost_st[a, c] + dcost[b, c] + big_g * (1.0 if bad else 0.0) + jn
+                if total != total:
+                    nan = True
+                elif total < best:
+                    best = total
+            j_now[a, b] = np.nan if nan else best
 
 
 def _nearest_index(grid, q):
@@ -682,20 +733,24 @@ def _volt_backward(model: _VoltStageModel, j_end: np.ndarray, nearest: bool,
     tables = np.empty((n + 1, s, c))
     tables[n] = j_next
     stages = [None] * n if keep_tables else None
-    cols = np.arange(c)[None, None, :]
     for k1 in range(n, 0, -CHUNK_STEPS):
         ks = np.arange(max(0, k1 - CHUNK_STEPS), k1)
         cost_st, bad_st, socn_st, dcost, dsoc, bad_p = model.chunk(ks)
         for i in range(ks.size - 1, -1, -1):
             k = int(ks[i])
-            socn = socn_st[i][:, None, :] + dsoc[i][None, :, :]  # (S, C', C)
-            jn = _interp_columns(grid, j_next, socn, cols, nearest=nearest)
-            # the pair's SOC change can take a steady next SOC under the floor (a
+            # in numpy form (compiled as _volt_stage_min_k), with (S, C', C) arrays:
+            #   socn = socn_st[i][:, None, :] + dsoc[i][None, :, :]
+            #   jn = _interp_columns(grid, j_next, socn, cols, nearest=nearest)
+            #   bad = bad_st[i][:, None, :] | bad_p[i][None, :, :] | (socn <= floor)
+            #   j_now = (cost_st[i][:, None, :] + dcost[i][None, :, :] + BIG_G * bad
+            #            + jn).min(axis=2)
+            # (the pair's SOC change can take a steady next SOC under the floor: a
             # switch's clutch-sync energy, drawn where the battery has none left)
-            bad = (bad_st[i][:, None, :] | bad_p[i][None, :, :]
-                   | (socn <= model.soc_floor))
-            q = cost_st[i][:, None, :] + dcost[i][None, :, :] + BIG_G * bad + jn
-            j_now = q.min(axis=2)
+            j_now = np.empty((s, dsoc[i].shape[0]))
+            run_rows(_volt_stage_min_k, s, grid, np.ascontiguousarray(j_next), socn_st[i],
+                     dsoc[i], cost_st[i], dcost[i], bad_st[i], bad_p[i],
+                     float(model.soc_floor), BIG_G, bool(nearest), j_now,
+                     min_rows=STAGE_ROWS_PER_THREAD)
             tables[k] = j_now
             if keep_tables:
                 stages[k] = VoltStage(cost_st[i], socn_st[i],

@@ -19,9 +19,11 @@ What it prints (each figure measured in this run, in this process):
   before the env; the ratio is the env's step time over CartPole's in that
   repeat. Printed: median step time, and the median, lowest and highest ratio;
 - vector env: ``gymnasium.make_vec(id, num_envs=N,
-  vectorization_mode="vector_entry_point")`` at N = 1, 64, 1024 and 4096 with one
-  fixed random batch of actions (autoreset is the env's), env-steps/s = N x vector
-  steps per second, best of the repeats;
+  vectorization_mode="vector_entry_point")`` at N = 1, 64, 256, 1024 and 4096 with
+  one fixed random batch of actions (autoreset is the env's), env-steps/s = N x
+  vector steps per second, best of the repeats, with the row threads evgym uses
+  (``evgym.physics.compiled.num_threads()``; ``--threads N`` sets it, as
+  ``EVGYM_NUM_THREADS`` does);
 - the issue's targets next to the figures: single BEV step <= 5x CartPole's
   (Volt <= 10x), vector env at 1024 >= 3,000,000 env-steps/s (Volt >= 300,000).
 
@@ -50,7 +52,7 @@ SINGLE = (("evgym/BoltBEV-v0", "regen"), ("evgym/Bolt2Speed-v0", "gear"),
           ("evgym/VoltPHEV-v0", "control"), ("evgym/VoltPHEV-v0", "continuous"))
 VECTOR = (("evgym/BoltBEV-v0", "regen"), ("evgym/Bolt2Speed-v0", "gear"),
           ("evgym/VoltPHEV-v0", "mode"), ("evgym/VoltPHEV-v0", "mode+power"))
-BATCHES = (1, 64, 1024, 4096)
+BATCHES = (1, 64, 256, 1024, 4096)
 # issue 23's targets, by env: (single-env step time / CartPole's, env-steps/s at 1024)
 TARGETS = {"evgym/BoltBEV-v0": (5.0, 3.0e6), "evgym/Bolt2Speed-v0": (5.0, 3.0e6),
            "evgym/VoltPHEV-v0": (10.0, 3.0e5)}
@@ -99,6 +101,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--only", metavar="TEXT", default="",
                     help="only the rows whose env id contains TEXT (e.g. Volt)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="row threads per batched step (default: evgym's, the CPU count)")
     args = ap.parse_args(argv)
     single_rows = [r for r in SINGLE if args.only in r[0]]
     vector_rows = [r for r in VECTOR if args.only in r[0]]
@@ -109,10 +113,20 @@ def main(argv=None) -> int:
 
     import evgym  # registers the ids
 
+    try:  # checkouts from before the row threads have no such setting
+        from evgym.physics import compiled
+        if args.threads is not None:
+            compiled.set_num_threads(args.threads)
+        threads = f"{compiled.num_threads()} row thread(s)"
+    except (ImportError, AttributeError):
+        if args.threads not in (None, 1):
+            raise SystemExit("--threads: this checkout has no row threads") from None
+        threads = "no row threads"
     load = os.getloadavg()
     print(f"evgym from {Path(evgym.__file__).parent}; load average {load[0]:.2f} "
-          f"{load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs; {reps} repeat(s)")
-    out: dict = {"load": load, "single": [], "vector": []}
+          f"{load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} CPUs; {reps} repeat(s); "
+          f"{threads}")
+    out: dict = {"load": load, "threads": threads, "single": [], "vector": []}
     print("\nsingle env (gymnasium.make), step time and ratio to CartPole-v1 in the same repeat")
     print(f"{'env':<22} {'action mode':<11} {'step us':>8} {'CartPole us':>11} "
           f"{'ratio':>6} {'min':>6} {'max':>6}  target")

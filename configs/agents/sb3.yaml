@@ -315,9 +315,14 @@ presets:
     # showed it unsteady after 200k, so it is evaluated on the whole WLTC 3b every
     # 25k steps instead and the best of those becomes model.zip (final_model best).
     # Chosen on WLTC 3b (DP 129.7 Wh/km, bolt2-ppo 130.7), 2026-12-24, seed 0, 400k
-    # steps each: these settings reached 130.8 Wh/km from 200k steps on; with
-    # learning rate 1e-4 and target entropy -4 it was at 147.8 at 100k (stopped);
-    # with SB3's default 256 x 256 network 132.1-133.7 at 125k-175k (stopped).
+    # steps each: SB3's default target entropy (-2, one nat per action dimension
+    # below zero) reached 130.8 Wh/km from 200k steps on, but its squashed Gaussian
+    # kept the regen fraction at 0.97-0.99 where the optimum is the bound (1: all the
+    # braking the machine can take), since entropy is lost fastest at the bound; at
+    # -6 it reached 130.4 at 150k (the bundled policy). With learning rate 1e-4 and
+    # target entropy -4 it was at 147.8 at 100k (stopped); with SB3's default
+    # 256 x 256 network 132.1-133.7 at 125k-175k (stopped).
+    target_entropy: -6.0
     n_envs: 16
     n_timesteps: 400000
     gamma: 0.9

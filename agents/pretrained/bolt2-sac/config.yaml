@@ -37,3 +37,4 @@ evgym/Bolt2Speed-v0:
     gamma: 0.9
     train_freq: 1
     gradient_steps: 4
+    target_entropy: -6.0

@@ -217,6 +217,35 @@ def test_bad_action_raises(env_id, kwargs):
     env.close()
 
 
+@pytest.mark.parametrize("space", [
+    gym.spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
+    gym.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32),
+    gym.spaces.Box(np.array([-np.inf, 0.0]), np.array([np.inf, 5.0]), dtype=np.float64),
+])
+def test_single_box_action_check_agrees_with_the_batch_check(space):
+    """One Box action is checked on Python floats; the result (or the error) is the
+    batch check's of the same action as a batch of one."""
+    from evgym.envs.core import check_action, check_batch_actions
+
+    n = space.shape[0]
+    specials = [0.0, -0.0, 1.0, -1.0, 1.0000001, 5.0, 0.5, np.nan, np.inf, -np.inf, 1e300]
+    rng = np.random.default_rng(0)
+    with np.errstate(over="ignore"):  # 1e300 as float32 is inf, as meant
+        cases = [np.array(rng.choice(specials, n), dtype=dt)
+                 for dt in (np.float32, np.float64) for _ in range(60)]
+    cases += [np.ones(n, dtype=np.int64), np.zeros(n, dtype=bool), np.ones(n + 1)]
+    for action in cases:
+        try:
+            want = check_batch_actions(space, action[None], 1)[0]
+        except ValueError:
+            with pytest.raises(ValueError, match="is not in the action space"):
+                check_action(space, action)
+            continue
+        got = check_action(space, action)
+        assert got.dtype == np.float64
+        np.testing.assert_array_equal(got, want)
+
+
 def test_nan_action_message():
     env = gym.make("evgym/BoltBEV-v0", **FAST)
     env.reset(seed=0)

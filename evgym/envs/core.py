@@ -254,6 +254,9 @@ def check_action(space: spaces.Space, action) -> np.ndarray:
     return check_batch_actions(space, action, None)
 
 
+_SMALL_BOX = 8  # entries of a Box action checked with Python floats (one action)
+
+
 def check_batch_actions(space: spaces.Space, actions, num_envs: int | None) -> np.ndarray:
     """Validate a batch of actions (leading axis ``num_envs``; None = one action).
 
@@ -277,6 +280,14 @@ def check_batch_actions(space: spaces.Space, actions, num_envs: int | None) -> n
             and isinstance(actions, (int, np.integer)) and not isinstance(actions, bool)
             and space.start <= actions < space.start + space.n):
         return np.asarray(actions, dtype=np.int64)  # the common case, in one test
+    if (num_envs is None and type(space) is spaces.Box and arr.shape == space.shape
+            and arr.dtype.kind in "iubf" and arr.size <= _SMALL_BOX):
+        # one small action, every entry finite and in bounds (the common case): Python
+        # floats are cheaper than numpy's ufuncs on a handful of values
+        if all(lo <= v <= hi and math.isfinite(v)
+               for v, lo, hi in zip(arr.ravel().tolist(), space.low.ravel().tolist(),
+                                    space.high.ravel().tolist(), strict=True)):
+            return arr.astype(np.float64)
     if isinstance(space, (spaces.Discrete, spaces.MultiDiscrete)):
         multi = isinstance(space, spaces.MultiDiscrete)
         shape = lead + space.shape  # Discrete: ()

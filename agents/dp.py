@@ -173,7 +173,7 @@ TERMINAL_CONSTRAINT_FACTOR = 2.0  # x J1711 fuel equivalent below the target SOC
 UNMET_FACTOR = 10.0  # unmet energy costs 10 x its fuel equivalent (the env's weight)
 CHUNK_STEPS = 24  # time steps per batched physics call of the backward pass
 #: the fewest SOC nodes of a backward stage a thread takes (ASSUMPTION, measured by
-#: us: a node costs about 15 us on the benchmark's grid, a thread hand-over 20-40 us)
+#: us: a node costs about 15 us on the benchmark's grid, a thread hand-over 27-66 us)
 STAGE_ROWS_PER_THREAD = 16
 
 VOLT_ER_MODES = (LER, FER, HER)

@@ -112,7 +112,7 @@ def kernel(fn):
     Compiled without numba's reference-counted runtime (NRT): a kernel that takes
     arrays then passes and slices them with no atomic reference-count updates, which
     otherwise cost about as much as a component's arithmetic (measured: the Volt's
-    vector env at batch 1024 steps 1.65x faster without them, with bitwise-equal
+    vector env at batch 1024 steps 1.65-1.8x faster without them, with bitwise-equal
     results). Such a kernel cannot allocate an array; one that must is an
     :func:`allocating_kernel`.
     """
@@ -127,8 +127,8 @@ def allocating_kernel(fn):
 
 def inline_kernel(fn):
     """:func:`kernel` for a small scalar kernel that takes arrays: inlined into its
-    callers at numba's IR level (a call with array arguments costs tens of ns in
-    reference counting, more than the kernel's arithmetic)."""
+    callers at numba's IR level (a call passes every field of each array argument,
+    which costs more than such a kernel's arithmetic)."""
     return numba.njit(cache=True, nogil=True, error_model="numpy", inline="always", _nrt=False)(fn)
 
 
@@ -140,9 +140,9 @@ SCRATCH_COLUMN = np.int64(0)
 
 # ------------------------------------------------------------------ row threads
 
-#: the fewest rows a thread of :func:`run_rows` is given by default (ASSUMPTION, measured
-#: by us: a hand-over to a pool thread and back costs 20-40 us, about 50 rows of the
-#: BEV's env step, 10 of the Volt's)
+#: the fewest rows a thread of :func:`run_rows` is given by default (ASSUMPTION, chosen by
+#: us: a hand-over to a pool thread and back measured 27-38 us on the idle 2-core machine
+#: and 66 us beside a test suite, about 50-120 rows of the BEV's env step)
 MIN_ROWS_PER_THREAD = 256
 _THREADS_ENV = "EVGYM_NUM_THREADS"
 _pool_lock = threading.Lock()

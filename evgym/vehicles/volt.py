@@ -678,7 +678,7 @@ def volt_step_batch(rows, row, u, wot_speed, wot_torque, ool_power, ool_speed, p
 
 
 #: the fewest vehicles a thread of :func:`volt_step` steps (ASSUMPTION, measured by us:
-#: a Volt row costs 2-4 us, so 64 rows outweigh a thread hand-over of 20-40 us)
+#: a Volt row costs 2-4 us, so 64 rows outweigh a thread hand-over of 27-66 us)
 MIN_ROWS_PER_THREAD = 64
 
 
